@@ -1,0 +1,227 @@
+"""The ``iiwa-mj`` command line: wires library calls together and prints their results."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from iiwa_mj import __version__
+from iiwa_mj.errors import IiwaMjError
+from iiwa_mj.model import load_model
+from iiwa_mj.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED
+from iiwa_mj.record import RunSummary, save_run
+from iiwa_mj.scenarios import SCENARIOS
+from iiwa_mj.simulation import (
+    DEFAULT_MAX_TIME_S,
+    DEFAULT_RATE_HZ,
+    DEFAULT_TOLERANCE_M,
+    RunConfig,
+    RunResult,
+    accepted_rates,
+    simulate,
+)
+
+EXIT_BAD_INPUT = 2
+
+
+def _add_controller_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--rate",
+        type=int,
+        default=DEFAULT_RATE_HZ,
+        metavar="HZ",
+        help=f"control rate [Hz], one of {accepted_rates()} (default {DEFAULT_RATE_HZ})",
+    )
+    parser.add_argument(
+        "--max-time", type=float, default=DEFAULT_MAX_TIME_S, metavar="S", help="simulated time limit [s] (default 10)"
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=DEFAULT_TOLERANCE_M,
+        metavar="M",
+        help="convergence radius [m] (default 1e-4)",
+    )
+    parser.add_argument(
+        "--gain",
+        type=float,
+        default=DEFAULT_GAIN_PER_S,
+        metavar="PER_S",
+        help=f"position gain [1/s]; per-tick gain = gain / rate (default {DEFAULT_GAIN_PER_S})",
+    )
+    parser.add_argument(
+        "--max-tip-speed",
+        type=float,
+        default=DEFAULT_MAX_TIP_SPEED,
+        metavar="M_S",
+        help=f"cap on the tip speed asked of each step [m/s] (default {DEFAULT_MAX_TIP_SPEED})",
+    )
+    parser.add_argument(
+        "--damping",
+        type=float,
+        default=DEFAULT_DAMPING,
+        metavar="L",
+        help=f"damping lambda [m^2/rad^2] (default {DEFAULT_DAMPING:g})",
+    )
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="iiwa-mj",
+        description="Drive a simulated KUKA LBR iiwa 14's tool tip to a goal with a per-tick OSQP increment.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="log progress to stderr (-vv: debug)")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run one goal", description="Run the controller to one goal and summarise it.")
+    run.add_argument("--goal", type=float, nargs=3, required=True, metavar=("X", "Y", "Z"), help="tip goal [m]")
+    run.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
+    run.add_argument(
+        "--tip",
+        type=float,
+        nargs=3,
+        default=(0.0, 0.0, 0.1),
+        metavar=("X", "Y", "Z"),
+        help="tool tip in the flange frame [m] (default 0 0 0.1)",
+    )
+    run.add_argument(
+        "--q0", type=float, nargs=7, metavar="Q", default=None, help="start pose [rad] (default the report's q0)"
+    )
+    run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
+    _add_controller_options(run)
+
+    scen = sub.add_parser(
+        "scenarios",
+        help="run the report's four scenarios",
+        description="Run A-close, A-far, B-close and B-far and print one row each.",
+    )
+    scen.add_argument(
+        "--out", type=Path, default=None, metavar="DIR", help="save each run under DIR/<name>/ (record + summary)"
+    )
+    _add_controller_options(scen)
+    return parser
+
+
+def _controller_overrides(args: argparse.Namespace) -> dict[str, object]:
+    return {
+        "rate_hz": args.rate,
+        "max_time_s": args.max_time,
+        "tolerance_m": args.tolerance,
+        "gain_per_s": args.gain,
+        "max_tip_speed": args.max_tip_speed,
+        "damping": args.damping,
+    }
+
+
+def _fmt_mm(value: float | None, digits: int = 4) -> str:
+    return "-" if value is None else f"{value * 1e3:.{digits}f}"
+
+
+def _print_summary(summary: RunSummary) -> None:
+    rows = [
+        ("status", summary.status),
+        ("ticks", str(summary.ticks)),
+        ("simulated time", f"{summary.sim_time_s:.3f} s"),
+        ("final error", f"{_fmt_mm(summary.final_error_m)} mm"),
+        ("worst error after 3 mm", f"{_fmt_mm(summary.max_error_after_capture_m, 3)} mm"),
+        ("tool-axis tilt", f"{summary.tilt_deg:.2f} deg (max {summary.max_tilt_deg:.2f})"),
+        ("min joint-limit margin", f"{summary.min_limit_margin_rad:.4f} rad"),
+        ("max |dq|/(qdot_max dt)", f"{summary.max_speed_ratio:.6f}"),
+        ("held ticks", str(summary.holds)),
+        ("mean OSQP iterations", f"{summary.mean_iterations:.1f}"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+
+
+SCENARIO_HEADER = (
+    f"{'name':<8} {'status':<10} {'ticks':>6} {'sim [s]':>8} {'final [mm]':>10} {'worst<3mm [mm]':>14} "
+    f"{'tilt [deg]':>10} {'margin [rad]':>12} {'max speed':>10}"
+)
+
+
+def _scenario_row(name: str, s: RunSummary) -> str:
+    return (
+        f"{name:<8} {s.status:<10} {s.ticks:>6} {s.sim_time_s:>8.3f} {_fmt_mm(s.final_error_m):>10} "
+        f"{_fmt_mm(s.max_error_after_capture_m, 3):>14} {s.tilt_deg:>10.2f} {s.min_limit_margin_rad:>12.4f} "
+        f"{s.max_speed_ratio:>10.6f}"
+    )
+
+
+def _json_ready(obj: object) -> object:
+    """Replaces non-finite floats (not valid JSON) with None."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_ready(v) for v in obj]
+    return obj
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    fields: dict[str, object] = {"goal": tuple(args.goal), "r": args.r, "tip_offset": tuple(args.tip)}
+    if args.q0 is not None:
+        fields["q0"] = tuple(args.q0)
+    config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
+    result = simulate(config)
+    if args.out is not None:
+        save_run(args.out, result.record, result.summary, config.to_dict())
+    if args.json:
+        print(json.dumps(_json_ready(result.summary.to_dict())))
+    else:
+        _print_summary(result.summary)
+        if args.out is not None:
+            print(f"saved to {args.out}/")
+    return 0
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    overrides = _controller_overrides(args)
+    configs = [(s.name, s.config(**overrides)) for s in SCENARIOS]  # validate every input before any run
+    arm = load_model()
+    results: list[tuple[str, RunResult]] = []
+    if not args.json:
+        print(SCENARIO_HEADER)
+    for name, config in configs:
+        result = simulate(config, arm)
+        results.append((name, result))
+        if not args.json:
+            print(_scenario_row(name, result.summary), flush=True)
+    if args.out is not None:
+        for name, result in results:
+            save_run(args.out / name, result.record, result.summary, result.config.to_dict())
+    if args.json:
+        print(json.dumps([_json_ready({"name": name, **r.summary.to_dict()}) for name, r in results]))
+    elif args.out is not None:
+        print(f"saved to {args.out}/")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``iiwa-mj``; returns the exit status.
+
+    Bad input (the package's own errors) prints one line on stderr and
+    returns 2, as argparse does for malformed arguments.
+    """
+    args = _parser().parse_args(argv)
+    level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    commands = {"run": _cmd_run, "scenarios": _cmd_scenarios}
+    try:
+        return commands[args.command](args)
+    except IiwaMjError as err:
+        print(f"iiwa-mj: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""The controller: measurement in, joint position command out, one tick at a time.
+
+Command law. The QP gives an increment ``dq`` toward a fraction ``g`` of the
+remaining tip error; the controller integrates it into the command,
+``q_cmd <- q_cmd + dq``, rather than commanding ``q_measured + dq``. Under
+gravity the position servos settle short of their command (about 0.012 rad on
+joint 2 at q0); a command rebuilt from the measurement each tick keeps that
+sag, while the integrated command keeps moving until the *measured* tip is at
+the goal, so it carries no steady-state error. With ``g = gain * dt`` well below
+one the loop is slower than the servos, so it does not overshoot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.measurement import Measurement
+from iiwa_mj.model import ArmModel
+from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.solver import IncrementSolver, Solution
+
+
+class Controller:
+    """Holds the command, the problem and its solver for one run.
+
+    Args:
+        arm: The loaded model (limits).
+        dt: Control period [s].
+        weights: Objective weights.
+        goal: Tip goal in the world [m], (3,).
+        q_cmd0: Initial command [rad], (7,), inside the joint limits.
+        first: The measurement at the first tick, used to set the solver up.
+        solver_settings: Overrides of the OSQP settings.
+
+    Raises:
+        InvalidInputError: If ``q_cmd0`` is outside the joint limits.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        dt: float,
+        weights: ObjectiveWeights,
+        goal: np.ndarray,
+        q_cmd0: np.ndarray,
+        first: Measurement,
+        solver_settings: dict[str, object] | None = None,
+    ) -> None:
+        q_cmd0 = np.asarray(q_cmd0, dtype=float)
+        if np.any(q_cmd0 < arm.q_lower) or np.any(q_cmd0 > arm.q_upper):
+            raise InvalidInputError(
+                "q0",
+                f"{np.round(q_cmd0, 4).tolist()} is outside the joint limits; accepted: "
+                f"{np.round(arm.q_lower, 4).tolist()} <= q0 <= {np.round(arm.q_upper, 4).tolist()} rad",
+            )
+        self.goal = np.array(goal, dtype=float)
+        self._q_cmd = q_cmd0.copy()
+        self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights)
+        self._build(first)
+        self.solver = IncrementSolver(self.problem, solver_settings)
+
+    @property
+    def q_cmd(self) -> np.ndarray:
+        """The position commanded now [rad], (7,), read-only view."""
+        view = self._q_cmd.view()
+        view.setflags(write=False)
+        return view
+
+    def _build(self, meas: Measurement) -> None:
+        self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd)
+
+    def step(self, meas: Measurement) -> Solution:
+        """Builds and solves this tick's QP and integrates a valid increment.
+
+        An answer that is not solved, not finite or out of bounds leaves the
+        command where it was (a hold).
+
+        Args:
+            meas: This tick's measurement.
+
+        Returns:
+            The checked solution; its ``dq`` is what was added to the command.
+        """
+        self._build(meas)
+        solution = self.solver.solve()
+        if solution.ok:
+            self._q_cmd += solution.dq
+            # The answer was clipped onto the bounds in z; this keeps rounding
+            # in s * z from stepping past a limit by an ulp.
+            np.clip(self._q_cmd, self.problem.q_lower, self.problem.q_upper, out=self._q_cmd)
+        return solution

@@ -1,0 +1,27 @@
+"""The package's exception types: one root, a few specific kinds."""
+
+from __future__ import annotations
+
+
+class IiwaMjError(Exception):
+    """Root of every error this package raises on purpose."""
+
+
+class InvalidInputError(IiwaMjError, ValueError):
+    """A user-supplied value is malformed or out of its accepted range.
+
+    Attributes:
+        field: Name of the offending input, as the user wrote it.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+class SolverError(IiwaMjError):
+    """The QP solver could not be set up or behaved outside its contract."""
+
+
+class SimulationError(IiwaMjError):
+    """The physics diverged or MuJoCo raised a warning that voids the run."""

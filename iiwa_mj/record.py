@@ -1,0 +1,217 @@
+"""A run's per-tick record, its summary, and saving both (npz + JSON)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from iiwa_mj.solver import TickStatus
+
+CAPTURE_RADIUS_M = 3e-3
+"""The 3 mm sphere: once the tip is this close it must stay this close."""
+
+RECORD_FILE = "record.npz"
+SUMMARY_FILE = "summary.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class RunRecord:
+    """Every control tick of a run, one row per tick, plus the state after the last.
+
+    Row k holds the measurement that tick k read and what it commanded.
+
+    Attributes:
+        t: Tick time [s], (N,).
+        q: Measured joint angles [rad], (N, 7).
+        qdot: Measured joint speeds [rad/s], (N, 7).
+        q_cmd: Command after the tick [rad], (N, 7).
+        dq: Increment added to the command [rad], (N, 7); zero on a hold.
+        tip: Measured tip [m], (N, 3).
+        error: Tip distance to the goal [m], (N,).
+        tool_axis: Measured tool axis, unit, (N, 3).
+        status: :class:`TickStatus` code, (N,).
+        iterations: OSQP iterations, (N,).
+        solve_time_s: OSQP's internal solve time [s], (N,).
+        final_t: Time of the final measurement [s].
+        final_q: Joint angles at the end [rad], (7,).
+        final_tip: Tip at the end [m], (3,).
+        final_tool_axis: Tool axis at the end, (3,).
+        goal: The goal [m], (3,).
+        q_lower: Joint lower limits [rad], (7,).
+        q_upper: Joint upper limits [rad], (7,).
+        step_max: Largest allowed ``|dq|`` per tick, ``qdot_max dt`` [rad], (7,).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    q_cmd: np.ndarray
+    dq: np.ndarray
+    tip: np.ndarray
+    error: np.ndarray
+    tool_axis: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    solve_time_s: np.ndarray
+    final_t: float
+    final_q: np.ndarray
+    final_tip: np.ndarray
+    final_tool_axis: np.ndarray
+    goal: np.ndarray
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    step_max: np.ndarray
+
+    @property
+    def ticks(self) -> int:
+        """Number of control ticks."""
+        return len(self.t)
+
+    @property
+    def final_error(self) -> float:
+        """Tip distance to the goal at the end [m]."""
+        return float(np.linalg.norm(self.final_tip - self.goal))
+
+    def errors_with_final(self) -> np.ndarray:
+        """Tip error at every tick and at the end [m], (N + 1,)."""
+        return np.append(self.error, self.final_error)
+
+    def save_npz(self, path: Path) -> None:
+        """Writes every field to ``path`` (numpy ``.npz``)."""
+        np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+
+    @classmethod
+    def load_npz(cls, path: Path) -> RunRecord:
+        """Reads a record written by :meth:`save_npz`."""
+        with np.load(path) as npz:
+            values = {f.name: npz[f.name] for f in dataclasses.fields(cls)}
+        for name in ("final_t",):
+            values[name] = float(values[name])
+        return cls(**values)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSummary:
+    """The figures of a run that scripts rely on (``to_dict`` keys are stable).
+
+    Attributes:
+        status: 'converged' or 'time_limit'.
+        converged: Tip within tolerance and at rest before the time limit.
+        ticks: Control ticks run.
+        sim_time_s: Simulated time at the end [s].
+        final_error_m: Tip distance to the goal at the end [m].
+        max_error_after_capture_m: Largest distance after the tip first came
+            within 3 mm [m]; None if it never did.
+        tilt_deg: Angle between the tool axis at the end and at the start [deg].
+        max_tilt_deg: Largest such angle over the run [deg].
+        min_limit_margin_rad: Smallest distance of any commanded joint angle
+            to its limit over the run [rad]; negative would be a violation.
+        max_speed_ratio: Largest ``|dq_i| / (qdot_max_i dt)`` over the run.
+        holds: Ticks whose answer was rejected and the command held.
+        mean_iterations: Mean OSQP iterations per tick.
+        goal: The goal [m].
+        r: Axis weight.
+        rate_hz: Control rate [Hz].
+    """
+
+    status: str
+    converged: bool
+    ticks: int
+    sim_time_s: float
+    final_error_m: float
+    max_error_after_capture_m: float | None
+    tilt_deg: float
+    max_tilt_deg: float
+    min_limit_margin_rad: float
+    max_speed_ratio: float
+    holds: int
+    mean_iterations: float
+    goal: tuple[float, float, float]
+    r: float
+    rate_hz: float
+
+    def to_dict(self) -> dict[str, object]:
+        """The summary as JSON-ready builtins."""
+        return dataclasses.asdict(self)
+
+
+def summarize(record: RunRecord, status: str, r: float, rate_hz: float) -> RunSummary:
+    """Computes a run's summary from its record.
+
+    Args:
+        record: The run's record.
+        status: How the run ended.
+        r: Axis weight used.
+        rate_hz: Control rate used [Hz].
+
+    Returns:
+        The summary.
+    """
+    errors = record.errors_with_final()
+    inside = np.flatnonzero(errors <= CAPTURE_RADIUS_M)
+    after_capture = float(errors[inside[0] :].max()) if inside.size else None
+    axes = np.vstack([record.tool_axis, record.final_tool_axis])
+    cosines = np.clip(axes @ axes[0], -1.0, 1.0)
+    tilts = np.degrees(np.arccos(cosines))
+    if record.ticks:
+        margin = float(min((record.q_cmd - record.q_lower).min(), (record.q_upper - record.q_cmd).min()))
+        speed_ratio = float(np.max(np.abs(record.dq) / record.step_max))
+        mean_iterations = float(record.iterations.mean())
+    else:
+        margin, speed_ratio, mean_iterations = math.inf, 0.0, 0.0
+    return RunSummary(
+        status=status,
+        converged=status == "converged",
+        ticks=record.ticks,
+        sim_time_s=float(record.final_t),
+        final_error_m=record.final_error,
+        max_error_after_capture_m=after_capture,
+        tilt_deg=float(tilts[-1]),
+        max_tilt_deg=float(tilts.max()),
+        min_limit_margin_rad=margin,
+        max_speed_ratio=speed_ratio,
+        holds=int(np.count_nonzero(record.status != TickStatus.SOLVED)),
+        mean_iterations=mean_iterations,
+        goal=tuple(float(x) for x in record.goal),  # type: ignore[arg-type]
+        r=float(r),
+        rate_hz=float(rate_hz),
+    )
+
+
+def save_run(out_dir: Path, record: RunRecord, summary: RunSummary, config: dict[str, object]) -> None:
+    """Writes ``record.npz`` and ``summary.json`` (summary plus config) into ``out_dir``.
+
+    Both files are written to temporary names first and renamed, so a failure
+    leaves no half-written run behind.
+
+    Args:
+        out_dir: Folder to write into; created if missing.
+        record: The run's record.
+        summary: The run's summary.
+        config: The inputs of the run, stored beside the summary.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    payload = json.dumps({"summary": summary.to_dict(), "config": config}, indent=2) + "\n"
+    tmp_npz = _temp_path(out_dir, ".npz")
+    tmp_json = _temp_path(out_dir, ".json")
+    try:
+        record.save_npz(tmp_npz)
+        tmp_json.write_text(payload)
+        os.replace(tmp_npz, out_dir / RECORD_FILE)
+        os.replace(tmp_json, out_dir / SUMMARY_FILE)
+    finally:
+        for tmp in (tmp_npz, tmp_json):
+            tmp.unlink(missing_ok=True)
+
+
+def _temp_path(folder: Path, suffix: str) -> Path:
+    fd, name = tempfile.mkstemp(dir=folder, prefix=".partial-", suffix=suffix)
+    os.close(fd)
+    return Path(name)

@@ -1,0 +1,144 @@
+"""OSQP for the increment problem: set up once, updated in place, every answer checked."""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import logging
+
+import numpy as np
+import osqp
+
+from iiwa_mj.errors import SolverError
+from iiwa_mj.problem import IncrementProblem
+
+logger = logging.getLogger(__name__)
+
+LIMIT_TOLERANCE_RAD = 1e-6
+"""Largest bound violation [rad] an answer may show and still be commanded
+(after which it is clipped onto the bounds exactly)."""
+
+OSQP_SETTINGS: dict[str, object] = {
+    "verbose": False,
+    # The variables are scaled to order one (|z| <= 1 is the speed limit), so
+    # 1e-7 in z is at most 1e-7 * qdot_max dt < 1e-8 rad: far inside the
+    # 1e-6 rad the limits must hold to, and fine enough for the objective
+    # near the goal where the whole step is ~1e-4 in z.
+    "eps_abs": 1e-7,
+    "eps_rel": 1e-7,
+    "max_iter": 4000,
+    "polishing": False,
+    "warm_starting": True,
+    "adaptive_rho": True,
+    "check_termination": 5,
+}
+"""OSQP settings used for every tick."""
+
+
+class TickStatus(enum.IntEnum):
+    """What a tick did with its answer. Zero is the only commanded outcome."""
+
+    SOLVED = 0
+    """Solved, finite, within bounds: commanded."""
+    NOT_SOLVED = 1
+    """OSQP returned another status (infeasible, max iterations, inaccurate...): held."""
+    NOT_FINITE = 2
+    """The answer held a NaN or infinity: held."""
+    OUT_OF_BOUNDS = 3
+    """The answer broke a limit by more than LIMIT_TOLERANCE_RAD: held."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Solution:
+    """One tick's answer.
+
+    Attributes:
+        status: What was done with it; only ``TickStatus.SOLVED`` may be commanded.
+        dq: The increment to command [rad], (n,); zeros unless solved.
+        osqp_status: OSQP's own status string ('solved', 'maximum iterations reached', ...).
+        iterations: ADMM iterations taken.
+        solve_time_s: OSQP's internal solve time [s].
+        reason: Why it was held, empty when solved.
+    """
+
+    status: TickStatus
+    dq: np.ndarray
+    osqp_status: str
+    iterations: int
+    solve_time_s: float
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True when the increment may be commanded."""
+        return self.status is TickStatus.SOLVED
+
+
+class IncrementSolver:
+    """One OSQP instance for a whole run, fed by an :class:`IncrementProblem`.
+
+    The problem must have been built once before construction: its first QP
+    fixes the sparsity pattern that every later tick updates in place.
+
+    Args:
+        problem: The problem whose buffers are read at each solve.
+        settings: Overrides of :data:`OSQP_SETTINGS`.
+
+    Raises:
+        SolverError: If OSQP rejects the problem at setup.
+    """
+
+    def __init__(self, problem: IncrementProblem, settings: dict[str, object] | None = None) -> None:
+        self.problem = problem
+        self.settings = {**OSQP_SETTINGS, **(settings or {})}
+        self._osqp = osqp.OSQP()
+        try:
+            self._osqp.setup(
+                problem.P_matrix(), problem.c, problem.A, problem.lower, problem.upper, **self.settings
+            )
+        except (ValueError, osqp.OSQPException) as err:
+            raise SolverError(f"OSQP setup failed: {err}") from err
+        n = problem.n
+        self._tol_z = LIMIT_TOLERANCE_RAD / problem.scale
+        self._z = np.zeros(n)
+        self._zero = np.zeros(n)
+        self._zero.setflags(write=False)
+
+    def solve(self) -> Solution:
+        """Updates OSQP from the problem's buffers, solves and checks the answer.
+
+        Returns:
+            The checked solution. Anything but a solved, finite answer within
+            ``LIMIT_TOLERANCE_RAD`` of every bound comes back with a hold status
+            and a zero increment; a valid answer is clipped onto the bounds.
+        """
+        p = self.problem
+        self._osqp.update(Px=p.P_data, q=p.c, l=p.lower, u=p.upper)
+        result = self._osqp.solve(raise_error=False)
+        info = result.info
+        status_text = str(info.status)
+        iterations = int(info.iter)
+        solve_time = float(info.solve_time)
+
+        if info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+            return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
+        z = self._z
+        z[:] = result.x
+        if not np.all(np.isfinite(z)):
+            return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
+        over = np.max(np.maximum(p.lower - z, z - p.upper) - self._tol_z)
+        if over > 0.0:
+            worst = float(np.max(np.maximum(p.lower - z, z - p.upper) * p.scale))
+            return self._hold(
+                TickStatus.OUT_OF_BOUNDS,
+                status_text,
+                iterations,
+                solve_time,
+                f"bound broken by {worst:.3g} rad",
+            )
+        np.clip(z, p.lower, p.upper, out=z)
+        return Solution(TickStatus.SOLVED, z * p.scale, status_text, iterations, solve_time)
+
+    def _hold(self, status: TickStatus, osqp_status: str, iterations: int, solve_time: float, reason: str) -> Solution:
+        logger.debug("tick held: %s", reason)
+        return Solution(status, self._zero, osqp_status, iterations, solve_time, reason)
