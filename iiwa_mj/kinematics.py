@@ -89,7 +89,7 @@ def revolute_screw(axis: np.ndarray, point: np.ndarray) -> np.ndarray:
 def fk_space(chain: ScrewChain, q: np.ndarray) -> np.ndarray:
     """End pose ``T = exp([S1] q1) ... exp([Sn] qn) M`` (4x4)."""
     T = np.eye(4)
-    for screw, theta in zip(chain.screws_space, q):
+    for screw, theta in zip(chain.screws_space, q, strict=True):
         T = T @ exp_se3(screw, theta)
     return T @ chain.home
 
@@ -97,7 +97,7 @@ def fk_space(chain: ScrewChain, q: np.ndarray) -> np.ndarray:
 def fk_body(chain: ScrewChain, q: np.ndarray) -> np.ndarray:
     """End pose ``T = M exp([B1] q1) ... exp([Bn] qn)`` (4x4); equals :func:`fk_space`."""
     T = chain.home.copy()
-    for screw, theta in zip(chain.screws_body, q):
+    for screw, theta in zip(chain.screws_body, q, strict=True):
         T = T @ exp_se3(screw, theta)
     return T
 

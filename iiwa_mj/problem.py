@@ -160,9 +160,7 @@ class IncrementProblem:
         self._triu_rows, self._triu_cols = rows[order], cols[order]
         self._triu_flat = self._triu_rows * n + self._triu_cols
         self.P_indices = self._triu_rows.astype(np.int32)
-        self.P_indptr = np.concatenate([[0], np.cumsum(np.bincount(self._triu_cols, minlength=n))]).astype(
-            np.int32
-        )
+        self.P_indptr = np.concatenate([[0], np.cumsum(np.bincount(self._triu_cols, minlength=n))]).astype(np.int32)
 
         # Buffers, reused every tick.
         self.P_data = np.zeros(len(self._triu_flat))

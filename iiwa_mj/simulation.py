@@ -91,7 +91,9 @@ class RunConfig:
 
     def weights(self) -> ObjectiveWeights:
         """The objective weights of this run."""
-        return ObjectiveWeights(r=self.r, gain_per_s=self.gain_per_s, damping=self.damping, max_tip_speed=self.max_tip_speed)
+        return ObjectiveWeights(
+            r=self.r, gain_per_s=self.gain_per_s, damping=self.damping, max_tip_speed=self.max_tip_speed
+        )
 
     def to_dict(self) -> dict[str, object]:
         """The config as JSON-ready builtins."""
@@ -148,7 +150,9 @@ def simulate(config: RunConfig, arm: ArmModel | None = None) -> RunResult:
     if arm is None:
         arm = load_model(config.tip_offset)
     elif not np.allclose(arm.tip_offset, config.tip_offset):
-        raise InvalidInputError("arm", f"loaded with tip_offset {arm.tip_offset.tolist()}, config has {config.tip_offset}")
+        raise InvalidInputError(
+            "arm", f"loaded with tip_offset {arm.tip_offset.tolist()}, config has {config.tip_offset}"
+        )
     model = arm.model
     physics_hz = physics_rate_for(config.rate_hz)
     model.opt.timestep = 1.0 / physics_hz

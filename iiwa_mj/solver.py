@@ -93,9 +93,7 @@ class IncrementSolver:
         self.settings = {**OSQP_SETTINGS, **(settings or {})}
         self._osqp = osqp.OSQP()
         try:
-            self._osqp.setup(
-                problem.P_matrix(), problem.c, problem.A, problem.lower, problem.upper, **self.settings
-            )
+            self._osqp.setup(problem.P_matrix(), problem.c, problem.A, problem.lower, problem.upper, **self.settings)
         except (ValueError, osqp.OSQPException) as err:
             raise SolverError(f"OSQP setup failed: {err}") from err
         n = problem.n

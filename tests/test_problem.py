@@ -1,0 +1,134 @@
+"""The increment QP, built and inspected without a solver."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.model import QDOT_MAX
+from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
+
+Q_UPPER = np.deg2rad([170, 120, 170, 120, 170, 120, 175])
+Q_LOWER = -Q_UPPER
+
+
+def _random_tick(rng: np.random.Generator) -> dict[str, np.ndarray]:
+    axis = rng.normal(size=3)
+    return {
+        "tip": rng.uniform(-0.8, 0.8, size=3),
+        "tool_axis": axis / np.linalg.norm(axis),
+        "jac_pos": rng.normal(scale=0.4, size=(3, 7)),
+        "jac_rot": rng.normal(size=(3, 7)),
+        "goal": rng.uniform(-0.8, 0.8, size=3),
+        "q_cmd": rng.uniform(Q_LOWER, Q_UPPER),
+    }
+
+
+def _objective(tick: dict[str, np.ndarray], dq: np.ndarray, g: float, w: ObjectiveWeights) -> float:
+    """The SPEC's objective, written directly with cross products."""
+    pos = tick["jac_pos"] @ dq + g * (tick["tip"] - tick["goal"])
+    axis = np.cross(tick["jac_rot"] @ dq, tick["tool_axis"])
+    return float(pos @ pos + w.r * axis @ axis + w.damping * dq @ dq)
+
+
+@pytest.mark.parametrize("r", [0.0, 1.0, 7.5])
+def test_qp_objective_is_the_spec_objective_up_to_scale(r: float) -> None:
+    """1/2 z'Pz + c'z equals (f(dq) - f(0)) / (2 mean(s^2)) for the SPEC's f, at random dq."""
+    rng = np.random.default_rng(11)
+    dt = 1 / 500
+    # A large max tip speed so that the step target is not shortened here.
+    w = ObjectiveWeights(r=r, gain_per_s=2.5, damping=1e-3, max_tip_speed=1e6)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, w)
+    s2 = np.mean((QDOT_MAX * dt) ** 2)
+    for _ in range(10):
+        tick = _random_tick(rng)
+        problem.build(**tick)
+        qp = problem.snapshot()
+        for dq in rng.normal(scale=1e-3, size=(5, 7)):
+            g = w.gain_per_s * dt
+            expected = (_objective(tick, dq, g, w) - _objective(tick, np.zeros(7), g, w)) / (2 * s2)
+            assert qp.objective(dq) == pytest.approx(expected, rel=1e-9, abs=1e-15)
+
+
+def test_p_is_symmetric_positive_definite_upper_triangle() -> None:
+    """P holds the dense upper triangle (28 entries) of a positive definite matrix."""
+    rng = np.random.default_rng(12)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
+    problem.build(**_random_tick(rng))
+    P = problem.P_matrix().toarray()
+    assert problem.P_matrix().nnz == 28
+    np.testing.assert_array_equal(np.tril(P, k=-1), 0.0)
+    full = P + np.triu(P, 1).T
+    assert np.linalg.eigvalsh(full).min() > 0.0
+
+
+def test_bounds_are_the_joint_position_and_speed_limits() -> None:
+    """z in [l, u] exactly when q_cmd + dq is inside the joint limits and |dq| <= qdot_max dt."""
+    rng = np.random.default_rng(13)
+    dt = 1 / 200
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights())
+    step = QDOT_MAX * dt
+    for _ in range(20):
+        tick = _random_tick(rng)
+        # Commands near a limit, so that the position bound is the active one.
+        tick["q_cmd"] = np.where(
+            rng.random(7) < 0.5, Q_UPPER - rng.uniform(0, 2, 7) * step, Q_LOWER + rng.uniform(0, 2, 7) * step
+        )
+        problem.build(**tick)
+        for dq in rng.uniform(-1.5, 1.5, size=(50, 7)) * step:
+            z = dq / problem.scale
+            inside_qp = np.all(z >= problem.lower) and np.all(z <= problem.upper)
+            q_new = tick["q_cmd"] + dq
+            inside_limits = np.all(q_new >= Q_LOWER) and np.all(q_new <= Q_UPPER) and np.all(np.abs(dq) <= step)
+            assert inside_qp == inside_limits
+
+
+def test_step_target_is_shortened_to_the_tip_speed_cap() -> None:
+    """Far from the goal the step asked for is max_tip_speed * dt long; close to it, gain * dt * error."""
+    dt = 1 / 1000
+    w = ObjectiveWeights(gain_per_s=2.5, max_tip_speed=0.5)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, w)
+    s2 = np.mean((QDOT_MAX * dt) ** 2)
+    jac = np.eye(3, 7)
+    for distance, expected_step in ((1.0, 0.5 * dt), (0.01, 2.5 * dt * 0.01)):
+        problem.build(
+            np.array([distance, 0, 0]), np.array([0, 0, 1.0]), jac, np.zeros((3, 7)), np.zeros(3), np.zeros(7)
+        )
+        # c = S Jp' (step vector) / s2 and Jp = [I 0]: recover the step from c.
+        asked = problem.c[:3] * s2 / problem.scale[:3]
+        assert np.linalg.norm(asked) == pytest.approx(expected_step, rel=1e-12)
+
+
+def test_build_reuses_its_buffers() -> None:
+    """Building a tick writes into the same arrays (no per-tick allocation of the QP data)."""
+    rng = np.random.default_rng(14)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
+    buffers = [problem.P_data, problem.c, problem.lower, problem.upper]
+    problem.build(**_random_tick(rng))
+    first = [b.copy() for b in buffers]
+    problem.build(**_random_tick(rng))
+    assert all(a is b for a, b in zip(buffers, [problem.P_data, problem.c, problem.lower, problem.upper], strict=True))
+    assert not np.allclose(first[0], problem.P_data)
+
+
+@pytest.mark.parametrize(
+    ("field", "kwargs"),
+    [
+        ("r", {"r": -1.0}),
+        ("gain_per_s", {"gain_per_s": 0.0}),
+        ("damping", {"damping": -1e-3}),
+        ("max_tip_speed", {"max_tip_speed": 0.0}),
+        ("r", {"r": float("nan")}),
+    ],
+)
+def test_bad_weights_name_the_field(field: str, kwargs: dict[str, float]) -> None:
+    """A negative r or damping, a non-positive gain or tip speed, or a NaN is refused by name."""
+    with pytest.raises(InvalidInputError, match=field):
+        ObjectiveWeights(**kwargs)
+
+
+def test_gain_above_one_step_per_tick_is_refused() -> None:
+    """A gain whose per-tick fraction gain * dt exceeds 1 is refused, naming the accepted range."""
+    with pytest.raises(InvalidInputError, match=r"gain_per_s.*\(0, 100\]"):
+        IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 100, ObjectiveWeights(gain_per_s=150.0))

@@ -1,0 +1,135 @@
+"""OSQP's answers against an independent bounded least-squares solve, and the hold on failure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from iiwa_mj.model import QDOT_MAX
+from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.solver import LIMIT_TOLERANCE_RAD, IncrementSolver, TickStatus
+
+Q_UPPER = np.deg2rad([170, 120, 170, 120, 170, 120, 175])
+Q_LOWER = -Q_UPPER
+
+
+def _tick(rng: np.random.Generator, dt: float, near_limits: bool) -> dict[str, np.ndarray]:
+    axis = rng.normal(size=3)
+    step = QDOT_MAX * dt
+    q_cmd = rng.uniform(Q_LOWER, Q_UPPER)
+    if near_limits:
+        q_cmd = np.where(
+            rng.random(7) < 0.5, Q_UPPER - rng.uniform(0, 1, 7) * step, Q_LOWER + rng.uniform(0, 1, 7) * step
+        )
+    return {
+        "tip": rng.uniform(-0.8, 0.8, size=3),
+        "tool_axis": axis / np.linalg.norm(axis),
+        "jac_pos": rng.normal(scale=0.4, size=(3, 7)),
+        "jac_rot": rng.normal(size=(3, 7)),
+        # Goals from 0.05 mm to 0.5 m away: tiny and speed-saturated steps.
+        "goal": rng.uniform(-0.8, 0.8, size=3),
+        "q_cmd": q_cmd,
+    }
+
+
+def _reference(tick: dict[str, np.ndarray], problem: IncrementProblem) -> np.ndarray:
+    """The same problem as a bounded linear least squares in dq, solved by scipy's BVLS."""
+    w = problem.weights
+    err = tick["tip"] - tick["goal"]
+    target = problem.gain * err
+    norm = np.linalg.norm(target)
+    if norm > w.max_tip_speed * problem.dt:
+        target *= w.max_tip_speed * problem.dt / norm
+    skew_a = np.array(
+        [
+            [0, -tick["tool_axis"][2], tick["tool_axis"][1]],
+            [tick["tool_axis"][2], 0, -tick["tool_axis"][0]],
+            [-tick["tool_axis"][1], tick["tool_axis"][0], 0],
+        ]
+    )
+    C = np.vstack([tick["jac_pos"], np.sqrt(w.r) * (-skew_a @ tick["jac_rot"]), np.sqrt(w.damping) * np.eye(7)])
+    d = np.concatenate([-target, np.zeros(10)])
+    step = QDOT_MAX * problem.dt
+    lb = np.maximum(Q_LOWER - tick["q_cmd"], -step)
+    ub = np.minimum(Q_UPPER - tick["q_cmd"], step)
+    return scipy.optimize.lsq_linear(C, d, bounds=(lb, ub), method="bvls", tol=1e-14).x
+
+
+def _objective(tick: dict[str, np.ndarray], problem: IncrementProblem, dq: np.ndarray) -> float:
+    problem.build(**tick)
+    return problem.snapshot().objective(dq)
+
+
+@pytest.mark.parametrize("rate", [200, 1000])
+@pytest.mark.parametrize("r", [0.0, 1.0])
+@pytest.mark.parametrize("near_limits", [False, True], ids=["free", "near-limits"])
+def test_osqp_answer_matches_bounded_least_squares(rate: int, r: float, near_limits: bool) -> None:
+    """Over a sequence of in-place updates, each answer is feasible and as good as scipy's BVLS answer."""
+    rng = np.random.default_rng(rate + int(10 * r) + near_limits)
+    dt = 1 / rate
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights(r=r))
+    ticks = [_tick(rng, dt, near_limits) for _ in range(30)]
+    for tick in ticks:
+        tick["goal"] = tick["tip"] + rng.normal(size=3) * 10 ** rng.uniform(-4.3, -0.3)
+    problem.build(**ticks[0])
+    solver = IncrementSolver(problem)
+    step = QDOT_MAX * dt
+    for tick in ticks:
+        problem.build(**tick)
+        solution = solver.solve()
+        assert solution.status is TickStatus.SOLVED, solution.reason
+        dq = solution.dq
+        q_new = tick["q_cmd"] + dq
+        assert np.all(np.abs(dq) <= step * (1 + 1e-12))
+        assert np.all(q_new >= Q_LOWER - 1e-12) and np.all(q_new <= Q_UPPER + 1e-12)
+        ref = _reference(tick, problem)
+        f_osqp, f_ref = _objective(tick, problem, dq), _objective(tick, problem, ref)
+        # Objective within 1e-6 of its scale, and the increment within 1e-3 of a full step.
+        assert f_osqp <= f_ref + 1e-6 * max(1.0, abs(f_ref))
+        np.testing.assert_allclose(dq, ref, atol=1e-3 * step.max())
+
+
+def test_updated_solver_equals_fresh_solver() -> None:
+    """An instance updated in place gives the answer a freshly set-up OSQP gives for the same QP."""
+    rng = np.random.default_rng(21)
+    dt = 1 / 500
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights(r=1.0))
+    problem.build(**_tick(rng, dt, False))
+    reused = IncrementSolver(problem)
+    for _ in range(10):
+        problem.build(**_tick(rng, dt, False))
+        a = reused.solve().dq.copy()
+        b = IncrementSolver(problem).solve().dq
+        np.testing.assert_allclose(a, b, atol=1e-3 * QDOT_MAX.max() * dt)
+
+
+def test_unsolved_answer_is_held_with_its_reason() -> None:
+    """When OSQP stops short (max_iter 1) the tick is held: status, zero increment, reason recorded."""
+    rng = np.random.default_rng(22)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
+    problem.build(**_tick(rng, 1 / 500, False))
+    solver = IncrementSolver(problem, {"max_iter": 1})
+    solution = solver.solve()
+    assert solution.status is TickStatus.NOT_SOLVED
+    assert not solution.ok
+    assert "maximum iterations" in solution.reason
+    np.testing.assert_array_equal(solution.dq, 0.0)
+
+
+def test_osqp_prints_nothing(capfd: pytest.CaptureFixture[str]) -> None:
+    """Setting up and solving writes nothing to stdout or stderr."""
+    rng = np.random.default_rng(23)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights())
+    problem.build(**_tick(rng, 1 / 500, False))
+    solver = IncrementSolver(problem)
+    for _ in range(3):
+        problem.build(**_tick(rng, 1 / 500, False))
+        solver.solve()
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_limit_tolerance_is_below_a_micro_radian() -> None:
+    """The tolerance an answer may break a bound by before it is refused is at most 1e-6 rad."""
+    assert 0.0 < LIMIT_TOLERANCE_RAD <= 1e-6
