@@ -35,6 +35,8 @@ class RunRecord:
         tip: Measured tip [m], (N, 3).
         error: Tip distance to the goal [m], (N,).
         tool_axis: Measured tool axis, unit, (N, 3).
+        jac_pos: Tip linear Jacobian ``Jp`` the tick used [m/rad], (N, 3, 7).
+        jac_rot: Tip angular Jacobian ``Jr`` the tick used, (N, 3, 7).
         status: :class:`TickStatus` code, (N,).
         iterations: OSQP iterations, (N,).
         solve_time_s: OSQP's internal solve time [s], (N,).
@@ -56,6 +58,8 @@ class RunRecord:
     tip: np.ndarray
     error: np.ndarray
     tool_axis: np.ndarray
+    jac_pos: np.ndarray
+    jac_rot: np.ndarray
     status: np.ndarray
     iterations: np.ndarray
     solve_time_s: np.ndarray
@@ -77,6 +81,20 @@ class RunRecord:
     def final_error(self) -> float:
         """Tip distance to the goal at the end [m]."""
         return float(np.linalg.norm(self.final_tip - self.goal))
+
+    def active_bounds(self, tol_rad: float = 1e-9) -> np.ndarray:
+        """Which joint bound each tick's answer sat on, (N, 7) int8.
+
+        -1: at its lower bound, +1: at its upper bound, 0: free, where the
+        bound is the nearer of the speed limit and the position limit.
+        """
+        q_prev = self.q_cmd - self.dq
+        upper = np.minimum(self.step_max, self.q_upper - q_prev)
+        lower = np.maximum(-self.step_max, self.q_lower - q_prev)
+        active = np.zeros(self.dq.shape, dtype=np.int8)
+        active[self.dq >= upper - tol_rad] = 1
+        active[self.dq <= lower + tol_rad] = -1
+        return active
 
     def errors_with_final(self) -> np.ndarray:
         """Tip error at every tick and at the end [m], (N + 1,)."""

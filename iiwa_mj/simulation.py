@@ -182,6 +182,8 @@ def simulate(config: RunConfig, arm: ArmModel | None = None) -> RunResult:
         "tip": np.zeros((max_ticks, 3)),
         "error": np.zeros(max_ticks),
         "tool_axis": np.zeros((max_ticks, 3)),
+        "jac_pos": np.zeros((max_ticks, 3, n)),
+        "jac_rot": np.zeros((max_ticks, 3, n)),
         "status": np.zeros(max_ticks, dtype=np.int8),
         "iterations": np.zeros(max_ticks, dtype=np.int32),
         "solve_time_s": np.zeros(max_ticks),
@@ -213,6 +215,8 @@ def simulate(config: RunConfig, arm: ArmModel | None = None) -> RunResult:
         rec["tip"][k] = meas.tip
         rec["error"][k] = error
         rec["tool_axis"][k] = meas.tool_axis
+        rec["jac_pos"][k] = meas.jac_pos
+        rec["jac_rot"][k] = meas.jac_rot
         rec["status"][k] = solution.status
         rec["iterations"][k] = solution.iterations
         rec["solve_time_s"][k] = solution.solve_time_s

@@ -176,3 +176,15 @@ def test_saved_run_round_trips(scenario_runs: dict, tmp_path) -> None:
     assert payload["summary"] == json.loads(json.dumps(result.summary.to_dict()))
     assert payload["config"]["goal"] == [-0.5, 0.0, 0.1]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["record.npz", "summary.json"]
+
+
+def test_active_bounds_mark_speed_saturation(scenario_runs: dict) -> None:
+    """Ticks that ran a joint at its rated speed are marked active on that joint, free ticks are not."""
+    rec = scenario_runs[("B-far", 500)].record
+    active = rec.active_bounds()
+    saturated = np.abs(rec.dq) >= rec.step_max - 1e-9
+    assert saturated.any()
+    assert np.all(active[saturated] != 0)
+    free = np.abs(rec.dq) < 0.5 * rec.step_max
+    near_limit = np.minimum(rec.q_cmd - rec.q_lower, rec.q_upper - rec.q_cmd) < 2 * rec.step_max
+    assert np.all(active[free & ~near_limit] == 0)
