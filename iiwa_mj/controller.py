@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.fixture import SphereFixture
 from iiwa_mj.measurement import Measurement
 from iiwa_mj.model import ArmModel
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
@@ -31,10 +32,11 @@ class Controller:
         goal: Tip goal in the world [m], (3,).
         q_cmd0: Initial command [rad], (7,), inside the joint limits.
         first: The measurement at the first tick, used to set the solver up.
+        fixture: The 3 mm virtual fixture's polytope, or None.
         solver_settings: Overrides of the OSQP settings.
 
     Raises:
-        InvalidInputError: If ``q_cmd0`` is outside the joint limits.
+        InvalidInputError: If ``q_cmd0`` is outside the joint limits (field 'q_cmd0').
     """
 
     def __init__(
@@ -45,18 +47,21 @@ class Controller:
         goal: np.ndarray,
         q_cmd0: np.ndarray,
         first: Measurement,
+        fixture: SphereFixture | None = None,
         solver_settings: dict[str, object] | None = None,
     ) -> None:
         q_cmd0 = np.asarray(q_cmd0, dtype=float)
         if np.any(q_cmd0 < arm.q_lower) or np.any(q_cmd0 > arm.q_upper):
             raise InvalidInputError(
-                "q0",
+                "q_cmd0",
                 f"{np.round(q_cmd0, 4).tolist()} is outside the joint limits; accepted: "
-                f"{np.round(arm.q_lower, 4).tolist()} <= q0 <= {np.round(arm.q_upper, 4).tolist()} rad",
+                f"{np.round(arm.q_lower, 4).tolist()} <= q_cmd0 <= {np.round(arm.q_upper, 4).tolist()} rad",
             )
         self.goal = np.array(goal, dtype=float)
         self._q_cmd = q_cmd0.copy()
-        self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights)
+        self.problem = IncrementProblem(
+            arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s
+        )
         self._build(first)
         self.solver = IncrementSolver(self.problem, solver_settings)
 
@@ -67,8 +72,13 @@ class Controller:
         view.setflags(write=False)
         return view
 
+    def set_goal(self, goal: np.ndarray) -> None:
+        """Moves the goal; the fixture goes back to its approach rows."""
+        self.goal[:] = goal
+        self.problem.reset_capture()
+
     def _build(self, meas: Measurement) -> None:
-        self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd)
+        self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot)
 
     def step(self, meas: Measurement) -> Solution:
         """Builds and solves this tick's QP and integrates a valid increment.

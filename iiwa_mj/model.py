@@ -10,6 +10,7 @@ import numpy as np
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.kinematics import ScrewChain, revolute_screw
+from iiwa_mj.validation import finite_vector
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"joint{i}" for i in range(1, 8))
 """The arm's hinge joints, base to flange."""
@@ -63,6 +64,9 @@ class ArmModel:
         q_upper: Joint position upper limits [rad], (7,).
         qdot_max: Joint speed limits [rad/s], (7,).
         goal_mocap_id: Mocap index of the goal marker body.
+        servo_lag_s: Time constant of the position servos, ``kv / kp`` [s]:
+            how long a joint takes to close most of a step in its command
+            when its inertia is small against ``kv``.
     """
 
     model: mujoco.MjModel
@@ -75,23 +79,12 @@ class ArmModel:
     q_upper: np.ndarray
     qdot_max: np.ndarray
     goal_mocap_id: int
+    servo_lag_s: float
 
     @property
     def nq(self) -> int:
         """Number of arm joints (7)."""
         return len(self.qpos_adr)
-
-
-def _as_vector(value: object, field: str, size: int) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as err:
-        raise InvalidInputError(field, f"expected {size} numbers, got {value!r}") from err
-    if arr.shape != (size,):
-        raise InvalidInputError(field, f"expected {size} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(field, f"must be finite numbers, got {arr.tolist()}")
-    return arr
 
 
 def load_model(
@@ -113,7 +106,7 @@ def load_model(
         InvalidInputError: If ``tip_offset`` is not 3 finite numbers within
             ``MAX_TIP_OFFSET_M`` of the flange.
     """
-    offset = _as_vector(tip_offset, "tip_offset", 3)
+    offset = finite_vector(tip_offset, "tip_offset", 3)
     if np.linalg.norm(offset) > MAX_TIP_OFFSET_M:
         raise InvalidInputError(
             "tip_offset",
@@ -147,6 +140,8 @@ def load_model(
         q_upper=_readonly(ranges[:, 1].copy()),
         qdot_max=QDOT_MAX,
         goal_mocap_id=goal_mocap,
+        # Position actuators: biasprm = (0, -kp, -kv).
+        servo_lag_s=float(np.max(model.actuator_biasprm[:, 2] / model.actuator_biasprm[:, 1])),
     )
 
 

@@ -35,6 +35,30 @@ too. In OSQP form (``min 1/2 z'Pz + c'z  s.t.  l <= A z <= u``):
 
 ``P`` is stored as the dense upper triangle (28 entries, column-major), so the
 sparsity pattern never changes and the solver is updated in place.
+
+The virtual fixture (optional, :mod:`iiwa_mj.fixture`) adds one row per face
+``u_k`` of a polytope inscribed in the sphere of radius ``eps``, on
+``d = (t - p) + tau Jp qdot``, where the tip is headed: the measured offset
+plus the way it will still coast. The position servos lag their command like a
+first-order system of time constant ``tau = kv / kp`` (0.1 s here), so a tip
+moving at ``Jp qdot`` has about ``tau Jp qdot`` still to go; at rest nothing is
+owed, including the static sag under gravity, which the integrated command
+holds and which never comes back. The rows differ before and after capture
+(the first tick ``d`` lies inside the polytope):
+
+    approach:  u_k . (d + Jp dq)  <=  max(b, u_k . d)
+    captured:  u_k . (d + Jp dq)  <=  b + sigma,      sigma >= 0
+
+On approach, ``dq = 0`` is feasible wherever the tip is: a face already
+satisfied stays satisfied and a violated face may not be violated more, so the
+tip may only approach (``sigma`` is held at 0). Once captured, every face must
+hold: a disturbance that carries ``d`` out makes the increment pull it back in
+the same tick, as far as the joint limits allow. The joint limits are hard;
+where they do not allow it, the slack ``sigma`` [m] takes up the rest at the
+cost ``W1 sigma + W2 sigma^2`` (large), ``dq = 0`` with ``sigma`` equal to the
+violation being always feasible, and the tick is counted as one where the
+fixture gave. In OSQP form the rows are ``(U Jp S / f) z - sigma / f <= (rhs -
+U d) / f`` with ``f = sqrt(mean(s^2))`` metres, of order one like the rest.
 """
 
 from __future__ import annotations
@@ -45,6 +69,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.fixture import SphereFixture
 
 DEFAULT_GAIN_PER_S = 2.5
 """Default position gain [1/s]: the per-tick gain is ``gain * dt``."""
@@ -54,6 +79,11 @@ DEFAULT_DAMPING = 1e-4
 
 DEFAULT_MAX_TIP_SPEED = 0.5
 """Default cap on the tip speed one step asks for [m/s]."""
+
+SLACK_WEIGHT_LINEAR = 0.0
+SLACK_WEIGHT_QUADRATIC = 1e8
+"""Costs of the fixture's slack, in the scaled objective where a residual of one
+step (``f`` metres) costs about 1: the fixture gives only where it must."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,14 +121,15 @@ class ObjectiveWeights:
 
 @dataclasses.dataclass(frozen=True)
 class QuadraticProgram:
-    """One tick's QP in OSQP form, in the scaled variable ``z = dq / s``.
+    """One tick's QP in OSQP form, in the scaled variable ``x = (dq / s, sigma / f)``.
 
     Copies, safe to keep: for inspection and tests.
 
     Attributes:
-        P: Objective Hessian, upper triangle, (7, 7) CSC.
-        c: Objective linear term, (7,).
-        A: Constraint matrix, (m, 7) CSC.
+        P: Objective Hessian, upper triangle, (nx, nx) CSC; nx = 7, or 8 with
+            the fixture's slack.
+        c: Objective linear term, (nx,).
+        A: Constraint matrix, (m, nx) CSC: nx box rows, then the fixture's.
         lower: Constraint lower bounds, (m,).
         upper: Constraint upper bounds, (m,).
         scale: ``s``, the increment per unit of ``z`` [rad], (7,).
@@ -111,11 +142,14 @@ class QuadraticProgram:
     upper: np.ndarray
     scale: np.ndarray
 
-    def objective(self, dq: np.ndarray) -> float:
-        """The objective ``1/2 z'Pz + c'z`` at increment ``dq`` [rad] (full P, not triangle)."""
-        z = dq / self.scale
+    def objective(self, dq: np.ndarray, slack: float = 0.0) -> float:
+        """The objective ``1/2 x'Px + c'x`` at increment ``dq`` [rad] (and fixture slack, scaled)."""
+        x = np.zeros(self.P.shape[0])
+        x[: len(dq)] = dq / self.scale
+        if len(x) > len(dq):
+            x[len(dq)] = slack
         P_full = self.P + sp.triu(self.P, k=1).T
-        return float(0.5 * z @ (P_full @ z) + self.c @ z)
+        return float(0.5 * x @ (P_full @ x) + self.c @ x)
 
 
 class IncrementProblem:
@@ -127,6 +161,8 @@ class IncrementProblem:
         qdot_max: Joint speed limits [rad/s], (n,).
         dt: Control period [s].
         weights: Objective weights.
+        fixture: The virtual fixture's polytope, or None for none.
+        servo_lag_s: The servos' time constant ``tau`` [s], for the fixture.
     """
 
     def __init__(
@@ -136,6 +172,8 @@ class IncrementProblem:
         qdot_max: np.ndarray,
         dt: float,
         weights: ObjectiveWeights,
+        fixture: SphereFixture | None = None,
+        servo_lag_s: float = 0.0,
     ) -> None:
         n = len(q_lower)
         self.n = n
@@ -153,30 +191,73 @@ class IncrementProblem:
         self.scale = np.asarray(qdot_max, dtype=float) * self.dt  # s [rad per unit z]
         self._inv_scale = 1.0 / self.scale
         self._inv_s2 = 1.0 / float(np.mean(self.scale**2))
+        self.fixture = fixture
+        self.servo_lag_s = float(servo_lag_s)
+        self.captured = False
+        """Whether the fixture has captured the tip (see the module docstring)."""
 
-        # Upper triangle of a dense n x n matrix in CSC (column-major) order.
+        # Variables x = (z, [sigma]): with a fixture, one slack after the joints.
+        has_slack = fixture is not None
+        nx = n + int(has_slack)
+        self.nx = nx
+        k = 0 if fixture is None else fixture.rows
+        self.m = nx + k
+
+        # P: the dense upper triangle of the joints' block in CSC (column-major)
+        # order, then the slack's diagonal entry.
         rows, cols = np.triu_indices(n)
         order = np.lexsort((rows, cols))
-        self._triu_rows, self._triu_cols = rows[order], cols[order]
-        self._triu_flat = self._triu_rows * n + self._triu_cols
-        self.P_indices = self._triu_rows.astype(np.int32)
-        self.P_indptr = np.concatenate([[0], np.cumsum(np.bincount(self._triu_cols, minlength=n))]).astype(np.int32)
+        triu_rows, triu_cols = rows[order], cols[order]
+        self._triu_flat = triu_rows * n + triu_cols
+        self.P_indices = np.concatenate([triu_rows, [n] * has_slack]).astype(np.int32)
+        counts = np.bincount(triu_cols, minlength=n).tolist() + [1] * has_slack
+        self.P_indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self.P_data = np.zeros(len(self.P_indices))
+        self._P_joints = self.P_data[: len(self._triu_flat)]
 
-        # Buffers, reused every tick.
-        self.P_data = np.zeros(len(self._triu_flat))
-        self.c = np.zeros(n)
-        self.lower = np.zeros(n)
-        self.upper = np.zeros(n)
-        self.A = sp.identity(n, format="csc")
+        # A: identity rows for every variable (their boxes), then one row per
+        # fixture face. Column-major data of shape (nx, 1 + k): per column, its
+        # identity entry then its k face entries, so A_data is the CSC data.
+        self._A_cols = np.zeros((nx, 1 + k))
+        self._A_cols[:, 0] = 1.0
+        self.A_data = self._A_cols.reshape(-1)
+        self.A_indices = np.tile(np.concatenate([[0], np.arange(nx, nx + k)]), nx).astype(np.int32)
+        self.A_indices[:: 1 + k] = np.arange(nx)
+        self.A_indptr = (np.arange(nx + 1) * (1 + k)).astype(np.int32)
+
+        self.c = np.zeros(nx)
+        self.lower = np.full(self.m, -np.inf)
+        self.upper = np.zeros(self.m)
+        self._box_lower = self.lower[:n]
+        self._box_upper = self.upper[:n]
+
+        self._fix_scale = float(np.sqrt(np.mean(self.scale**2)))
+        if fixture is not None:
+            self._A_cols[n, 1:] = -1.0  # - sigma / f in every face row
+            self.P_data[-1] = SLACK_WEIGHT_QUADRATIC
+            self.c[n] = SLACK_WEIGHT_LINEAR
+            self.lower[n] = 0.0
+            self._dirs = fixture.directions.copy()  # (k, 3)
+            self._dirs_t_scaled = fixture.directions.T / self._fix_scale  # (3, k)
+            self._fix_rows = np.zeros((n, k))
+            self._fix_upper = self.upper[nx:]
+            self._ahead = np.zeros(3)
+            self._face_dist = np.zeros(k)
+
         self._H = np.zeros((n, n))
         self._H_tmp = np.zeros((n, n))
         self._jp_s = np.zeros((3, n))
         self._ja = np.zeros((3, n))
         self._neg_skew_a = np.zeros((3, 3))
         self._err = np.zeros(3)
+        self._c_joints = self.c[:n]
         self._damp_diag = weights.damping * self.scale**2 * self._inv_s2
         self._diag = np.arange(n) * (n + 1)
         self._max_step = weights.max_tip_speed * self.dt
+
+    def reset_capture(self) -> None:
+        """Back to the approach rows (for a new goal)."""
+        self.captured = False
 
     def build(
         self,
@@ -186,8 +267,9 @@ class IncrementProblem:
         jac_rot: np.ndarray,
         goal: np.ndarray,
         q_cmd: np.ndarray,
+        qdot: np.ndarray | None = None,
     ) -> None:
-        """Fills the buffers ``P_data``, ``c``, ``lower``, ``upper`` for one tick.
+        """Fills the buffers ``P_data``, ``c``, ``A_data``, ``lower``, ``upper`` for one tick.
 
         Args:
             tip: Measured tip position [m], (3,).
@@ -196,6 +278,7 @@ class IncrementProblem:
             jac_rot: Tip angular Jacobian ``Jr`` [1], (3, n).
             goal: Goal position [m], (3,).
             q_cmd: Position commanded now [rad], (n,).
+            qdot: Measured joint speeds [rad/s], (n,); needed with a fixture.
         """
         inv_s2 = self._inv_s2
         # Position term, in scaled columns: Jp S.
@@ -217,32 +300,72 @@ class IncrementProblem:
         self._H *= inv_s2
         flat = self._H.reshape(-1)
         flat[self._diag] += self._damp_diag
-        np.take(flat, self._triu_flat, out=self.P_data)
+        np.take(flat, self._triu_flat, out=self._P_joints)
 
         np.subtract(tip, goal, out=self._err)
         step = self.gain * float(np.sqrt(self._err @ self._err))
         factor = self.gain if step <= self._max_step else self.gain * self._max_step / step
         self._err *= factor * inv_s2
-        np.matmul(self._err, self._jp_s, out=self.c)
+        np.matmul(self._err, self._jp_s, out=self._c_joints)
 
-        np.subtract(self.q_lower, q_cmd, out=self.lower)
-        self.lower *= self._inv_scale
-        np.maximum(self.lower, -1.0, out=self.lower)
-        np.subtract(self.q_upper, q_cmd, out=self.upper)
-        self.upper *= self._inv_scale
-        np.minimum(self.upper, 1.0, out=self.upper)
+        lo, hi = self._box_lower, self._box_upper
+        np.subtract(self.q_lower, q_cmd, out=lo)
+        lo *= self._inv_scale
+        np.maximum(lo, -1.0, out=lo)
+        np.subtract(self.q_upper, q_cmd, out=hi)
+        hi *= self._inv_scale
+        np.minimum(hi, 1.0, out=hi)
+
+        if self.fixture is not None:
+            if qdot is None:
+                raise ValueError("qdot is needed to build the fixture rows")
+            self._build_fixture(tip, jac_pos, goal, qdot)
+
+    def _build_fixture(self, tip: np.ndarray, jac_pos: np.ndarray, goal: np.ndarray, qdot: np.ndarray) -> None:
+        # d = (t - p) + tau Jp qdot: where the tip is headed.
+        np.matmul(jac_pos, qdot, out=self._ahead)
+        self._ahead *= self.servo_lag_s
+        self._ahead += tip
+        self._ahead -= goal
+        # Rows (U Jp S / f), stored transposed as the CSC columns.
+        np.matmul(self._jp_s.T, self._dirs_t_scaled, out=self._fix_rows)
+        self._A_cols[: self.n, 1:] = self._fix_rows
+        # Right-hand sides (rhs - U d) / f.
+        np.matmul(self._dirs, self._ahead, out=self._face_dist)
+        upper = self._fix_upper
+        np.subtract(self.fixture.offset, self._face_dist, out=upper)  # type: ignore[union-attr]
+        if not self.captured and upper.min() >= 0.0:
+            self.captured = True
+        if self.captured:
+            self.upper[self.n] = np.inf  # the slack may take up what the joint limits refuse
+        else:
+            np.maximum(upper, 0.0, out=upper)
+            self.upper[self.n] = 0.0
+        upper *= 1.0 / self._fix_scale
 
     def P_matrix(self) -> sp.csc_matrix:
         """The current ``P`` (upper triangle) as a new CSC matrix."""
-        n = self.n
-        return sp.csc_matrix((self.P_data.copy(), self.P_indices, self.P_indptr), shape=(n, n))
+        return sp.csc_matrix((self.P_data.copy(), self.P_indices, self.P_indptr), shape=(self.nx, self.nx))
+
+    def A_matrix(self) -> sp.csc_matrix:
+        """The current constraint matrix ``A`` (m, nx) as a new CSC matrix."""
+        return sp.csc_matrix((self.A_data.copy(), self.A_indices, self.A_indptr), shape=(self.m, self.nx))
+
+    @property
+    def fixture_scale(self) -> float:
+        """Metres per unit of a fixture row, ``f``."""
+        return self._fix_scale
+
+    def face_rows(self) -> np.ndarray:
+        """The fixture rows' joint block ``U Jp S / f``, (k, n), a view (transposed storage)."""
+        return self._A_cols[: self.n, 1:].T
 
     def snapshot(self) -> QuadraticProgram:
         """A copy of the QP last built, for inspection."""
         return QuadraticProgram(
             P=self.P_matrix(),
             c=self.c.copy(),
-            A=self.A.copy(),
+            A=self.A_matrix(),
             lower=self.lower.copy(),
             upper=self.upper.copy(),
             scale=self.scale.copy(),

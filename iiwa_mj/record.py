@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_mj.solver import TickStatus
+from iiwa_mj.fixture import SphereFixture
+from iiwa_mj.solver import FIXTURE_TOLERANCE_M, TickStatus
 
 CAPTURE_RADIUS_M = 3e-3
 """The 3 mm sphere: once the tip is this close it must stay this close."""
@@ -32,14 +33,19 @@ class RunRecord:
         qdot: Measured joint speeds [rad/s], (N, 7).
         q_cmd: Command after the tick [rad], (N, 7).
         dq: Increment added to the command [rad], (N, 7); zero on a hold.
-        tip: Measured tip [m], (N, 3).
-        error: Tip distance to the goal [m], (N,).
+        tip: True tip [m], (N, 3).
+        tip_measured: Tip as the controller saw it (with any noise) [m], (N, 3).
+        error: True tip distance to the goal [m], (N,).
         tool_axis: Measured tool axis, unit, (N, 3).
         jac_pos: Tip linear Jacobian ``Jp`` the tick used [m/rad], (N, 3, 7).
         jac_rot: Tip angular Jacobian ``Jr`` the tick used, (N, 3, 7).
         status: :class:`TickStatus` code, (N,).
         iterations: OSQP iterations, (N,).
         solve_time_s: OSQP's internal solve time [s], (N,).
+        fixture_excess_m: How far the commanded answer broke the worst fixture
+            face [m], (N,); <= 0 where none was broken, 0 without a fixture.
+        q_cmd0: The command the servos held at the start [rad], (7,): the start
+            pose plus its static sag under gravity.
         final_t: Time of the final measurement [s].
         final_q: Joint angles at the end [rad], (7,).
         final_tip: Tip at the end [m], (3,).
@@ -56,6 +62,7 @@ class RunRecord:
     q_cmd: np.ndarray
     dq: np.ndarray
     tip: np.ndarray
+    tip_measured: np.ndarray
     error: np.ndarray
     tool_axis: np.ndarray
     jac_pos: np.ndarray
@@ -63,6 +70,8 @@ class RunRecord:
     status: np.ndarray
     iterations: np.ndarray
     solve_time_s: np.ndarray
+    fixture_excess_m: np.ndarray
+    q_cmd0: np.ndarray
     final_t: float
     final_q: np.ndarray
     final_tip: np.ndarray
@@ -132,6 +141,10 @@ class RunSummary:
             to its limit over the run [rad]; negative would be a violation.
         max_speed_ratio: Largest ``|dq_i| / (qdot_max_i dt)`` over the run.
         holds: Ticks whose answer was rejected and the command held.
+        fixture: The fixture's description (radius, grid, rows, offset, inner
+            radius), or None when it was off.
+        fixture_slack_ticks: Ticks whose commanded answer broke a fixture face
+            by more than ``FIXTURE_TOLERANCE_M`` (the fixture gave way).
         mean_iterations: Mean OSQP iterations per tick.
         goal: The goal [m].
         r: Axis weight.
@@ -149,6 +162,8 @@ class RunSummary:
     min_limit_margin_rad: float
     max_speed_ratio: float
     holds: int
+    fixture: dict[str, object] | None
+    fixture_slack_ticks: int
     mean_iterations: float
     goal: tuple[float, float, float]
     r: float
@@ -159,7 +174,9 @@ class RunSummary:
         return dataclasses.asdict(self)
 
 
-def summarize(record: RunRecord, status: str, r: float, rate_hz: float) -> RunSummary:
+def summarize(
+    record: RunRecord, status: str, r: float, rate_hz: float, fixture: SphereFixture | None = None
+) -> RunSummary:
     """Computes a run's summary from its record.
 
     Args:
@@ -167,6 +184,7 @@ def summarize(record: RunRecord, status: str, r: float, rate_hz: float) -> RunSu
         status: How the run ended.
         r: Axis weight used.
         rate_hz: Control rate used [Hz].
+        fixture: The fixture used, if any.
 
     Returns:
         The summary.
@@ -195,6 +213,8 @@ def summarize(record: RunRecord, status: str, r: float, rate_hz: float) -> RunSu
         min_limit_margin_rad=margin,
         max_speed_ratio=speed_ratio,
         holds=int(np.count_nonzero(record.status != TickStatus.SOLVED)),
+        fixture=None if fixture is None else fixture.describe(),
+        fixture_slack_ticks=int(np.count_nonzero(record.fixture_excess_m > FIXTURE_TOLERANCE_M)),
         mean_iterations=mean_iterations,
         goal=tuple(float(x) for x in record.goal),  # type: ignore[arg-type]
         r=float(r),

@@ -18,6 +18,10 @@ LIMIT_TOLERANCE_RAD = 1e-6
 """Largest bound violation [rad] an answer may show and still be commanded
 (after which it is clipped onto the bounds exactly)."""
 
+FIXTURE_TOLERANCE_M = 1e-8
+"""A commanded answer that breaks a fixture face by more than this [m] counts as
+a tick where the fixture gave way to the joint limits."""
+
 OSQP_SETTINGS: dict[str, object] = {
     "verbose": False,
     # The variables are scaled to order one (|z| <= 1 is the speed limit), so
@@ -59,6 +63,8 @@ class Solution:
         iterations: ADMM iterations taken.
         solve_time_s: OSQP's internal solve time [s].
         reason: Why it was held, empty when solved.
+        fixture_excess_m: How far the commanded answer breaks the worst
+            fixture face [m] (<= 0: none broken; 0 without a fixture).
     """
 
     status: TickStatus
@@ -67,6 +73,12 @@ class Solution:
     iterations: int
     solve_time_s: float
     reason: str = ""
+    fixture_excess_m: float = 0.0
+
+    @property
+    def fixture_gave(self) -> bool:
+        """True when a commanded answer broke a fixture face beyond FIXTURE_TOLERANCE_M."""
+        return self.fixture_excess_m > FIXTURE_TOLERANCE_M
 
     @property
     def ok(self) -> bool:
@@ -93,12 +105,17 @@ class IncrementSolver:
         self.settings = {**OSQP_SETTINGS, **(settings or {})}
         self._osqp = osqp.OSQP()
         try:
-            self._osqp.setup(problem.P_matrix(), problem.c, problem.A, problem.lower, problem.upper, **self.settings)
+            self._osqp.setup(
+                problem.P_matrix(), problem.c, problem.A_matrix(), problem.lower, problem.upper, **self.settings
+            )
         except (ValueError, osqp.OSQPException) as err:
             raise SolverError(f"OSQP setup failed: {err}") from err
         n = problem.n
+        self._n = n
+        self._has_fixture = problem.fixture is not None
         self._tol_z = LIMIT_TOLERANCE_RAD / problem.scale
         self._z = np.zeros(n)
+        self._rows = np.zeros(problem.m - problem.nx)
         self._zero = np.zeros(n)
         self._zero.setflags(write=False)
 
@@ -111,7 +128,10 @@ class IncrementSolver:
             and a zero increment; a valid answer is clipped onto the bounds.
         """
         p = self.problem
-        self._osqp.update(Px=p.P_data, q=p.c, l=p.lower, u=p.upper)
+        if self._has_fixture:
+            self._osqp.update(Px=p.P_data, Ax=p.A_data, q=p.c, l=p.lower, u=p.upper)
+        else:
+            self._osqp.update(Px=p.P_data, q=p.c, l=p.lower, u=p.upper)
         result = self._osqp.solve(raise_error=False)
         info = result.info
         status_text = str(info.status)
@@ -121,21 +141,27 @@ class IncrementSolver:
         if info.status_val != osqp.SolverStatus.OSQP_SOLVED:
             return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
         z = self._z
-        z[:] = result.x
+        z[:] = result.x[: self._n]
         if not np.all(np.isfinite(z)):
             return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
-        over = np.max(np.maximum(p.lower - z, z - p.upper) - self._tol_z)
+        n = self._n
+        lower, upper = p.lower[:n], p.upper[:n]
+        over = np.max(np.maximum(lower - z, z - upper) - self._tol_z)
         if over > 0.0:
-            worst = float(np.max(np.maximum(p.lower - z, z - p.upper) * p.scale))
+            worst = float(np.max(np.maximum(lower - z, z - upper) * p.scale))
             return self._hold(
-                TickStatus.OUT_OF_BOUNDS,
-                status_text,
-                iterations,
-                solve_time,
-                f"bound broken by {worst:.3g} rad",
+                TickStatus.OUT_OF_BOUNDS, status_text, iterations, solve_time, f"bound broken by {worst:.3g} rad"
             )
-        np.clip(z, p.lower, p.upper, out=z)
-        return Solution(TickStatus.SOLVED, z * p.scale, status_text, iterations, solve_time)
+        # The joint bounds are hard: the answer is put exactly on them. The
+        # fixture is checked after, on what will be commanded.
+        np.clip(z, lower, upper, out=z)
+        excess = 0.0
+        if self._has_fixture:
+            # The faces without the slack: how far the commanded increment breaks them.
+            np.matmul(p.face_rows(), z, out=self._rows)
+            self._rows -= p.upper[p.nx :]
+            excess = float(self._rows.max()) * p.fixture_scale
+        return Solution(TickStatus.SOLVED, z * p.scale, status_text, iterations, solve_time, "", excess)
 
     def _hold(self, status: TickStatus, osqp_status: str, iterations: int, solve_time: float, reason: str) -> Solution:
         logger.debug("tick held: %s", reason)

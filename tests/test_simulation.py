@@ -41,7 +41,7 @@ def test_every_command_respects_joint_position_and_speed_limits(scenario_runs: d
     assert np.all(rec.q_cmd >= rec.q_lower) and np.all(rec.q_cmd <= rec.q_upper)
     assert np.all(np.abs(rec.dq) <= rec.step_max + 1e-9)
     # The recorded increments are what moved the command.
-    q_prev = np.vstack([np.asarray(result.config.q0), rec.q_cmd[:-1]])
+    q_prev = np.vstack([rec.q_cmd0, rec.q_cmd[:-1]])
     np.testing.assert_allclose(rec.q_cmd - q_prev, rec.dq, atol=1e-15)
     assert result.summary.max_speed_ratio <= 1.0 + 1e-9
     assert result.summary.min_limit_margin_rad >= 0.0
