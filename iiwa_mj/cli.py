@@ -12,14 +12,18 @@ from pathlib import Path
 
 from iiwa_mj import __version__
 from iiwa_mj.errors import IiwaMjError
+from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
 from iiwa_mj.model import load_model
 from iiwa_mj.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED
 from iiwa_mj.record import RunSummary, save_run
 from iiwa_mj.scenarios import SCENARIOS
 from iiwa_mj.simulation import (
+    DEFAULT_FIXTURE,
     DEFAULT_MAX_TIME_S,
     DEFAULT_RATE_HZ,
     DEFAULT_TOLERANCE_M,
+    FIXTURE_KINDS,
+    Push,
     RunConfig,
     RunResult,
     accepted_rates,
@@ -68,6 +72,27 @@ def _add_controller_options(parser: argparse.ArgumentParser) -> None:
         metavar="L",
         help=f"damping lambda [m^2/rad^2] (default {DEFAULT_DAMPING:g})",
     )
+    parser.add_argument(
+        "--fixture",
+        choices=FIXTURE_KINDS,
+        default=DEFAULT_FIXTURE,
+        help=f"3 mm virtual fixture: 'sphere' (inscribed polytope) or 'none' (default {DEFAULT_FIXTURE})",
+    )
+    parser.add_argument(
+        "--fixture-radius",
+        type=float,
+        default=DEFAULT_RADIUS_M,
+        metavar="M",
+        help=f"fixture sphere radius [m] (default {DEFAULT_RADIUS_M:g})",
+    )
+    parser.add_argument(
+        "--fixture-grid",
+        type=int,
+        nargs=2,
+        default=DEFAULT_GRID,
+        metavar=("N", "M"),
+        help=f"fixture directions: N rings of M (default {DEFAULT_GRID[0]} {DEFAULT_GRID[1]})",
+    )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
 
 
@@ -95,6 +120,22 @@ def _parser() -> argparse.ArgumentParser:
         "--q0", type=float, nargs=7, metavar="Q", default=None, help="start pose [rad] (default the report's q0)"
     )
     run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
+    run.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="Gaussian noise on the measured tip position, standard deviation [m]; the run goes on to --max-time",
+    )
+    run.add_argument(
+        "--push",
+        type=float,
+        nargs=5,
+        default=None,
+        metavar=("FX", "FY", "FZ", "T0", "DURATION"),
+        help="force [N] on the last link from T0 for DURATION [s]; the run goes on to --max-time",
+    )
+    run.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
     _add_controller_options(run)
 
     scen = sub.add_parser(
@@ -117,11 +158,24 @@ def _controller_overrides(args: argparse.Namespace) -> dict[str, object]:
         "gain_per_s": args.gain,
         "max_tip_speed": args.max_tip_speed,
         "damping": args.damping,
+        "fixture": args.fixture,
+        "fixture_radius": args.fixture_radius,
+        "fixture_grid": tuple(args.fixture_grid),
     }
 
 
 def _fmt_mm(value: float | None, digits: int = 4) -> str:
     return "-" if value is None else f"{value * 1e3:.{digits}f}"
+
+
+def _fixture_text(fixture: dict[str, object] | None) -> str:
+    if fixture is None:
+        return "none"
+    n, m = fixture["grid"]  # type: ignore[misc]
+    return (
+        f"sphere r = {1e3 * float(fixture['radius_m']):g} mm, {n}x{m} faces, "  # type: ignore[arg-type]
+        f"inner radius {1e3 * float(fixture['inner_radius_m']):.3f} mm"  # type: ignore[arg-type]
+    )
 
 
 def _print_summary(summary: RunSummary) -> None:
@@ -135,6 +189,8 @@ def _print_summary(summary: RunSummary) -> None:
         ("min joint-limit margin", f"{summary.min_limit_margin_rad:.4f} rad"),
         ("max |dq|/(qdot_max dt)", f"{summary.max_speed_ratio:.6f}"),
         ("held ticks", str(summary.holds)),
+        ("fixture", _fixture_text(summary.fixture)),
+        ("fixture gave way", f"{summary.fixture_slack_ticks} ticks"),
         ("mean OSQP iterations", f"{summary.mean_iterations:.1f}"),
     ]
     width = max(len(k) for k, _ in rows)
@@ -144,7 +200,7 @@ def _print_summary(summary: RunSummary) -> None:
 
 SCENARIO_HEADER = (
     f"{'name':<8} {'status':<10} {'ticks':>6} {'sim [s]':>8} {'final [mm]':>10} {'worst<3mm [mm]':>14} "
-    f"{'tilt [deg]':>10} {'margin [rad]':>12} {'max speed':>10}"
+    f"{'tilt [deg]':>10} {'margin [rad]':>12} {'max speed':>10} {'fixture gave':>12}"
 )
 
 
@@ -152,7 +208,7 @@ def _scenario_row(name: str, s: RunSummary) -> str:
     return (
         f"{name:<8} {s.status:<10} {s.ticks:>6} {s.sim_time_s:>8.3f} {_fmt_mm(s.final_error_m):>10} "
         f"{_fmt_mm(s.max_error_after_capture_m, 3):>14} {s.tilt_deg:>10.2f} {s.min_limit_margin_rad:>12.4f} "
-        f"{s.max_speed_ratio:>10.6f}"
+        f"{s.max_speed_ratio:>10.6f} {s.fixture_slack_ticks:>12}"
     )
 
 
@@ -171,6 +227,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     fields: dict[str, object] = {"goal": tuple(args.goal), "r": args.r, "tip_offset": tuple(args.tip)}
     if args.q0 is not None:
         fields["q0"] = tuple(args.q0)
+    if args.push is not None:
+        fx, fy, fz, t0, duration = args.push
+        fields["push"] = Push(force=(fx, fy, fz), start_s=t0, duration_s=duration)
+    fields["noise_m"] = args.noise
+    fields["seed"] = args.seed
     config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
     result = simulate(config)
     if args.out is not None:
