@@ -25,11 +25,12 @@ a tick where the fixture gave way to the joint limits."""
 OSQP_SETTINGS: dict[str, object] = {
     "verbose": False,
     # The variables are scaled to order one (|z| <= 1 is the speed limit), so
-    # 1e-7 in z is at most 1e-7 * qdot_max dt < 1e-8 rad: far inside the
-    # 1e-6 rad the limits must hold to, and fine enough for the objective
-    # near the goal where the whole step is ~1e-4 in z.
-    "eps_abs": 1e-7,
-    "eps_rel": 1e-7,
+    # 1e-6 in z is at most 1e-6 * qdot_max dt < 2.5e-8 rad (at 100 Hz): far
+    # inside the 1e-6 rad the limits must hold to, and about 1 % of the
+    # whole step near the goal (0.1 mm away a step is ~1e-4 in z). A fixture
+    # row's unit is f ~ 3.6e-3 m at 500 Hz, so it holds to ~4 nm.
+    "eps_abs": 1e-6,
+    "eps_rel": 1e-6,
     "max_iter": 4000,
     "polishing": False,
     "warm_starting": True,
