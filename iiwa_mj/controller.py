@@ -59,10 +59,8 @@ class Controller:
             )
         self.goal = np.array(goal, dtype=float)
         self._q_cmd = q_cmd0.copy()
-        self.problem = IncrementProblem(
-            arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s
-        )
-        self._build(first)
+        self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s)
+        self.build(first)
         self.solver = IncrementSolver(self.problem, solver_settings)
 
     @property
@@ -77,8 +75,23 @@ class Controller:
         self.goal[:] = goal
         self.problem.reset_capture()
 
-    def _build(self, meas: Measurement) -> None:
+    def build(self, meas: Measurement) -> None:
+        """Builds this tick's QP from the measurement and the current command."""
         self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot)
+
+    def apply(self, solution: Solution) -> Solution:
+        """Integrates a valid increment into the command; a held answer leaves it.
+
+        Returns:
+            ``solution``, for chaining.
+        """
+        if solution.ok:
+            self._q_cmd += solution.dq
+            # The answer was clipped onto the bounds in z; this keeps rounding
+            # in s * z from stepping past a limit by an ulp.
+            np.minimum(self._q_cmd, self.problem.q_upper, out=self._q_cmd)
+            np.maximum(self._q_cmd, self.problem.q_lower, out=self._q_cmd)
+        return solution
 
     def step(self, meas: Measurement) -> Solution:
         """Builds and solves this tick's QP and integrates a valid increment.
@@ -92,11 +105,5 @@ class Controller:
         Returns:
             The checked solution; its ``dq`` is what was added to the command.
         """
-        self._build(meas)
-        solution = self.solver.solve()
-        if solution.ok:
-            self._q_cmd += solution.dq
-            # The answer was clipped onto the bounds in z; this keeps rounding
-            # in s * z from stepping past a limit by an ulp.
-            np.clip(self._q_cmd, self.problem.q_lower, self.problem.q_upper, out=self._q_cmd)
-        return solution
+        self.build(meas)
+        return self.apply(self.solver.solve())

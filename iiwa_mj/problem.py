@@ -26,15 +26,23 @@ and only matters where a direction moves the tip by less than about
 
 Scaling. OSQP works on ``z = dq / s`` with ``s_i = qdot_max_i dt``, so the
 speed limits are ``|z_i| <= 1`` and every variable is of order one whatever the
-rate; the objective is divided by ``mean(s^2)`` so that ``P`` is of order one
-too. In OSQP form (``min 1/2 z'Pz + c'z  s.t.  l <= A z <= u``):
+rate; the objective is divided by ``s2 = mean(s^2)`` so that its terms are of
+order one too. The tip's step gets a variable of its own, ``y = Jp S z / f``
+with ``f = sqrt(s2)`` metres, tied to ``z`` by three equality rows; the
+per-tick Jacobian then sits in those 21 entries of ``A`` only, the position
+term has the constant Hessian ``I`` in ``y``, and the fixture's faces (below)
+are constant rows in ``y``. In OSQP form (``min 1/2 x'Px + c'x  s.t.
+l <= A x <= u``, ``x = (z, y[, sigma])``):
 
-    P = S H S / s2,   H = Jp'Jp + r Ja'Ja + lambda I,   Ja = -[a]x Jr
-    c = g S Jp'(t - p) / s2
-    A = I (7 x 7),    l = max(-1, (q_L - q_cmd)/s),  u = min(1, (q_U - q_cmd)/s)
+    P = blockdiag(Ga'Ga + D^2,  I  [, W])       Ga = sqrt(r) (-[a]x Jr) S / f
+                                                D = sqrt(lambda) S / f
+    c = (0,  g' (t - p) / f  [, 0])              g' = g, or less: see max_tip_speed
+    rows  z                 in [max(-1, (q_L - q_cmd)/s), min(1, (q_U - q_cmd)/s)]
+          Jp S z / f - y    =  0
 
-``P`` is stored as the dense upper triangle (28 entries, column-major), so the
-sparsity pattern never changes and the solver is updated in place.
+The ``z`` block of ``P`` is the dense upper triangle (28 entries) when
+``r > 0`` and its diagonal (constant) when ``r = 0``; either way the sparsity
+pattern never changes and the solver is updated in place.
 
 The virtual fixture (optional, :mod:`iiwa_mj.fixture`) adds one row per face
 ``u_k`` of a polytope inscribed in the sphere of radius ``eps``, on
@@ -55,15 +63,16 @@ tip may only approach (``sigma`` is held at 0). Once captured, every face must
 hold: a disturbance that carries ``d`` out makes the increment pull it back in
 the same tick, as far as the joint limits allow. The joint limits are hard;
 where they do not allow it, the slack ``sigma`` [m] takes up the rest at the
-cost ``W1 sigma + W2 sigma^2`` (large), ``dq = 0`` with ``sigma`` equal to the
+cost ``W sigma^2`` (large), ``dq = 0`` with ``sigma`` equal to the
 violation being always feasible, and the tick is counted as one where the
-fixture gave. In OSQP form the rows are ``(U Jp S / f) z - sigma / f <= (rhs -
-U d) / f`` with ``f = sqrt(mean(s^2))`` metres, of order one like the rest.
+fixture gave. In OSQP form the rows are ``U y - sigma / f <= (rhs - U d) / f``:
+constant in their entries, with the slack in units of ``f``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import scipy.sparse as sp
@@ -80,10 +89,14 @@ DEFAULT_DAMPING = 1e-4
 DEFAULT_MAX_TIP_SPEED = 0.5
 """Default cap on the tip speed one step asks for [m/s]."""
 
-SLACK_WEIGHT_LINEAR = 0.0
-SLACK_WEIGHT_QUADRATIC = 1e8
-"""Costs of the fixture's slack, in the scaled objective where a residual of one
-step (``f`` metres) costs about 1: the fixture gives only where it must."""
+INFINITY = 1e30
+"""OSQP's infinity (OSQP_INFTY): an absent bound."""
+
+SLACK_WEIGHT = 1e8
+"""Cost ``W`` of the fixture's slack (``W sigma^2 / 2`` in the scaled objective,
+where a residual of one step, ``f`` metres, costs about 1): the fixture gives
+only where it must. No linear term: it would set the scale of OSQP's relative
+dual tolerance far above the joints' terms and stop it early."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,18 +134,18 @@ class ObjectiveWeights:
 
 @dataclasses.dataclass(frozen=True)
 class QuadraticProgram:
-    """One tick's QP in OSQP form, in the scaled variable ``x = (dq / s, sigma / f)``.
+    """One tick's QP in OSQP form, in ``x = (dq / s, y[, sigma / f])`` (module docstring).
 
     Copies, safe to keep: for inspection and tests.
 
     Attributes:
-        P: Objective Hessian, upper triangle, (nx, nx) CSC; nx = 7, or 8 with
-            the fixture's slack.
+        P: Objective Hessian, upper triangle, (nx, nx) CSC.
         c: Objective linear term, (nx,).
-        A: Constraint matrix, (m, nx) CSC: nx box rows, then the fixture's.
+        A: Constraint matrix, (m, nx) CSC: the joint box, the tip-step rows,
+            then (with a fixture) the slack's bound and the faces.
         lower: Constraint lower bounds, (m,).
         upper: Constraint upper bounds, (m,).
-        scale: ``s``, the increment per unit of ``z`` [rad], (7,).
+        scale: ``s``, the increment per unit of ``z`` [rad], (n,).
     """
 
     P: sp.csc_matrix
@@ -142,14 +155,26 @@ class QuadraticProgram:
     upper: np.ndarray
     scale: np.ndarray
 
-    def objective(self, dq: np.ndarray, slack: float = 0.0) -> float:
-        """The objective ``1/2 x'Px + c'x`` at increment ``dq`` [rad] (and fixture slack, scaled)."""
+    def variables(self, dq: np.ndarray, slack: float = 0.0) -> np.ndarray:
+        """The QP's variables for increment ``dq`` [rad]: ``z``, the tip step ``y`` it makes, and the slack."""
+        n = len(dq)
         x = np.zeros(self.P.shape[0])
-        x[: len(dq)] = dq / self.scale
-        if len(x) > len(dq):
-            x[len(dq)] = slack
+        x[:n] = dq / self.scale
+        x[n : n + 3] = self.A[n : n + 3, :n] @ x[:n]
+        if len(x) > n + 3:
+            x[n + 3] = slack
+        return x
+
+    def objective(self, dq: np.ndarray, slack: float = 0.0) -> float:
+        """The objective ``1/2 x'Px + c'x`` at increment ``dq`` [rad] (full P, not the triangle)."""
+        x = self.variables(dq, slack)
         P_full = self.P + sp.triu(self.P, k=1).T
         return float(0.5 * x @ (P_full @ x) + self.c @ x)
+
+    def feasible(self, x: np.ndarray, tol: float = 1e-12) -> bool:
+        """Whether ``x`` satisfies every row to ``tol``."""
+        rows = self.A @ x
+        return bool(np.all(rows >= self.lower - tol) and np.all(rows <= self.upper + tol))
 
 
 class IncrementProblem:
@@ -190,69 +215,88 @@ class IncrementProblem:
         self.q_upper = np.asarray(q_upper, dtype=float)
         self.scale = np.asarray(qdot_max, dtype=float) * self.dt  # s [rad per unit z]
         self._inv_scale = 1.0 / self.scale
-        self._inv_s2 = 1.0 / float(np.mean(self.scale**2))
+        self._f = float(np.sqrt(np.mean(self.scale**2)))  # metres per unit of y (and of sigma)
+        self._col_scale = self.scale / self._f
         self.fixture = fixture
         self.servo_lag_s = float(servo_lag_s)
         self.captured = False
         """Whether the fixture has captured the tip (see the module docstring)."""
 
-        # Variables x = (z, [sigma]): with a fixture, one slack after the joints.
         has_slack = fixture is not None
-        nx = n + int(has_slack)
-        self.nx = nx
         k = 0 if fixture is None else fixture.rows
-        self.m = nx + k
+        self.nx = n + 3 + int(has_slack)
+        self.slack_index = n + 3 if has_slack else -1
+        """Index of the slack in ``x`` (-1 without a fixture)."""
+        self.m = n + 3 + (1 + k if has_slack else 0)
+        self._face_row0 = n + 4  # first face row, with a fixture
 
-        # P: the dense upper triangle of the joints' block in CSC (column-major)
-        # order, then the slack's diagonal entry.
-        rows, cols = np.triu_indices(n)
-        order = np.lexsort((rows, cols))
-        triu_rows, triu_cols = rows[order], cols[order]
-        self._triu_flat = triu_rows * n + triu_cols
-        self.P_indices = np.concatenate([triu_rows, [n] * has_slack]).astype(np.int32)
-        counts = np.bincount(triu_cols, minlength=n).tolist() + [1] * has_slack
+        # --- P: the z block (dense triangle when r > 0, else its diagonal), I for y, W for sigma.
+        self._axis = weights.r > 0.0
+        damping = weights.damping * self._col_scale**2  # diagonal of D^2
+        if self._axis:
+            rows, cols = np.triu_indices(n)
+            order = np.lexsort((rows, cols))
+            z_rows, z_cols = rows[order], cols[order]
+        else:
+            z_rows = z_cols = np.arange(n)
+        self._triu_flat = z_rows * n + z_cols
+        extra = np.arange(n, self.nx)
+        self.P_indices = np.concatenate([z_rows, extra]).astype(np.int32)
+        counts = np.bincount(z_cols, minlength=n).tolist() + [1] * len(extra)
         self.P_indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         self.P_data = np.zeros(len(self.P_indices))
-        self._P_joints = self.P_data[: len(self._triu_flat)]
+        self._P_z = self.P_data[: len(self._triu_flat)]
+        self._P_z[z_rows == z_cols] = damping
+        self.P_data[len(self._triu_flat) : len(self._triu_flat) + 3] = 1.0
+        if has_slack:
+            self.P_data[-1] = SLACK_WEIGHT
+        self.P_changes = self._axis
+        """Whether P changes from tick to tick (only the axis term makes it)."""
 
-        # A: identity rows for every variable (their boxes), then one row per
-        # fixture face. Column-major data of shape (nx, 1 + k): per column, its
-        # identity entry then its k face entries, so A_data is the CSC data.
-        self._A_cols = np.zeros((nx, 1 + k))
-        self._A_cols[:, 0] = 1.0
-        self.A_data = self._A_cols.reshape(-1)
-        self.A_indices = np.tile(np.concatenate([[0], np.arange(nx, nx + k)]), nx).astype(np.int32)
-        self.A_indices[:: 1 + k] = np.arange(nx)
-        self.A_indptr = (np.arange(nx + 1) * (1 + k)).astype(np.int32)
+        # --- A, column by column (CSC): z_j: box row j, tip-step rows n..n+2;
+        # y_i: its tip-step row, the faces; sigma: its bound row, the faces.
+        face_rows = np.arange(self._face_row0, self._face_row0 + k)
+        indices = [np.array([j, n, n + 1, n + 2]) for j in range(n)]
+        data = [np.array([1.0, 0.0, 0.0, 0.0]) for _ in range(n)]
+        for i in range(3):
+            indices.append(np.concatenate([[n + i], face_rows]))
+            data.append(np.concatenate([[-1.0], fixture.directions[:, i] if fixture is not None else []]))
+        if has_slack:
+            indices.append(np.concatenate([[n + 3], face_rows]))
+            data.append(np.concatenate([[1.0], -np.ones(k)]))
+        self.A_indices = np.concatenate(indices).astype(np.int32)
+        self.A_indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])]).astype(np.int32)
+        self.A_data = np.concatenate(data)
+        # The tip-step entries Jp S / f of the z columns, as a (n, 3) view: G'.
+        self._A_step_t = self.A_data[: 4 * n].reshape(n, 4)[:, 1:]
 
-        self.c = np.zeros(nx)
-        self.lower = np.full(self.m, -np.inf)
-        self.upper = np.zeros(self.m)
-        self._box_lower = self.lower[:n]
-        self._box_upper = self.upper[:n]
-
-        self._fix_scale = float(np.sqrt(np.mean(self.scale**2)))
-        if fixture is not None:
-            self._A_cols[n, 1:] = -1.0  # - sigma / f in every face row
-            self.P_data[-1] = SLACK_WEIGHT_QUADRATIC
-            self.c[n] = SLACK_WEIGHT_LINEAR
-            self.lower[n] = 0.0
+        # --- c and bounds. lower and upper are the two rows of one array, so
+        # that the joint box of both is one (2, n) view.
+        self.c = np.zeros(self.nx)
+        self._c_y = self.c[n : n + 3]
+        self._bounds = np.zeros((2, self.m))
+        self.lower = self._bounds[0]
+        self.upper = self._bounds[1]
+        self._box = self._bounds[:, :n]
+        self._box_limits = np.vstack([self.q_lower, self.q_upper])
+        if has_slack:
+            self.lower[self._face_row0 :] = -INFINITY
+            self._fix_upper = self.upper[self._face_row0 :]
             self._dirs = fixture.directions.copy()  # (k, 3)
-            self._dirs_t_scaled = fixture.directions.T / self._fix_scale  # (3, k)
-            self._fix_rows = np.zeros((n, k))
-            self._fix_upper = self.upper[nx:]
             self._ahead = np.zeros(3)
             self._face_dist = np.zeros(k)
 
-        self._H = np.zeros((n, n))
-        self._H_tmp = np.zeros((n, n))
-        self._jp_s = np.zeros((3, n))
-        self._ja = np.zeros((3, n))
-        self._neg_skew_a = np.zeros((3, 3))
+        # --- Work buffers.
+        self._G_pos = np.zeros((3, n))  # Jp S / f
+        if self._axis:
+            self._G_rest = np.zeros((3 + n, n))  # [Ga; D]
+            self._G_rest[3:] = np.diag(np.sqrt(weights.damping) * self._col_scale)
+            self._G_axis = self._G_rest[:3]
+            self._axis_scale = np.sqrt(weights.r) * self._col_scale
+            self._neg_skew_a = np.zeros((3, 3))
+            self._H = np.zeros((n, n))
+            self._H_flat = self._H.reshape(-1)
         self._err = np.zeros(3)
-        self._c_joints = self.c[:n]
-        self._damp_diag = weights.damping * self.scale**2 * self._inv_s2
-        self._diag = np.arange(n) * (n + 1)
         self._max_step = weights.max_tip_speed * self.dt
 
     def reset_capture(self) -> None:
@@ -280,68 +324,74 @@ class IncrementProblem:
             q_cmd: Position commanded now [rad], (n,).
             qdot: Measured joint speeds [rad/s], (n,); needed with a fixture.
         """
-        inv_s2 = self._inv_s2
-        # Position term, in scaled columns: Jp S.
-        np.multiply(jac_pos, self.scale, out=self._jp_s)
-        np.matmul(self._jp_s.T, self._jp_s, out=self._H)
-        r = self.weights.r
-        if r > 0.0:
-            # (Jr dq) x a = -[a]x Jr dq
-            a0, a1, a2 = tool_axis
+        # Tip-step rows: Jp S / f, written straight into A's data.
+        np.multiply(jac_pos, self._col_scale, out=self._G_pos)
+        self._A_step_t[...] = self._G_pos.T
+        if self._axis:
+            # Ga = sqrt(r) (-[a]x Jr) S / f, since (Jr dq) x a = -[a]x Jr dq.
+            a0, a1, a2 = tool_axis.tolist()
             k = self._neg_skew_a
             k[0, 1], k[0, 2] = a2, -a1
             k[1, 0], k[1, 2] = -a2, a0
             k[2, 0], k[2, 1] = a1, -a0
-            np.matmul(k, jac_rot, out=self._ja)
-            np.multiply(self._ja, self.scale, out=self._ja)
-            np.matmul(self._ja.T, self._ja, out=self._H_tmp)
-            self._H_tmp *= r
-            self._H += self._H_tmp
-        self._H *= inv_s2
-        flat = self._H.reshape(-1)
-        flat[self._diag] += self._damp_diag
-        np.take(flat, self._triu_flat, out=self._P_joints)
+            np.matmul(k, jac_rot, out=self._G_axis)
+            np.multiply(self._G_axis, self._axis_scale, out=self._G_axis)
+            np.matmul(self._G_rest.T, self._G_rest, out=self._H)
+            np.take(self._H_flat, self._triu_flat, out=self._P_z)
 
-        np.subtract(tip, goal, out=self._err)
-        step = self.gain * float(np.sqrt(self._err @ self._err))
+        # c_y = g' (t - p) / f, the step target shortened to max_tip_speed dt.
+        err = self._err
+        np.subtract(tip, goal, out=err)
+        step = self.gain * math.sqrt(err.dot(err))
         factor = self.gain if step <= self._max_step else self.gain * self._max_step / step
-        self._err *= factor * inv_s2
-        np.matmul(self._err, self._jp_s, out=self._c_joints)
+        np.multiply(err, factor / self._f, out=self._c_y)
 
-        lo, hi = self._box_lower, self._box_upper
-        np.subtract(self.q_lower, q_cmd, out=lo)
-        lo *= self._inv_scale
-        np.maximum(lo, -1.0, out=lo)
-        np.subtract(self.q_upper, q_cmd, out=hi)
-        hi *= self._inv_scale
-        np.minimum(hi, 1.0, out=hi)
+        # Joint box: [max(-1, (q_L - q_cmd)/s), min(1, (q_U - q_cmd)/s)]. The
+        # command is inside its limits, so the lower row is <= 0 <= the upper.
+        box = self._box
+        np.subtract(self._box_limits, q_cmd, out=box)
+        np.multiply(box, self._inv_scale, out=box)
+        np.minimum(box, 1.0, out=box)
+        np.maximum(box, -1.0, out=box)
 
         if self.fixture is not None:
             if qdot is None:
                 raise ValueError("qdot is needed to build the fixture rows")
-            self._build_fixture(tip, jac_pos, goal, qdot)
+            self._build_fixture(jac_pos, qdot)
 
-    def _build_fixture(self, tip: np.ndarray, jac_pos: np.ndarray, goal: np.ndarray, qdot: np.ndarray) -> None:
+    def _build_fixture(self, jac_pos: np.ndarray, qdot: np.ndarray) -> None:
         # d = (t - p) + tau Jp qdot: where the tip is headed.
-        np.matmul(jac_pos, qdot, out=self._ahead)
-        self._ahead *= self.servo_lag_s
-        self._ahead += tip
-        self._ahead -= goal
-        # Rows (U Jp S / f), stored transposed as the CSC columns.
-        np.matmul(self._jp_s.T, self._dirs_t_scaled, out=self._fix_rows)
-        self._A_cols[: self.n, 1:] = self._fix_rows
+        ahead = self._ahead
+        np.matmul(jac_pos, qdot, out=ahead)
+        ahead *= self.servo_lag_s
+        ahead += self._err
         # Right-hand sides (rhs - U d) / f.
-        np.matmul(self._dirs, self._ahead, out=self._face_dist)
+        np.matmul(self._dirs, ahead, out=self._face_dist)
         upper = self._fix_upper
         np.subtract(self.fixture.offset, self._face_dist, out=upper)  # type: ignore[union-attr]
+        slack_row = self.slack_index  # the slack's bound row has the slack's index
         if not self.captured and upper.min() >= 0.0:
             self.captured = True
         if self.captured:
-            self.upper[self.n] = np.inf  # the slack may take up what the joint limits refuse
+            self.upper[slack_row] = INFINITY  # the slack may take up what the joint limits refuse
         else:
             np.maximum(upper, 0.0, out=upper)
-            self.upper[self.n] = 0.0
-        upper *= 1.0 / self._fix_scale
+            self.upper[slack_row] = 0.0
+        upper *= 1.0 / self._f
+
+    def tip_step(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The tip step ``Jp S z / f`` that ``z`` makes (in units of ``f``), into ``out`` (3,)."""
+        return np.matmul(self._G_pos, z, out=out)
+
+    @property
+    def face_directions(self) -> np.ndarray:
+        """The fixture's face normals ``U``, (k, 3)."""
+        return self._dirs
+
+    @property
+    def face_upper(self) -> np.ndarray:
+        """The faces' right-hand sides ``(rhs - U d) / f``, (k,), a view."""
+        return self._fix_upper
 
     def P_matrix(self) -> sp.csc_matrix:
         """The current ``P`` (upper triangle) as a new CSC matrix."""
@@ -353,12 +403,8 @@ class IncrementProblem:
 
     @property
     def fixture_scale(self) -> float:
-        """Metres per unit of a fixture row, ``f``."""
-        return self._fix_scale
-
-    def face_rows(self) -> np.ndarray:
-        """The fixture rows' joint block ``U Jp S / f``, (k, n), a view (transposed storage)."""
-        return self._A_cols[: self.n, 1:].T
+        """Metres per unit of the tip step, a fixture row and the slack: ``f``."""
+        return self._f
 
     def snapshot(self) -> QuadraticProgram:
         """A copy of the QP last built, for inspection."""

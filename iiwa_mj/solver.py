@@ -111,58 +111,107 @@ class IncrementSolver:
             )
         except (ValueError, osqp.OSQPException) as err:
             raise SolverError(f"OSQP setup failed: {err}") from err
+        # The wrapper's update() and solve() spend most of a 7-variable solve in
+        # Python (copies of l and u, a namespace of 20 info fields per solve).
+        # Its compiled solver object takes the same calls directly; fall back to
+        # the wrapper if a future osqp lays it out otherwise.
+        core = getattr(self._osqp, "_solver", None)
+        self._core = core if all(hasattr(core, a) for a in ("update_data_vec", "update_data_mat", "solve")) else None
         n = problem.n
         self._n = n
         self._has_fixture = problem.fixture is not None
-        self._tol_z = LIMIT_TOLERANCE_RAD / problem.scale
-        self._z = np.zeros(n)
-        self._rows = np.zeros(problem.m - problem.nx)
+        # One tolerance in z for every joint: the strictest (fastest joint's).
+        self._tol_z = float(np.min(LIMIT_TOLERANCE_RAD / problem.scale))
+        self._slack = np.zeros(n)
+        if self._has_fixture:
+            self._step = np.zeros(3)
+            self._rows = np.zeros(problem.fixture.rows)
         self._zero = np.zeros(n)
         self._zero.setflags(write=False)
+        self._x: np.ndarray = np.zeros(problem.nx)
+        self._status_val = osqp.SolverStatus.OSQP_UNSOLVED
+        self._status = ""
+        self._iterations = 0
+        self._solve_time = 0.0
+        self.last_info: object = None
+        """OSQP's info of the last run (status, iterations, timers)."""
 
-    def solve(self) -> Solution:
-        """Updates OSQP from the problem's buffers, solves and checks the answer.
+    @property
+    def direct(self) -> bool:
+        """Whether OSQP is driven through its compiled solver object rather than the Python wrapper."""
+        return self._core is not None
+
+    def update(self) -> None:
+        """Pushes the problem's buffers into OSQP (same sparsity, values in place)."""
+        p = self.problem
+        core = self._core
+        P_x = p.P_data if p.P_changes else None
+        if core is not None:
+            core.update_data_vec(q=p.c, l=p.lower, u=p.upper)
+            core.update_data_mat(P_x=P_x, P_i=None, A_x=p.A_data, A_i=None)
+        elif P_x is not None:
+            self._osqp.update(Px=P_x, Ax=p.A_data, q=p.c, l=p.lower, u=p.upper)
+        else:
+            self._osqp.update(Ax=p.A_data, q=p.c, l=p.lower, u=p.upper)
+
+    def run(self) -> None:
+        """Runs OSQP on the data last pushed (warm started from the last answer)."""
+        core = self._core
+        if core is not None:
+            core.solve()
+            info, x = core.info, core.solution.x
+        else:
+            result = self._osqp.solve(raise_error=False)
+            info, x = result.info, result.x
+        self.last_info = info
+        self._status_val = info.status_val
+        self._status = info.status
+        self._iterations = info.iter
+        self._solve_time = info.solve_time
+        self._x = x
+
+    def check(self) -> Solution:
+        """Checks the last answer and turns it into what may be commanded.
 
         Returns:
             The checked solution. Anything but a solved, finite answer within
-            ``LIMIT_TOLERANCE_RAD`` of every bound comes back with a hold status
-            and a zero increment; a valid answer is clipped onto the bounds.
+            ``LIMIT_TOLERANCE_RAD`` of every joint bound comes back with a hold
+            status and a zero increment; a valid answer is clipped onto the
+            joint bounds, which are hard, and its fixture faces are measured.
         """
-        p = self.problem
-        if self._has_fixture:
-            self._osqp.update(Px=p.P_data, Ax=p.A_data, q=p.c, l=p.lower, u=p.upper)
-        else:
-            self._osqp.update(Px=p.P_data, q=p.c, l=p.lower, u=p.upper)
-        result = self._osqp.solve(raise_error=False)
-        info = result.info
-        status_text = str(info.status)
-        iterations = int(info.iter)
-        solve_time = float(info.solve_time)
-
-        if info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+        status_text, iterations, solve_time = str(self._status), int(self._iterations), float(self._solve_time)
+        if self._status_val != osqp.SolverStatus.OSQP_SOLVED:
             return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
-        z = self._z
-        z[:] = result.x[: self._n]
-        if not np.all(np.isfinite(z)):
-            return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
-        n = self._n
+        p, n = self.problem, self._n
+        z = self._x[:n]
         lower, upper = p.lower[:n], p.upper[:n]
-        over = np.max(np.maximum(lower - z, z - upper) - self._tol_z)
-        if over > 0.0:
+        # min(z - l, u - z) >= -tol for every joint; false for NaN as well.
+        slack = self._slack
+        np.subtract(z, lower, out=slack)
+        np.minimum(slack, upper - z, out=slack)
+        if not np.minimum.reduce(slack) >= -self._tol_z:
+            if not np.all(np.isfinite(z)):
+                return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
             worst = float(np.max(np.maximum(lower - z, z - upper) * p.scale))
             return self._hold(
                 TickStatus.OUT_OF_BOUNDS, status_text, iterations, solve_time, f"bound broken by {worst:.3g} rad"
             )
-        # The joint bounds are hard: the answer is put exactly on them. The
-        # fixture is checked after, on what will be commanded.
-        np.clip(z, lower, upper, out=z)
+        z = np.minimum(z, upper)
+        np.maximum(z, lower, out=z)
         excess = 0.0
         if self._has_fixture:
             # The faces without the slack: how far the commanded increment breaks them.
-            np.matmul(p.face_rows(), z, out=self._rows)
-            self._rows -= p.upper[p.nx :]
-            excess = float(self._rows.max()) * p.fixture_scale
-        return Solution(TickStatus.SOLVED, z * p.scale, status_text, iterations, solve_time, "", excess)
+            np.matmul(p.face_directions, p.tip_step(z, self._step), out=self._rows)
+            self._rows -= p.face_upper
+            excess = float(np.maximum.reduce(self._rows)) * p.fixture_scale
+        z *= p.scale
+        return Solution(TickStatus.SOLVED, z, status_text, iterations, solve_time, "", excess)
+
+    def solve(self) -> Solution:
+        """Updates OSQP from the problem's buffers, solves and checks the answer (see :meth:`check`)."""
+        self.update()
+        self.run()
+        return self.check()
 
     def _hold(self, status: TickStatus, osqp_status: str, iterations: int, solve_time: float, reason: str) -> Solution:
         logger.debug("tick held: %s", reason)

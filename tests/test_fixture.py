@@ -143,8 +143,7 @@ def test_zero_increment_is_feasible_wherever_the_tip_is() -> None:
         problem = _fixture_problem()
         problem.build(**_tick(rng, distance))
         qp = problem.snapshot()
-        x = np.zeros(problem.nx)
-        assert np.all(qp.A @ x >= qp.lower) and np.all(qp.A @ x <= qp.upper)
+        assert qp.feasible(qp.variables(np.zeros(7)), tol=0.0)
 
 
 def test_approach_rows_let_no_face_violation_grow() -> None:
@@ -152,6 +151,7 @@ def test_approach_rows_let_no_face_violation_grow() -> None:
     rng = np.random.default_rng(43)
     problem = _fixture_problem()
     f = problem.fixture
+    admitted = 0
     for _ in range(10):
         tick = _tick(rng, 0.02)
         problem.reset_capture()
@@ -161,11 +161,13 @@ def test_approach_rows_let_no_face_violation_grow() -> None:
         d = _headed(tick)
         before = f.directions @ d - f.offset
         for dq in rng.uniform(-1, 1, size=(300, 7)) * problem.scale:
-            x = np.append(dq / problem.scale, 0.0)
-            rows = qp.A @ x
-            if np.all(rows[problem.nx :] <= qp.upper[problem.nx :]):
+            x = qp.variables(dq)
+            box = x[:7]
+            if np.all(box >= qp.lower[:7]) and np.all(box <= qp.upper[:7]) and qp.feasible(x):
+                admitted += 1
                 after = f.directions @ (d + tick["jac_pos"] @ dq) - f.offset
                 assert np.all(after <= np.maximum(before, 0.0) + 1e-15)
+    assert admitted > 0
 
 
 def test_captured_rows_hold_every_face_up_to_the_slack() -> None:
@@ -180,13 +182,12 @@ def test_captured_rows_hold_every_face_up_to_the_slack() -> None:
     problem.build(**tick_out)
     assert problem.captured
     qp = problem.snapshot()
-    x = np.zeros(problem.nx)
-    assert not np.all(qp.A[problem.nx :] @ x <= qp.upper[problem.nx :])  # dq = 0 alone no longer does
+    assert not qp.feasible(qp.variables(np.zeros(7)))  # dq = 0 alone no longer does
     f = problem.fixture
     violation = float(np.max(f.directions @ _headed(tick_out) - f.offset))
-    x[problem.n] = violation / problem.fixture_scale  # ... dq = 0 with the slack does
-    assert np.all(qp.A[problem.nx :] @ x <= qp.upper[problem.nx :] + 1e-12)
-    assert qp.upper[problem.n] == np.inf and qp.lower[problem.n] == 0.0
+    with_slack = qp.variables(np.zeros(7), slack=violation / problem.fixture_scale)
+    assert qp.feasible(with_slack, tol=1e-12)  # ... dq = 0 with the slack does
+    assert qp.upper[problem.slack_index] >= 1e30 and qp.lower[problem.slack_index] == 0.0
 
 
 def test_solved_increment_pulls_a_pushed_tip_back_inside() -> None:

@@ -51,16 +51,34 @@ def test_qp_objective_is_the_spec_objective_up_to_scale(r: float) -> None:
             assert qp.objective(dq) == pytest.approx(expected, rel=1e-9, abs=1e-15)
 
 
-def test_p_is_symmetric_positive_definite_upper_triangle() -> None:
-    """P holds the dense upper triangle (28 entries) of a positive definite matrix."""
+@pytest.mark.parametrize(("r", "z_entries"), [(1.0, 28), (0.0, 7)])
+def test_p_is_positive_definite_upper_triangle(r: float, z_entries: int) -> None:
+    """P is upper triangular and positive definite: the joints' dense triangle (r > 0) or diagonal, I for the step."""
     rng = np.random.default_rng(12)
-    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=r))
     problem.build(**_random_tick(rng))
     P = problem.P_matrix().toarray()
-    assert problem.P_matrix().nnz == 28
+    assert problem.P_matrix().nnz == z_entries + 3
+    assert problem.P_changes == (r > 0)
     np.testing.assert_array_equal(np.tril(P, k=-1), 0.0)
+    np.testing.assert_array_equal(P[7:, 7:], np.eye(3))
     full = P + np.triu(P, 1).T
     assert np.linalg.eigvalsh(full).min() > 0.0
+
+
+def test_tip_step_rows_tie_y_to_the_increment() -> None:
+    """The equality rows make y the tip step Jp dq in units of f, and hold with zero bounds."""
+    rng = np.random.default_rng(15)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights())
+    tick = _random_tick(rng)
+    problem.build(**tick)
+    qp = problem.snapshot()
+    dq = rng.normal(scale=1e-3, size=7)
+    x = qp.variables(dq)
+    np.testing.assert_allclose(x[7:10] * problem.fixture_scale, tick["jac_pos"] @ dq, rtol=1e-12)
+    np.testing.assert_allclose((qp.A @ x)[7:10], 0.0, atol=1e-15)
+    np.testing.assert_array_equal(qp.lower[7:10], 0.0)
+    np.testing.assert_array_equal(qp.upper[7:10], 0.0)
 
 
 def test_bounds_are_the_joint_position_and_speed_limits() -> None:
@@ -78,7 +96,7 @@ def test_bounds_are_the_joint_position_and_speed_limits() -> None:
         problem.build(**tick)
         for dq in rng.uniform(-1.5, 1.5, size=(50, 7)) * step:
             z = dq / problem.scale
-            inside_qp = np.all(z >= problem.lower) and np.all(z <= problem.upper)
+            inside_qp = np.all(z >= problem.lower[:7]) and np.all(z <= problem.upper[:7])
             q_new = tick["q_cmd"] + dq
             inside_limits = np.all(q_new >= Q_LOWER) and np.all(q_new <= Q_UPPER) and np.all(np.abs(dq) <= step)
             assert inside_qp == inside_limits
@@ -89,14 +107,13 @@ def test_step_target_is_shortened_to_the_tip_speed_cap() -> None:
     dt = 1 / 1000
     w = ObjectiveWeights(gain_per_s=2.5, max_tip_speed=0.5)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, w)
-    s2 = np.mean((QDOT_MAX * dt) ** 2)
     jac = np.eye(3, 7)
     for distance, expected_step in ((1.0, 0.5 * dt), (0.01, 2.5 * dt * 0.01)):
         problem.build(
             np.array([distance, 0, 0]), np.array([0, 0, 1.0]), jac, np.zeros((3, 7)), np.zeros(3), np.zeros(7)
         )
-        # c = S Jp' (step vector) / s2 and Jp = [I 0]: recover the step from c.
-        asked = problem.c[:3] * s2 / problem.scale[:3]
+        # c_y = (step vector) / f: recover the step from c.
+        asked = problem.c[7:10] * problem.fixture_scale
         assert np.linalg.norm(asked) == pytest.approx(expected_step, rel=1e-12)
 
 

@@ -86,26 +86,33 @@ def test_osqp_answer_matches_bounded_least_squares(rate: int, r: float, near_lim
         ref = _reference(tick, problem)
         f_osqp, f_ref = _objective(tick, problem, dq), _objective(tick, problem, ref)
         # Objective within 1e-6 of its scale; the tip motion within 1e-3 of a full
-        # step's; the increment itself within 1e-2 of a step (directions that move
-        # neither tip nor axis are pinned only by the small damping).
+        # step's; the increment itself within a tenth of a step: directions that
+        # move neither tip nor axis cost only lambda ||dq||^2 (1e-4), so OSQP's
+        # 1e-6 tolerance pins them to a few per cent of a step.
         assert f_osqp <= f_ref + 1e-6 * max(1.0, abs(f_ref))
         tip_step = np.linalg.norm(tick["jac_pos"], axis=0) @ step
         np.testing.assert_allclose(tick["jac_pos"] @ dq, tick["jac_pos"] @ ref, atol=1e-3 * tip_step)
-        np.testing.assert_allclose(dq, ref, atol=1e-2 * step.max())
+        np.testing.assert_allclose(dq, ref, atol=0.1 * step.max())
 
 
 def test_updated_solver_equals_fresh_solver() -> None:
-    """An instance updated in place gives the answer a freshly set-up OSQP gives for the same QP."""
+    """An instance updated in place answers as a freshly set-up OSQP does: same objective, same tip step."""
     rng = np.random.default_rng(21)
     dt = 1 / 500
+    step = QDOT_MAX * dt
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights(r=1.0))
     problem.build(**_tick(rng, dt, False))
     reused = IncrementSolver(problem)
     for _ in range(10):
-        problem.build(**_tick(rng, dt, False))
+        tick = _tick(rng, dt, False)
+        problem.build(**tick)
         a = reused.solve().dq.copy()
         b = IncrementSolver(problem).solve().dq
-        np.testing.assert_allclose(a, b, atol=1e-2 * QDOT_MAX.max() * dt)
+        qp = problem.snapshot()
+        assert qp.objective(a) == pytest.approx(qp.objective(b), abs=1e-6)
+        tip_step = np.linalg.norm(tick["jac_pos"], axis=0) @ step
+        np.testing.assert_allclose(tick["jac_pos"] @ a, tick["jac_pos"] @ b, atol=1e-3 * tip_step)
+        np.testing.assert_allclose(a, b, atol=0.1 * step.max())
 
 
 def test_unsolved_answer_is_held_with_its_reason() -> None:
