@@ -11,8 +11,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from iiwa_mj import __version__
-from iiwa_mj.errors import IiwaMjError
+from iiwa_mj.bench import DEFAULT_TICKS, DEFAULT_WARMUP, format_comparison, format_report, run_benchmark
+from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
+from iiwa_mj.media import MediaOptions, write_demo, write_run_media
 from iiwa_mj.model import load_model
 from iiwa_mj.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED
 from iiwa_mj.record import RunSummary, save_run
@@ -147,7 +149,93 @@ def _parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=None, metavar="DIR", help="save each run under DIR/<name>/ (record + summary)"
     )
     _add_controller_options(scen)
+
+    demo = sub.add_parser(
+        "demo",
+        help="run the four scenarios and write their media",
+        description="Run A-close, A-far, B-close and B-far and write each one's run, GIFs, stills and plots "
+        "under DIR/<name>/ (off-screen: EGL, else OSMesa).",
+    )
+    demo.add_argument("--out", type=Path, default=Path("media"), metavar="DIR", help="output folder (default media)")
+    demo.add_argument(
+        "--rate", type=int, default=DEFAULT_RATE_HZ, metavar="HZ", help=f"control rate [Hz] (default {DEFAULT_RATE_HZ})"
+    )
+    _add_media_options(demo)
+
+    render = sub.add_parser(
+        "render",
+        help="render a run saved by 'iiwa-mj run --out'",
+        description="Write the GIFs, stills and plots of a saved run (record.npz + summary.json).",
+    )
+    render.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="folder written by 'iiwa-mj run --out'")
+    render.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default RUN_DIR)")
+    _add_media_options(render)
+
+    bench = sub.add_parser(
+        "bench",
+        help="time the control tick phase by phase",
+        description="Drive the arm between the close and far goals, time every phase of every tick after a "
+        "warm-up, compare the tick with its floor (mj_jacSite + OSQP alone) and, with --peer, with mink.",
+    )
+    bench.add_argument(
+        "--rate", type=int, nargs="+", default=[DEFAULT_RATE_HZ], metavar="HZ", help="control rate(s) [Hz]"
+    )
+    bench.add_argument(
+        "--ticks", type=int, default=DEFAULT_TICKS, help=f"timed ticks per rate (default {DEFAULT_TICKS})"
+    )
+    bench.add_argument(
+        "--warmup", type=int, default=DEFAULT_WARMUP, help=f"untimed ticks first (default {DEFAULT_WARMUP})"
+    )
+    bench.add_argument("--r", type=float, default=0.0, help="axis weight (default 0; the mink peer needs 0)")
+    bench.add_argument("--fixture", choices=FIXTURE_KINDS, default=DEFAULT_FIXTURE, help="virtual fixture")
+    bench.add_argument("--fixture-grid", type=int, nargs=2, default=DEFAULT_GRID, metavar=("N", "M"))
+    bench.add_argument("--peer", choices=["mink"], default=None, help="also time mink's solve_ik (osqp, daqp)")
+    bench.add_argument(
+        "--no-tracking", action="store_true", help="skip running the four scenarios at each rate (timing only)"
+    )
+    bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
+    bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
     return parser
+
+
+def _add_media_options(parser: argparse.ArgumentParser) -> None:
+    defaults = MediaOptions()
+    parser.add_argument(
+        "--width", type=int, default=defaults.width, help=f"frame width [px] (default {defaults.width})"
+    )
+    parser.add_argument(
+        "--height", type=int, default=defaults.height, help=f"frame height [px] (default {defaults.height})"
+    )
+    parser.add_argument("--fps", type=float, default=defaults.fps, help=f"GIF frame rate (default {defaults.fps:g})")
+    parser.add_argument(
+        "--speedup",
+        type=float,
+        default=defaults.speedup,
+        help=f"simulated seconds per GIF second (default {defaults.speedup:g}: real time)",
+    )
+
+
+def _media_options(args: argparse.Namespace) -> MediaOptions:
+    return MediaOptions(width=args.width, height=args.height, fps=args.fps, speedup=args.speedup)
+
+
+class _ProgressBar:
+    """Progress on stderr: a redrawn bar on a terminal, else one line per stage."""
+
+    def __init__(self) -> None:
+        self._tty = sys.stderr.isatty()
+        self._stage = ""
+
+    def __call__(self, done: int, total: int, what: str) -> None:
+        if self._tty:
+            filled = int(30 * done / max(total, 1))
+            sys.stderr.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] {done:>4}/{total} {what:<30.30}")
+            if done >= total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        elif what != self._stage:
+            self._stage = what
+            print(f"{what} ({done}/{total})", file=sys.stderr, flush=True)
 
 
 def _controller_overrides(args: argparse.Namespace) -> dict[str, object]:
@@ -267,6 +355,54 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    options = _media_options(args)
+    RunConfig(goal=(0.0, 0.0, 0.5), rate_hz=args.rate)  # checks the rate before any work
+    results = write_demo(args.out, rate_hz=args.rate, options=options, progress=_ProgressBar())
+    for result in results:
+        sizes = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.2f} MB" for p in result.files if p.suffix == ".gif")
+        print(
+            f"{result.out_dir}/: {result.frames} frames at {result.speedup:g}x ({sizes}), "
+            f"rendered in {result.render_s + result.plot_s:.1f} s"
+        )
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    result = write_run_media(args.run_dir, args.out, options=_media_options(args), progress=_ProgressBar())
+    for path in result.files:
+        print(path)
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    baseline = None
+    if args.compare is not None:
+        try:
+            baseline = json.loads(Path(args.compare).read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise InvalidInputError("compare", f"cannot read a benchmark JSON from {args.compare}: {err}") from err
+    result = run_benchmark(
+        args.rate,
+        ticks=args.ticks,
+        warmup=args.warmup,
+        r=args.r,
+        fixture=args.fixture,
+        fixture_grid=tuple(args.fixture_grid),
+        peer=args.peer,
+        tracking=not args.no_tracking,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(format_report(result))
+    if baseline is not None:
+        print()
+        print(format_comparison(result, baseline))
+    if args.json is not None:
+        args.json.write_text(json.dumps(_json_ready(result), indent=2) + "\n")
+        print(f"saved to {args.json}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``iiwa-mj``; returns the exit status.
 
@@ -276,7 +412,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    commands = {"run": _cmd_run, "scenarios": _cmd_scenarios}
+    commands = {
+        "run": _cmd_run,
+        "scenarios": _cmd_scenarios,
+        "demo": _cmd_demo,
+        "render": _cmd_render,
+        "bench": _cmd_bench,
+    }
     try:
         return commands[args.command](args)
     except IiwaMjError as err:

@@ -59,6 +59,8 @@ class Controller:
             )
         self.goal = np.array(goal, dtype=float)
         self._q_cmd = q_cmd0.copy()
+        self._q_cmd_view = self._q_cmd.view()
+        self._q_cmd_view.setflags(write=False)
         self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s)
         self.build(first)
         self.solver = IncrementSolver(self.problem, solver_settings)
@@ -66,9 +68,7 @@ class Controller:
     @property
     def q_cmd(self) -> np.ndarray:
         """The position commanded now [rad], (7,), read-only view."""
-        view = self._q_cmd.view()
-        view.setflags(write=False)
-        return view
+        return self._q_cmd_view
 
     def set_goal(self, goal: np.ndarray) -> None:
         """Moves the goal; the fixture goes back to its approach rows."""

@@ -270,15 +270,18 @@ class IncrementProblem:
         # The tip-step entries Jp S / f of the z columns, as a (n, 3) view: G'.
         self._A_step_t = self.A_data[: 4 * n].reshape(n, 4)[:, 1:]
 
-        # --- c and bounds. lower and upper are the two rows of one array, so
-        # that the joint box of both is one (2, n) view.
+        # --- c and bounds.
         self.c = np.zeros(self.nx)
         self._c_y = self.c[n : n + 3]
-        self._bounds = np.zeros((2, self.m))
-        self.lower = self._bounds[0]
-        self.upper = self._bounds[1]
-        self._box = self._bounds[:, :n]
-        self._box_limits = np.vstack([self.q_lower, self.q_upper])
+        self.lower = np.zeros(self.m)
+        self.upper = np.zeros(self.m)
+        self._box_lower = self.lower[:n]
+        self._box_upper = self.upper[:n]
+        self._lower_s = self.q_lower * self._inv_scale
+        self._upper_s = self.q_upper * self._inv_scale
+        self._q_s = np.zeros(n)
+        self._ones = np.ones(n)
+        self._minus_ones = -self._ones
         if has_slack:
             self.lower[self._face_row0 :] = -INFINITY
             self._fix_upper = self.upper[self._face_row0 :]
@@ -287,7 +290,7 @@ class IncrementProblem:
             self._face_dist = np.zeros(k)
 
         # --- Work buffers.
-        self._G_pos = np.zeros((3, n))  # Jp S / f
+        self._G_pos = self._A_step_t.T  # Jp S / f, (3, n), a view into A's data
         if self._axis:
             self._G_rest = np.zeros((3 + n, n))  # [Ga; D]
             self._G_rest[3:] = np.diag(np.sqrt(weights.damping) * self._col_scale)
@@ -324,9 +327,8 @@ class IncrementProblem:
             q_cmd: Position commanded now [rad], (n,).
             qdot: Measured joint speeds [rad/s], (n,); needed with a fixture.
         """
-        # Tip-step rows: Jp S / f, written straight into A's data.
+        # Tip-step rows: Jp S / f, written straight into A's data (G_pos is a view of them).
         np.multiply(jac_pos, self._col_scale, out=self._G_pos)
-        self._A_step_t[...] = self._G_pos.T
         if self._axis:
             # Ga = sqrt(r) (-[a]x Jr) S / f, since (Jr dq) x a = -[a]x Jr dq.
             a0, a1, a2 = tool_axis.tolist()
@@ -342,17 +344,20 @@ class IncrementProblem:
         # c_y = g' (t - p) / f, the step target shortened to max_tip_speed dt.
         err = self._err
         np.subtract(tip, goal, out=err)
-        step = self.gain * math.sqrt(err.dot(err))
-        factor = self.gain if step <= self._max_step else self.gain * self._max_step / step
+        gain = self.gain
+        step = gain * math.sqrt(err.dot(err))
+        factor = gain if step <= self._max_step else gain * self._max_step / step
         np.multiply(err, factor / self._f, out=self._c_y)
 
-        # Joint box: [max(-1, (q_L - q_cmd)/s), min(1, (q_U - q_cmd)/s)]. The
-        # command is inside its limits, so the lower row is <= 0 <= the upper.
-        box = self._box
-        np.subtract(self._box_limits, q_cmd, out=box)
-        np.multiply(box, self._inv_scale, out=box)
-        np.minimum(box, 1.0, out=box)
-        np.maximum(box, -1.0, out=box)
+        # Joint box: [max(-1, q_L/s - q_cmd/s), min(1, q_U/s - q_cmd/s)] on
+        # contiguous slices, with the limits pre-divided by s.
+        q_s = self._q_s
+        np.multiply(q_cmd, self._inv_scale, out=q_s)
+        lo, hi = self._box_lower, self._box_upper
+        np.subtract(self._lower_s, q_s, out=lo)
+        np.maximum(lo, self._minus_ones, out=lo)
+        np.subtract(self._upper_s, q_s, out=hi)
+        np.minimum(hi, self._ones, out=hi)
 
         if self.fixture is not None:
             if qdot is None:

@@ -266,6 +266,7 @@ def simulate(config: RunConfig, arm: ArmModel | None = None) -> RunResult:
     q_cmd0 = data.ctrl.copy()
     controller = Controller(arm, dt, config.weights(), goal, q_cmd0, meas, fixture)
 
+    ctrl, q_cmd = data.ctrl, controller.q_cmd
     max_ticks = int(round(config.max_time_s * config.rate_hz))
     n = arm.nq
     rec = {
@@ -304,7 +305,7 @@ def simulate(config: RunConfig, arm: ArmModel | None = None) -> RunResult:
             status = "converged"
             break
         solution = controller.step(meas)
-        data.ctrl[:] = controller.q_cmd
+        np.copyto(ctrl, q_cmd)
         rec["t"][k] = data.time
         rec["q"][k] = meas.q
         rec["qdot"][k] = meas.qdot

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import logging
+from typing import NamedTuple
 
 import numpy as np
 import osqp
@@ -13,6 +13,10 @@ from iiwa_mj.errors import SolverError
 from iiwa_mj.problem import IncrementProblem
 
 logger = logging.getLogger(__name__)
+
+_SOLVED = osqp.SolverStatus.OSQP_SOLVED
+_min = np.minimum.reduce
+_max = np.maximum.reduce
 
 LIMIT_TOLERANCE_RAD = 1e-6
 """Largest bound violation [rad] an answer may show and still be commanded
@@ -53,9 +57,8 @@ class TickStatus(enum.IntEnum):
     """The answer broke a limit by more than LIMIT_TOLERANCE_RAD: held."""
 
 
-@dataclasses.dataclass(frozen=True)
-class Solution:
-    """One tick's answer.
+class Solution(NamedTuple):
+    """One tick's answer (a NamedTuple: one is made every tick, and it is cheap).
 
     Attributes:
         status: What was done with it; only ``TickStatus.SOLVED`` may be commanded.
@@ -84,7 +87,7 @@ class Solution:
     @property
     def ok(self) -> bool:
         """True when the increment may be commanded."""
-        return self.status is TickStatus.SOLVED
+        return self.status == TickStatus.SOLVED
 
 
 class IncrementSolver:
@@ -123,6 +126,7 @@ class IncrementSolver:
         # One tolerance in z for every joint: the strictest (fastest joint's).
         self._tol_z = float(np.min(LIMIT_TOLERANCE_RAD / problem.scale))
         self._slack = np.zeros(n)
+        self._other = np.zeros(n)
         if self._has_fixture:
             self._step = np.zeros(3)
             self._rows = np.zeros(problem.fixture.rows)
@@ -165,7 +169,6 @@ class IncrementSolver:
             info, x = result.info, result.x
         self.last_info = info
         self._status_val = info.status_val
-        self._status = info.status
         self._iterations = info.iter
         self._solve_time = info.solve_time
         self._x = x
@@ -179,31 +182,34 @@ class IncrementSolver:
             status and a zero increment; a valid answer is clipped onto the
             joint bounds, which are hard, and its fixture faces are measured.
         """
-        status_text, iterations, solve_time = str(self._status), int(self._iterations), float(self._solve_time)
-        if self._status_val != osqp.SolverStatus.OSQP_SOLVED:
+        iterations, solve_time = self._iterations, self._solve_time
+        if self._status_val != _SOLVED:
+            status_text = str(self.last_info.status)  # type: ignore[attr-defined]
             return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
+        status_text = "solved"
         p, n = self.problem, self._n
         z = self._x[:n]
         lower, upper = p.lower[:n], p.upper[:n]
         # min(z - l, u - z) >= -tol for every joint; false for NaN as well.
-        slack = self._slack
+        slack, other = self._slack, self._other
         np.subtract(z, lower, out=slack)
-        np.minimum(slack, upper - z, out=slack)
-        if not np.minimum.reduce(slack) >= -self._tol_z:
+        np.subtract(upper, z, out=other)
+        np.minimum(slack, other, out=slack)
+        if not _min(slack) >= -self._tol_z:
             if not np.all(np.isfinite(z)):
                 return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
             worst = float(np.max(np.maximum(lower - z, z - upper) * p.scale))
             return self._hold(
                 TickStatus.OUT_OF_BOUNDS, status_text, iterations, solve_time, f"bound broken by {worst:.3g} rad"
             )
-        z = np.minimum(z, upper)
+        np.minimum(z, upper, out=z)  # z is the solution's own copy
         np.maximum(z, lower, out=z)
         excess = 0.0
         if self._has_fixture:
             # The faces without the slack: how far the commanded increment breaks them.
             np.matmul(p.face_directions, p.tip_step(z, self._step), out=self._rows)
             self._rows -= p.face_upper
-            excess = float(np.maximum.reduce(self._rows)) * p.fixture_scale
+            excess = float(_max(self._rows)) * p.fixture_scale
         z *= p.scale
         return Solution(TickStatus.SOLVED, z, status_text, iterations, solve_time, "", excess)
 

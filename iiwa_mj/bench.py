@@ -1,0 +1,535 @@
+"""Controller-rate benchmark: a tick phase by phase, against its floor and a peer library.
+
+A benchmark run drives the simulated arm through the report's goals in turn
+(close, far, close, ... every ``goal_period_s``), exactly as
+:func:`iiwa_mj.simulation.simulate` does, with every phase of every tick
+timed by ``time.perf_counter_ns``:
+
+- ``measure``: copy the joint state, tip and tool axis out of ``MjData``;
+- ``jacobian``: ``mj_jacSite`` into the measurement;
+- ``build``: fill the QP's buffers;
+- ``solve``: push them into OSQP and run it;
+- ``check_command``: check the answer, integrate it, write ``ctrl``;
+- ``physics``: ``mj_step2``, the physics steps to the next tick and its
+  ``mj_step1`` (not part of the tick);
+- ``record``: write the tick's row (not part of the tick).
+
+The *tick* is the first five. Its *floor* is what no tick can avoid, timed in
+the same run on the same problems: one ``mj_jacSite`` call alone (a second
+call, into scratch buffers) plus the OSQP update and solve calls alone (the
+``solve`` phase). OSQP's own timers (``info.update_time`` and
+``info.solve_time``) say how much of the floor is the solver itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import importlib.metadata
+import logging
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from iiwa_mj.controller import Controller
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.measurement import Sensor
+from iiwa_mj.model import Q0, ArmModel, load_model
+from iiwa_mj.scenarios import CLOSE_GOAL, FAR_GOAL, SCENARIOS
+from iiwa_mj.simulation import RunConfig, holding_command, physics_rate_for, simulate
+from iiwa_mj.solver import FIXTURE_TOLERANCE_M, OSQP_SETTINGS, IncrementSolver, TickStatus
+
+logger = logging.getLogger(__name__)
+
+PHASES: tuple[str, ...] = ("measure", "jacobian", "build", "solve", "check_command", "physics", "record")
+TICK_PHASES: tuple[str, ...] = PHASES[:5]
+DEFAULT_TICKS = 5000
+DEFAULT_WARMUP = 500
+DEFAULT_GOAL_PERIOD_S = 2.5
+GOALS: tuple[tuple[float, float, float], ...] = (CLOSE_GOAL, FAR_GOAL)
+
+ProgressFn = Callable[[str], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class Percentiles:
+    """p50, p95, p99 and max of a set of durations [us]."""
+
+    p50: float
+    p95: float
+    p99: float
+    max: float
+
+    @classmethod
+    def of(cls, values_us: np.ndarray) -> Percentiles:
+        """The percentiles of ``values_us``."""
+        p50, p95, p99 = np.percentile(values_us, [50, 95, 99])
+        return cls(float(p50), float(p95), float(p99), float(np.max(values_us)))
+
+    def to_dict(self) -> dict[str, float]:
+        """As ``{"p50", "p95", "p99", "max"}``."""
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class Tracking:
+    """How well the controller did at a rate, over the four scenarios.
+
+    Attributes:
+        converged: Scenarios that converged (of 4).
+        ticks_to_converge: Ticks each scenario took, by name.
+        max_final_error_m: Worst final tip error [m].
+        max_error_after_capture_m: Worst error after first entering 3 mm [m].
+        limit_violations: Ticks whose command left the joint limits or whose
+            increment exceeded ``qdot_max dt`` (by more than 1e-9 rad).
+        capture_violations: Ticks after capture with the tip beyond 3 mm.
+        fixture_slack_ticks: Ticks where the fixture gave way.
+        holds: Ticks whose answer was refused.
+    """
+
+    converged: int
+    ticks_to_converge: dict[str, int]
+    max_final_error_m: float
+    max_error_after_capture_m: float
+    limit_violations: int
+    capture_violations: int
+    fixture_slack_ticks: int
+    holds: int
+
+
+@dataclasses.dataclass(frozen=True)
+class PeerResult:
+    """One peer's per-tick times on our task."""
+
+    name: str
+    tick_us: Percentiles
+    failures: int
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchResult:
+    """The benchmark of one control rate.
+
+    Attributes:
+        rate_hz: Control rate [Hz].
+        ticks: Timed ticks.
+        tick_us: The tick (measure to command) [us].
+        floor_us: ``mj_jacSite`` alone plus OSQP update and solve alone [us].
+        phases_us: Each phase [us].
+        jacobian_alone_us: ``mj_jacSite`` alone [us].
+        forward_kinematics_us: ``mj_kinematics`` + ``mj_comPos`` alone [us]:
+            what a tick that computed its own kinematics (as mink's does) adds.
+        osqp_internal_us: OSQP's own update + solve time (its info timers) [us].
+        osqp_iterations: ADMM iterations per tick, p50/p95/p99/max.
+        ticks_per_s: Controller ticks per second of compute (1 / mean tick).
+        realtime_factor: Simulated time over wall time of the whole loop
+            (physics and recording included).
+        holds: Timed ticks whose answer was refused.
+        osqp_direct: Whether OSQP was called through its compiled solver
+            object (True) or its Python wrapper.
+        tracking: Tracking quality over the four scenarios at this rate, or None.
+    """
+
+    rate_hz: int
+    ticks: int
+    tick_us: Percentiles
+    floor_us: Percentiles
+    phases_us: dict[str, Percentiles]
+    jacobian_alone_us: Percentiles
+    forward_kinematics_us: Percentiles
+    osqp_internal_us: Percentiles
+    osqp_iterations: Percentiles
+    ticks_per_s: float
+    realtime_factor: float
+    holds: int
+    osqp_direct: bool
+    tracking: Tracking | None = None
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready builtins."""
+        out = dataclasses.asdict(self)
+        out["phases_us"] = {k: v.to_dict() for k, v in self.phases_us.items()}
+        return out
+
+
+def bench_rate(
+    arm: ArmModel,
+    rate_hz: int,
+    ticks: int = DEFAULT_TICKS,
+    warmup: int = DEFAULT_WARMUP,
+    r: float = 0.0,
+    fixture: str = "sphere",
+    fixture_grid: tuple[int, int] = (8, 8),
+    goal_period_s: float = DEFAULT_GOAL_PERIOD_S,
+) -> tuple[BenchResult, np.ndarray, np.ndarray]:
+    """Times ``ticks`` control ticks at ``rate_hz`` after ``warmup`` untimed ones.
+
+    Args:
+        arm: The loaded model (default tip).
+        rate_hz: Control rate [Hz].
+        ticks: Timed ticks.
+        warmup: Untimed ticks first.
+        r: Axis weight.
+        fixture: 'sphere' or 'none'.
+        fixture_grid: The fixture's grid.
+        goal_period_s: The goal alternates between the close and far goals this often [s].
+
+    Returns:
+        The result, and the measured joint angles and goals of the timed ticks
+        (N, 7) and (N, 3), for the peer to replay.
+
+    Raises:
+        InvalidInputError: If an input is out of range.
+    """
+    if ticks < 1 or warmup < 0:
+        raise InvalidInputError("ticks", f"need ticks >= 1 and warmup >= 0, got {ticks} and {warmup}")
+    config = RunConfig(goal=GOALS[0], r=r, rate_hz=rate_hz, fixture=fixture, fixture_grid=fixture_grid)
+    model = arm.model
+    physics_hz = physics_rate_for(rate_hz)
+    model.opt.timestep = 1.0 / physics_hz
+    substeps = physics_hz // rate_hz
+    period_ticks = max(1, int(round(goal_period_s * rate_hz)))
+
+    data = mujoco.MjData(model)
+    data.ctrl[:] = holding_command(arm, data, Q0)
+    data.mocap_pos[arm.goal_mocap_id] = GOALS[0]
+    sensor = Sensor(arm)
+    mujoco.mj_step1(model, data)
+    meas = sensor.read(data)
+    controller = Controller(
+        arm, config.dt, config.weights(), np.array(GOALS[0]), data.ctrl.copy(), meas, config.fixture_polytope()
+    )
+    solver: IncrementSolver = controller.solver
+    jacp_scratch = np.zeros((3, model.nv))
+    jacr_scratch = np.zeros((3, model.nv))
+    fk_data = mujoco.MjData(model)
+    ctrl, q_cmd = data.ctrl, controller.q_cmd
+
+    total = warmup + ticks
+    times = np.zeros((len(PHASES), ticks), dtype=np.int64)
+    jac_alone = np.zeros(ticks, dtype=np.int64)
+    fk_alone = np.zeros(ticks, dtype=np.int64)
+    osqp_internal = np.zeros(ticks)
+    iterations = np.zeros(ticks)
+    q_rows = np.zeros((ticks, arm.nq))
+    goal_rows = np.zeros((ticks, 3))
+    # The record a simulate() run keeps, so that the loop does the same work.
+    rec_q = np.zeros((total, arm.nq))
+    rec_q_cmd = np.zeros((total, arm.nq))
+    rec_dq = np.zeros((total, arm.nq))
+    rec_tip = np.zeros((total, 3))
+    rec_jac = np.zeros((total, 3, arm.nq))
+    rec_status = np.zeros(total, dtype=np.int8)
+    holds = 0
+    clock = time.perf_counter_ns
+    goal_index = 0
+    gc.collect()
+    wall_start = 0
+    for k in range(total):
+        if k == warmup:
+            wall_start = clock()
+        if k and k % period_ticks == 0:
+            goal_index = (goal_index + 1) % len(GOALS)
+            controller.set_goal(np.array(GOALS[goal_index]))
+            data.mocap_pos[arm.goal_mocap_id] = GOALS[goal_index]
+        t0 = clock()
+        sensor.read_state(data)
+        t1 = clock()
+        sensor.read_jacobians(data)
+        t2 = clock()
+        controller.build(meas)
+        t3 = clock()
+        solver.update()
+        solver.run()
+        t4 = clock()
+        solution = controller.apply(solver.check())
+        np.copyto(ctrl, q_cmd)
+        t5 = clock()
+        mujoco.mj_jacSite(model, data, jacp_scratch, jacr_scratch, arm.tip_site_id)
+        t6 = clock()
+        rec_q[k] = meas.q
+        rec_q_cmd[k] = controller.q_cmd
+        rec_dq[k] = solution.dq
+        rec_tip[k] = meas.tip
+        rec_jac[k] = meas.jac_pos
+        rec_status[k] = solution.status
+        t7 = clock()
+        mujoco.mj_step2(model, data)
+        for _ in range(substeps - 1):
+            mujoco.mj_step(model, data)
+        mujoco.mj_step1(model, data)
+        t8 = clock()
+        if k >= warmup:
+            i = k - warmup
+            times[:, i] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t8 - t7, t7 - t6)
+            jac_alone[i] = t6 - t5
+            fk_data.qpos[:] = data.qpos
+            f0 = clock()
+            mujoco.mj_kinematics(model, fk_data)
+            mujoco.mj_comPos(model, fk_data)
+            fk_alone[i] = clock() - f0
+            info = solver.last_info
+            osqp_internal[i] = (info.update_time + info.solve_time) * 1e6
+            iterations[i] = info.iter
+            q_rows[i] = meas.q
+            goal_rows[i] = controller.goal
+            holds += solution.status != TickStatus.SOLVED
+    wall_s = (clock() - wall_start - fk_alone.sum() - jac_alone.sum()) / 1e9
+
+    us = times / 1e3
+    tick = us[: len(TICK_PHASES)].sum(axis=0)
+    jac_us = jac_alone / 1e3
+    floor = jac_us + us[PHASES.index("solve")]
+    result = BenchResult(
+        rate_hz=rate_hz,
+        ticks=ticks,
+        tick_us=Percentiles.of(tick),
+        floor_us=Percentiles.of(floor),
+        phases_us={name: Percentiles.of(us[i]) for i, name in enumerate(PHASES)},
+        jacobian_alone_us=Percentiles.of(jac_us),
+        forward_kinematics_us=Percentiles.of(fk_alone / 1e3),
+        osqp_internal_us=Percentiles.of(osqp_internal),
+        osqp_iterations=Percentiles.of(iterations),
+        ticks_per_s=float(1e6 / tick.mean()),
+        realtime_factor=float((ticks / rate_hz) / wall_s),
+        holds=int(holds),
+        osqp_direct=solver.direct,
+    )
+    return result, q_rows, goal_rows
+
+
+def tracking_at(arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[int, int]) -> Tracking:
+    """Runs the four scenarios at ``rate_hz`` and sums up how they went."""
+    ticks, final, after, limits, capture, slack, holds, converged = {}, 0.0, 0.0, 0, 0, 0, 0, 0
+    for s in SCENARIOS:
+        result = simulate(s.config(rate_hz=rate_hz, fixture=fixture, fixture_grid=fixture_grid), arm)
+        rec, summary = result.record, result.summary
+        ticks[s.name] = summary.ticks
+        converged += summary.converged
+        final = max(final, summary.final_error_m)
+        errors = rec.errors_with_final()
+        inside = np.flatnonzero(errors <= 3e-3)
+        if inside.size:
+            after = max(after, float(errors[inside[0] :].max()))
+            capture += int(np.count_nonzero(errors[inside[0] :] > 3e-3))
+        outside = (rec.q_cmd < rec.q_lower) | (rec.q_cmd > rec.q_upper) | (np.abs(rec.dq) > rec.step_max + 1e-9)
+        limits += int(np.count_nonzero(outside.any(axis=1)))
+        slack += int(np.count_nonzero(rec.fixture_excess_m > FIXTURE_TOLERANCE_M))
+        holds += summary.holds
+    return Tracking(converged, ticks, final, after, limits, capture, slack, holds)
+
+
+def peer_results(
+    arm: ArmModel, rate_hz: int, q_rows: np.ndarray, goal_rows: np.ndarray, ticks: int, warmup: int
+) -> dict[str, PeerResult]:
+    """Times mink's ``solve_ik`` (osqp and daqp backends) along our run's joint angles and goals.
+
+    Raises:
+        iiwa_mj.peer_mink.PeerUnavailableError: If mink is not installed.
+    """
+    from iiwa_mj.peer_mink import PEER_SOLVERS, MinkPeer, time_ticks
+
+    out = {}
+    for solver in PEER_SOLVERS:
+        timing = time_ticks(MinkPeer(arm, 1.0 / rate_hz, solver), q_rows, goal_rows, ticks=ticks, warmup=warmup)
+        out[f"mink_{solver}"] = PeerResult(f"mink_{solver}", Percentiles.of(timing.durations_us), timing.failures)
+    return out
+
+
+def environment() -> dict[str, object]:
+    """Package versions and the CPU, for the record."""
+    versions = {"python": platform.python_version()}
+    for dist in ("iiwa-mj", "mujoco", "numpy", "scipy", "osqp", "mink", "qpsolvers", "daqp"):
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"versions": versions, "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform()}
+
+
+def run_benchmark(
+    rates: Sequence[int],
+    ticks: int = DEFAULT_TICKS,
+    warmup: int = DEFAULT_WARMUP,
+    r: float = 0.0,
+    fixture: str = "sphere",
+    fixture_grid: tuple[int, int] = (8, 8),
+    peer: str | None = None,
+    tracking: bool = True,
+    progress: ProgressFn | None = None,
+) -> dict[str, object]:
+    """The whole benchmark as one JSON-ready object.
+
+    The top-level timing keys (``tick_us``, ``floor_us``, ``phases_us``,
+    ``ticks_per_s``, ``realtime_factor``, ``peers``, ``peer_ratio_p50``) are
+    those of the first rate; ``rates`` holds every rate's result.
+
+    Args:
+        rates: Control rates [Hz].
+        ticks: Timed ticks per rate.
+        warmup: Untimed ticks first.
+        r: Axis weight (the mink peer is position only: r must be 0 with a peer).
+        fixture: 'sphere' or 'none'.
+        fixture_grid: The fixture's grid.
+        peer: 'mink' to time mink's solve_ik on the same task, or None.
+        tracking: Also run the four scenarios at each rate.
+        progress: Called with a line of text as each part finishes.
+
+    Returns:
+        The benchmark record.
+    """
+    if not rates:
+        raise InvalidInputError("rate", "give at least one control rate")
+    if peer not in (None, "mink"):
+        raise InvalidInputError("peer", f"{peer!r}; accepted: ['mink']")
+    if peer is not None and r != 0.0:
+        raise InvalidInputError("r", f"the mink peer is position only; accepted with --peer: 0, got {r}")
+    arm = load_model()
+    report = progress or (lambda line: None)
+    results: list[BenchResult] = []
+    peers: dict[str, PeerResult] = {}
+    for i, rate in enumerate(rates):
+        result, q_rows, goal_rows = bench_rate(arm, rate, ticks, warmup, r, fixture, fixture_grid)
+        report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us")
+        if tracking:
+            result = dataclasses.replace(result, tracking=tracking_at(arm, rate, fixture, fixture_grid))
+            report(f"{rate} Hz: scenarios run")
+        if peer is not None and i == 0:
+            peers = peer_results(arm, rate, q_rows, goal_rows, ticks, warmup)
+            report(f"{rate} Hz: mink timed")
+        results.append(result)
+
+    first = results[0]
+    out: dict[str, object] = {
+        "tick_us": first.tick_us.to_dict(),
+        "floor_us": first.floor_us.to_dict(),
+        "phases_us": {k: v.to_dict() for k, v in first.phases_us.items()},
+        "ticks_per_s": first.ticks_per_s,
+        "realtime_factor": first.realtime_factor,
+        "settings": {
+            "rates_hz": list(rates),
+            "ticks": ticks,
+            "warmup": warmup,
+            "r": r,
+            "fixture": fixture,
+            "fixture_grid": list(fixture_grid) if fixture != "none" else None,
+            "goal_period_s": DEFAULT_GOAL_PERIOD_S,
+            "goals": [list(g) for g in GOALS],
+            "osqp": {**OSQP_SETTINGS, "direct_calls": first.osqp_direct},
+        },
+        **environment(),
+        "rates": [res.to_dict() for res in results],
+    }
+    if peers:
+        # Like for like: mink's tick computes the kinematics of the q it is
+        # given, ours reads them from the simulation; ours counts that cost too.
+        ours = first.tick_us.p50 + first.forward_kinematics_us.p50
+        out["peers"] = {name: {"tick_us": p.tick_us.to_dict(), "failures": p.failures} for name, p in peers.items()}
+        out["peer_ratio_p50"] = {name: p.tick_us.p50 / ours for name, p in peers.items()}
+        out["peer_baseline_us"] = ours
+    return out
+
+
+def _row(name: str, p: dict[str, float]) -> str:
+    return f"  {name:<24} {p['p50']:>8.1f} {p['p95']:>8.1f} {p['p99']:>8.1f} {p['max']:>8.1f}"
+
+
+def format_report(result: dict[str, object]) -> str:
+    """The benchmark as text: per rate, phases and tick against floor; then the sweep and the peers."""
+    settings = result["settings"]  # type: ignore[index]
+    lines = [
+        f"iiwa-mj bench: {settings['ticks']} ticks per rate after {settings['warmup']} warm-up, "  # type: ignore[index]
+        f"r = {settings['r']}, fixture {settings['fixture']}"  # type: ignore[index]
+        + (f" {settings['fixture_grid'][0]}x{settings['fixture_grid'][1]}" if settings["fixture_grid"] else ""),  # type: ignore[index]
+        f"cpu: {result['cpu']} ({result['cores']} cores); "
+        + ", ".join(f"{k} {v}" for k, v in result["versions"].items()),  # type: ignore[union-attr]
+    ]
+    for rate in result["rates"]:  # type: ignore[union-attr]
+        lines.append("")
+        lines.append(f"{rate['rate_hz']} Hz control [us]        p50      p95      p99      max")
+        for name, p in rate["phases_us"].items():
+            tag = "" if name in TICK_PHASES else "  (not in tick)"
+            lines.append(_row(name + tag, p))
+        lines.append(_row("tick", rate["tick_us"]))
+        lines.append(_row("floor: jacSite + OSQP", rate["floor_us"]))
+        lines.append(_row("  mj_jacSite alone", rate["jacobian_alone_us"]))
+        lines.append(_row("  OSQP's own timers", rate["osqp_internal_us"]))
+        lines.append(_row("OSQP iterations", rate["osqp_iterations"]))
+        tick, floor = rate["tick_us"], rate["floor_us"]
+        lines.append(
+            f"  tick / floor p50 {tick['p50'] / floor['p50']:.2f}; tick p99 / p50 {tick['p99'] / tick['p50']:.2f}; "
+            f"{rate['ticks_per_s']:.0f} ticks/s; whole loop {rate['realtime_factor']:.1f}x real time; "
+            f"held {rate['holds']}"
+        )
+    lines.append("")
+    lines.append(
+        "rate   tick p50  p99  floor p50  converged  ticks (A-close A-far B-close B-far)  final [mm]  "
+        "worst<3mm [mm]  limit viol.  3mm viol.  fixture gave"
+    )
+    for rate in result["rates"]:  # type: ignore[union-attr]
+        t = rate["tracking"]
+        tick, floor = rate["tick_us"], rate["floor_us"]
+        if t is None:
+            lines.append(f"{rate['rate_hz']:>4}  {tick['p50']:>8.1f} {tick['p99']:>5.1f} {floor['p50']:>9.1f}")
+            continue
+        ticks = " ".join(f"{v:>5}" for v in t["ticks_to_converge"].values())
+        lines.append(
+            f"{rate['rate_hz']:>4}  {tick['p50']:>8.1f} {tick['p99']:>5.1f} {floor['p50']:>9.1f}  {t['converged']:>5}/4"
+            f"  {ticks:>38}  {1e3 * t['max_final_error_m']:>10.4f}  {1e3 * t['max_error_after_capture_m']:>14.3f}"
+            f"  {t['limit_violations']:>11}  {t['capture_violations']:>9}  {t['fixture_slack_ticks']:>12}"
+        )
+    if "peers" in result:
+        lines.append("")
+        base = result["peer_baseline_us"]
+        lines.append(
+            f"peer on the same task and limits, {result['rates'][0]['rate_hz']} Hz "  # type: ignore[index]
+            f"(ours: tick + forward kinematics = {base:.1f} us p50)"
+        )
+        for name, p in result["peers"].items():  # type: ignore[union-attr]
+            ratio = result["peer_ratio_p50"][name]  # type: ignore[index]
+            lines.append(
+                _row(name, p["tick_us"])
+                + f"   {ratio:.1f}x ours at p50"
+                + (f", {p['failures']} failed" if p["failures"] else "")
+            )
+    return "\n".join(lines)
+
+
+def format_comparison(result: dict[str, object], baseline: dict[str, object]) -> str:
+    """Ratios of this result to a saved one (new / old), rate by rate."""
+    old_rates = {r["rate_hz"]: r for r in baseline.get("rates", [])}  # type: ignore[union-attr]
+    lines = ["against the saved result (new / old)           p50      p95      p99      max"]
+    for rate in result["rates"]:  # type: ignore[union-attr]
+        old = old_rates.get(rate["rate_hz"])
+        if old is None:
+            lines.append(f"{rate['rate_hz']} Hz: not in the saved result")
+            continue
+        for key in ("tick_us", "floor_us"):
+            cells = " ".join(f"{rate[key][p] / old[key][p]:>8.2f}" for p in ("p50", "p95", "p99", "max"))
+            lines.append(f"  {rate['rate_hz']:>4} Hz {key:<32} {cells}")
+        for name in rate["phases_us"]:
+            if name in old["phases_us"]:
+                cells = " ".join(
+                    f"{rate['phases_us'][name][p] / old['phases_us'][name][p]:>8.2f}"
+                    for p in ("p50", "p95", "p99", "max")
+                )
+                lines.append(f"  {rate['rate_hz']:>4} Hz   {name:<30} {cells}")
+    for name in result.get("peers", {}):  # type: ignore[union-attr]
+        if name in baseline.get("peers", {}):  # type: ignore[operator]
+            new_p50 = result["peers"][name]["tick_us"]["p50"]  # type: ignore[index]
+            old_p50 = baseline["peers"][name]["tick_us"]["p50"]  # type: ignore[index]
+            lines.append(f"  peer {name:<34} {new_p50 / old_p50:>8.2f}")
+    return "\n".join(lines)

@@ -1,0 +1,252 @@
+"""Off-screen rendering for real: frames, the goal marker, GIFs and figures of a short run."""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from iiwa_mj import renderer as renderer_module
+from iiwa_mj.errors import IiwaMjError
+from iiwa_mj.media import (
+    MAX_GIF_BYTES,
+    MEDIA_FILES,
+    GifWriter,
+    MediaOptions,
+    frame_states,
+    load_run,
+    write_media,
+    write_run_media,
+)
+from iiwa_mj.model import ArmModel
+from iiwa_mj.record import RunRecord, save_run
+from iiwa_mj.renderer import GLBackendError, RunRenderer, gl_backend
+from iiwa_mj.scenarios import scenario
+from iiwa_mj.simulation import RunResult, simulate
+
+WIDTH, HEIGHT = 240, 180
+
+NO_GL_LIBRARY = ctypes.util.find_library("EGL") is None and ctypes.util.find_library("OSMesa") is None
+needs_gl = pytest.mark.skipif(
+    NO_GL_LIBRARY,
+    reason="no libEGL or libOSMesa on this machine, so no off-screen GL backend can exist "
+    "(apt-get install libegl1 libgl1-mesa-dri libopengl0, or libosmesa6)",
+)
+
+
+@pytest.fixture(scope="module")
+def short_run(arm: ArmModel) -> RunResult:
+    """A-close for 0.3 s (150 ticks at 500 Hz): the tip moves about 10 cm."""
+    return simulate(scenario("A-close").config(max_time_s=0.3), arm)
+
+
+@pytest.fixture(scope="module")
+def short_record(short_run: RunResult) -> RunRecord:
+    return short_run.record
+
+
+@pytest.fixture(scope="module")
+def run_renderer(arm: ArmModel, short_record: RunRecord) -> Iterator[RunRenderer]:
+    with RunRenderer(arm, short_record, width=WIDTH, height=HEIGHT) as renderer:
+        yield renderer
+
+
+def _frame(renderer: RunRenderer, state: int, **scene: object) -> np.ndarray:
+    renderer.update_scene(state, **scene)  # type: ignore[arg-type]
+    return renderer.render().copy()
+
+
+@needs_gl
+def test_frame_is_not_blank(run_renderer: RunRenderer) -> None:
+    """The first frame shows a scene: many distinct colours, not one flat fill."""
+    frame = _frame(run_renderer, 0)
+    assert frame.shape == (HEIGHT, WIDTH, 3)
+    assert frame.dtype == np.uint8
+    assert frame.std() > 10.0
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 50
+
+
+@needs_gl
+def test_frames_change_as_the_arm_moves(run_renderer: RunRenderer, short_record: RunRecord) -> None:
+    """Without trail or caption, the first and final frames differ where the arm moved."""
+    first = _frame(run_renderer, 0, trail=False, caption=False)
+    last = _frame(run_renderer, short_record.ticks, trail=False, caption=False)
+    again = _frame(run_renderer, 0, trail=False, caption=False)
+    changed = np.any(first != last, axis=2)
+    assert changed.mean() > 0.002
+    # ...and the same state renders the same picture.
+    np.testing.assert_array_equal(first, again)
+
+
+@needs_gl
+def test_goal_marker_is_visible_at_its_projected_pixel(run_renderer: RunRenderer, short_record: RunRecord) -> None:
+    """Rendering with and without the goal differs right where the camera projects the goal, in red."""
+    with_goal = _frame(run_renderer, 0, caption=False, trail=False)
+    col, row = run_renderer.project(short_record.goal)
+    without_goal = _frame(run_renderer, 0, caption=False, trail=False, goal=False)
+    diff = np.any(with_goal != without_goal, axis=2)
+    assert 0 <= col < WIDTH and 0 <= row < HEIGHT
+    rows, cols = np.nonzero(diff)
+    assert rows.size > 0
+    assert abs(rows.mean() - row) < 3.0 and abs(cols.mean() - col) < 3.0
+    assert np.hypot(rows - row, cols - col).max() < 12.0
+    r, g, b = with_goal[int(row), int(col)].astype(int)
+    assert r > g + 40 and r > b + 40
+
+
+@needs_gl
+def test_ellipsoid_is_drawn_around_the_tip(run_renderer: RunRenderer, short_record: RunRecord) -> None:
+    """The linear ellipsoid changes pixels around the projected tip, and only when asked for."""
+    plain = _frame(run_renderer, 0, caption=False)
+    with_ellipsoid = _frame(run_renderer, 0, caption=False, ellipsoid=True)
+    col, row = run_renderer.project(short_record.tip[0])
+    rows, cols = np.nonzero(np.any(plain != with_ellipsoid, axis=2))
+    assert rows.size > 100
+    assert abs(rows.mean() - row) < 15.0 and abs(cols.mean() - col) < 15.0
+
+
+@needs_gl
+def test_renderer_close_is_idempotent_and_final(arm: ArmModel, short_record: RunRecord) -> None:
+    """close() may be called twice; after it, update_scene refuses to run."""
+    renderer = RunRenderer(arm, short_record, width=64, height=48)
+    renderer.close()
+    renderer.close()
+    with pytest.raises(RuntimeError):
+        renderer.update_scene(0)
+
+
+@needs_gl
+def test_render_writes_into_the_given_buffer(run_renderer: RunRenderer) -> None:
+    """render(out=buf) draws into buf and returns it."""
+    buffer = np.zeros((HEIGHT, WIDTH, 3), dtype=np.uint8)
+    run_renderer.update_scene(0)
+    assert run_renderer.render(out=buffer) is buffer
+    assert buffer.std() > 10.0
+
+
+@needs_gl
+def test_write_media_writes_every_file_with_moving_gifs_under_4_mib(
+    arm: ArmModel, short_record: RunRecord, tmp_path: Path
+) -> None:
+    """All six files appear; each GIF plays real time at 10 frames/s, moves, and is under 4 MiB."""
+    calls: list[tuple[int, int, str]] = []
+    options = MediaOptions(width=WIDTH, height=HEIGHT, fps=10)
+    result = write_media(
+        tmp_path, short_record, arm, options=options, title="A-close", progress=lambda *a: calls.append(a)
+    )
+    assert [p.name for p in result.files] == list(MEDIA_FILES)
+    for path in result.files:
+        assert path.is_file() and path.stat().st_size > 0
+    # 0.3 s at 10 frames/s: t = 0, 0.1, 0.2 (the tick at 0.3 s does not exist) and the final state.
+    assert result.frames == 4
+    for name in ("motion.gif", "ellipsoid.gif"):
+        frames = iio.imread(tmp_path / name, index=None)
+        assert frames.shape[:3] == (4, HEIGHT, WIDTH)
+        assert np.any(frames[0] != frames[-1])
+        assert (tmp_path / name).stat().st_size < MAX_GIF_BYTES
+    for name in ("initial.png", "final.png", "metrics.png", "ellipsoids_final.png"):
+        assert iio.imread(tmp_path / name).std() > 5.0
+    assert [c[0] for c in calls] == list(range(1, len(calls) + 1))
+    assert calls[-1][0] == calls[-1][1]
+
+
+@needs_gl
+def test_write_run_media_redraws_a_saved_run(short_run: RunResult, tmp_path: Path) -> None:
+    """A run saved with save_run is read back with its tip offset and its media written beside it."""
+    save_run(tmp_path, short_run.record, short_run.summary, short_run.config.to_dict())
+    record, tip_offset, _ = load_run(tmp_path)
+    assert tip_offset == short_run.config.tip_offset
+    np.testing.assert_array_equal(record.q, short_run.record.q)
+    result = write_run_media(tmp_path, options=MediaOptions(width=96, height=72, max_frames=2))
+    assert result.frames == 2
+    assert all(path.parent == tmp_path and path.is_file() for path in result.files)
+
+
+def test_load_run_of_a_folder_without_a_run_says_how_to_make_one(tmp_path: Path) -> None:
+    """A folder with no record.npz is refused, naming the file and the command that writes it."""
+    with pytest.raises(IiwaMjError, match=r"record\.npz.*iiwa-mj run --out"):
+        load_run(tmp_path)
+
+
+def test_frame_states_follow_real_time_and_end_on_the_final_state(short_record: RunRecord) -> None:
+    """At 10 frames/s in real time a frame shows every 50th tick (500 Hz); the last is the final state."""
+    states, speedup = frame_states(short_record, fps=10.0, speedup=1.0, max_frames=100)
+    assert speedup == 1.0
+    np.testing.assert_array_equal(states, [0, 50, 100, short_record.ticks])
+    capped, faster = frame_states(short_record, fps=10.0, speedup=1.0, max_frames=3)
+    assert len(capped) == 3 and capped[-1] == short_record.ticks and faster > 1.0
+
+
+def test_gif_writer_halves_its_frames_until_the_file_fits(tmp_path: Path) -> None:
+    """Incompressible frames over the size limit are thinned (keeping the last) until the GIF fits."""
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 256, size=(16, 48, 48, 3), dtype=np.uint8)
+    path = tmp_path / "noise.gif"
+    with GifWriter(path, fps=10, max_bytes=25_000) as gif:
+        for frame in frames:
+            gif.append(frame)
+    gif.close()
+    assert path.stat().st_size <= 25_000
+    assert 2 <= gif.frames_written < 16
+    assert len(iio.imread(path, index=None)) == gif.frames_written
+
+
+def test_gif_writer_refuses_frames_that_cannot_fit(tmp_path: Path) -> None:
+    """When even two frames exceed the limit, the writer raises and leaves no file."""
+    rng = np.random.default_rng(1)
+    path = tmp_path / "big.gif"
+    gif = GifWriter(path, fps=10, max_bytes=1_000)
+    for _ in range(4):
+        gif.append(rng.integers(0, 256, size=(64, 64, 3), dtype=np.uint8))
+    with pytest.raises(IiwaMjError):
+        gif.close()
+    assert not path.exists()
+
+
+def test_no_backend_raises_gl_backend_error_naming_the_packages(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With MUJOCO_GL unset and every backend failing, the error names libegl1 and libosmesa6."""
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(renderer_module, "_probe", lambda backend: f"{backend} is broken")
+    gl_backend.cache_clear()
+    try:
+        with pytest.raises(GLBackendError) as info:
+            gl_backend()
+    finally:
+        gl_backend.cache_clear()
+    message = str(info.value)
+    assert "egl is broken" in message and "osmesa is broken" in message
+    assert "libegl1" in message and "libosmesa6" in message
+
+
+def test_media_options_refuse_bad_values() -> None:
+    """Sizes, rates and speeds out of range are refused, naming the field."""
+    for field, value in (("width", 0), ("height", 5000), ("fps", 0.0), ("speedup", float("nan")), ("max_frames", 1)):
+        with pytest.raises(IiwaMjError, match=field):
+            MediaOptions(**{field: value})
+
+
+_FALLBACK_SCRIPT = """
+import os
+from iiwa_mj.renderer import gl_backend
+print(gl_backend(), os.environ["MUJOCO_GL"])
+"""
+
+
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is None, reason="libOSMesa is not installed (libosmesa6)")
+def test_broken_egl_falls_back_to_osmesa() -> None:
+    """With EGL made unusable (no vendor library), the backend chosen is OSMesa."""
+    env = dict(os.environ, __EGL_VENDOR_LIBRARY_FILENAMES=os.devnull)
+    env.pop("MUJOCO_GL", None)
+    env.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run(
+        [sys.executable, "-c", _FALLBACK_SCRIPT], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["osmesa", "osmesa"]
