@@ -22,9 +22,12 @@ LIMIT_TOLERANCE_RAD = 1e-6
 """Largest bound violation [rad] an answer may show and still be commanded
 (after which it is clipped onto the bounds exactly)."""
 
-FIXTURE_TOLERANCE_M = 1e-8
+FIXTURE_TOLERANCE_M = 1e-7
 """A commanded answer that breaks a fixture face by more than this [m] counts as
-a tick where the fixture gave way to the joint limits."""
+a tick where the fixture gave way. OSQP holds a face to about its tolerance
+times a face row's unit ``f`` (1e-6 * 1.8e-2 m at 100 Hz, plus the relative
+term): breaches up to a few 1e-8 m are the solver's accuracy, not the fixture
+yielding; 0.1 um is still 30000 times inside the 3 mm."""
 
 OSQP_SETTINGS: dict[str, object] = {
     "verbose": False,
@@ -195,15 +198,17 @@ class IncrementSolver:
         np.subtract(z, lower, out=slack)
         np.subtract(upper, z, out=other)
         np.minimum(slack, other, out=slack)
-        if not _min(slack) >= -self._tol_z:
+        margin = _min(slack)
+        if not margin >= -self._tol_z:
             if not np.all(np.isfinite(z)):
                 return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
             worst = float(np.max(np.maximum(lower - z, z - upper) * p.scale))
             return self._hold(
                 TickStatus.OUT_OF_BOUNDS, status_text, iterations, solve_time, f"bound broken by {worst:.3g} rad"
             )
-        np.minimum(z, upper, out=z)  # z is the solution's own copy
-        np.maximum(z, lower, out=z)
+        if margin < 0.0:  # within tolerance, but outside: put it on the bounds
+            np.minimum(z, upper, out=z)  # z is the solution's own copy
+            np.maximum(z, lower, out=z)
         excess = 0.0
         if self._has_fixture:
             # The faces without the slack: how far the commanded increment breaks them.
