@@ -9,10 +9,11 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from iiwa_mj import __version__
 from iiwa_mj.bench import DEFAULT_TICKS, DEFAULT_WARMUP, format_comparison, format_report, run_benchmark
-from iiwa_mj.errors import IiwaMjError, InvalidInputError
+from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError
 from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
 from iiwa_mj.media import MediaOptions, write_demo, write_run_media
 from iiwa_mj.model import load_model
@@ -33,6 +34,47 @@ from iiwa_mj.simulation import (
 )
 
 EXIT_BAD_INPUT = 2
+"""Exit status for bad input, as argparse uses for malformed arguments."""
+
+EXIT_FAILED = 1
+"""Exit status when a run failed for another reason (the physics diverged, the solver could not be set up)."""
+
+FIELD_FLAGS: dict[str, str] = {
+    "goal": "--goal",
+    "r": "--r",
+    "tip_offset": "--tip",
+    "q0": "--q0",
+    "q_lower": "--q-lower",
+    "q_upper": "--q-upper",
+    "rate_hz": "--rate",
+    "max_time_s": "--max-time",
+    "tolerance_m": "--tolerance",
+    "gain_per_s": "--gain",
+    "max_tip_speed": "--max-tip-speed",
+    "damping": "--damping",
+    "fixture": "--fixture",
+    "fixture_radius": "--fixture-radius",
+    "fixture_grid": "--fixture-grid",
+    "noise_m": "--noise",
+    "push": "--push",
+    "push.force": "--push FX FY FZ",
+    "push.start_s": "--push T0",
+    "push.duration_s": "--push DURATION",
+    "seed": "--seed",
+    "out": "--out",
+    "ticks": "--ticks",
+    "warmup": "--warmup",
+    "compare": "--compare",
+    "peer": "--peer",
+}
+"""The library's field names (``InvalidInputError.field``) as the flags a user typed."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its error on one line (no usage block), exit status 2 as usual."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _add_controller_options(parser: argparse.ArgumentParser) -> None:
@@ -99,7 +141,7 @@ def _add_controller_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="iiwa-mj",
         description="Drive a simulated KUKA LBR iiwa 14's tool tip to a goal with a per-tick OSQP increment.",
     )
@@ -120,6 +162,22 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--q0", type=float, nargs=7, metavar="Q", default=None, help="start pose [rad] (default the report's q0)"
+    )
+    run.add_argument(
+        "--q-lower",
+        type=float,
+        nargs=7,
+        metavar="Q",
+        default=None,
+        help="software joint lower limits [rad], inside the model's (default the model's, Table 1)",
+    )
+    run.add_argument(
+        "--q-upper",
+        type=float,
+        nargs=7,
+        metavar="Q",
+        default=None,
+        help="software joint upper limits [rad], inside the model's (default the model's, Table 1)",
     )
     run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
     run.add_argument(
@@ -266,6 +324,13 @@ def _fixture_text(fixture: dict[str, object] | None) -> str:
     )
 
 
+def _holds_text(summary: RunSummary) -> str:
+    if not summary.holds:
+        return "0"
+    reasons = ", ".join(f"{name} {count}" for name, count in summary.holds_by_reason.items())
+    return f"{summary.holds} ({reasons})"
+
+
 def _print_summary(summary: RunSummary) -> None:
     rows = [
         ("status", summary.status),
@@ -276,7 +341,7 @@ def _print_summary(summary: RunSummary) -> None:
         ("tool-axis tilt", f"{summary.tilt_deg:.2f} deg (max {summary.max_tilt_deg:.2f})"),
         ("min joint-limit margin", f"{summary.min_limit_margin_rad:.4f} rad"),
         ("max |dq|/(qdot_max dt)", f"{summary.max_speed_ratio:.6f}"),
-        ("held ticks", str(summary.holds)),
+        ("held ticks", _holds_text(summary)),
         ("fixture", _fixture_text(summary.fixture)),
         ("fixture gave way", f"{summary.fixture_slack_ticks} ticks"),
         ("mean OSQP iterations", f"{summary.mean_iterations:.1f}"),
@@ -311,6 +376,18 @@ def _json_ready(obj: object) -> object:
     return obj
 
 
+def _check_out_dir(out: Path | None) -> None:
+    """Refuses an ``--out`` that cannot become a folder, before any work (nothing is created here)."""
+    if out is None:
+        return
+    out = Path(out)
+    for path in (out, *out.parents):
+        if path.exists():
+            if not path.is_dir():
+                raise InvalidInputError("out", f"{path} is a file; accepted: a folder path (new or existing)")
+            break
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     fields: dict[str, object] = {"goal": tuple(args.goal), "r": args.r, "tip_offset": tuple(args.tip)}
     if args.q0 is not None:
@@ -318,9 +395,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.push is not None:
         fx, fy, fz, t0, duration = args.push
         fields["push"] = Push(force=(fx, fy, fz), start_s=t0, duration_s=duration)
+    if args.q_lower is not None:
+        fields["q_lower"] = tuple(args.q_lower)
+    if args.q_upper is not None:
+        fields["q_upper"] = tuple(args.q_upper)
     fields["noise_m"] = args.noise
     fields["seed"] = args.seed
     config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
+    _check_out_dir(args.out)
     result = simulate(config)
     if args.out is not None:
         save_run(args.out, result.record, result.summary, config.to_dict())
@@ -336,6 +418,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     overrides = _controller_overrides(args)
     configs = [(s.name, s.config(**overrides)) for s in SCENARIOS]  # validate every input before any run
+    _check_out_dir(args.out)
     arm = load_model()
     results: list[tuple[str, RunResult]] = []
     if not args.json:
@@ -403,13 +486,31 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def error_line(err: IiwaMjError) -> str:
+    """The one line the CLI prints for a package error, with the flag the user typed for the field.
+
+    ``rate_hz: 300 Hz does not divide...`` becomes ``--rate: 300 Hz does not divide...``.
+    """
+    if isinstance(err, InvalidInputError):
+        return f"iiwa-mj: error: {FIELD_FLAGS.get(err.field, err.field)}: {err.detail}"
+    return f"iiwa-mj: error: {err}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``iiwa-mj``; returns the exit status.
 
-    Bad input (the package's own errors) prints one line on stderr and
-    returns 2, as argparse does for malformed arguments.
+    Bad input prints one line on stderr naming the flag and what it accepts,
+    writes nothing else, and returns 2 (``EXIT_BAD_INPUT``): malformed
+    arguments (argparse's own checks), values the library refuses
+    (:class:`InvalidInputError`) and the package's other input errors (a
+    missing run folder, no GL backend) alike. A run that fails on its own (the
+    physics diverged, :class:`SimulationError`; OSQP refused the problem,
+    :class:`SolverError`) prints one line and returns 1 (``EXIT_FAILED``).
     """
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as done:  # --help, --version, or argparse's one-line error
+        return int(done.code or 0) if not isinstance(done.code, str) else EXIT_BAD_INPUT
     level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     commands = {
@@ -422,8 +523,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return commands[args.command](args)
     except IiwaMjError as err:
-        print(f"iiwa-mj: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        print(error_line(err), file=sys.stderr)
+        return EXIT_FAILED if isinstance(err, SimulationError | SolverError) else EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import SphereFixture
 from iiwa_mj.measurement import Measurement
 from iiwa_mj.model import ArmModel
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
-from iiwa_mj.solver import IncrementSolver, Solution
+from iiwa_mj.solver import AnswerFault, IncrementSolver, Solution
+from iiwa_mj.validation import finite_vector, within_limits
 
 
 class Controller:
@@ -34,9 +34,13 @@ class Controller:
         first: The measurement at the first tick, used to set the solver up.
         fixture: The 3 mm virtual fixture's polytope, or None.
         solver_settings: Overrides of the OSQP settings.
+        solver_fault: For fault-injection tests: a replacement of OSQP's raw
+            answer each tick (:data:`iiwa_mj.solver.AnswerFault`); None in use.
 
     Raises:
-        InvalidInputError: If ``q_cmd0`` is outside the joint limits (field 'q_cmd0').
+        InvalidInputError: If ``goal`` is not 3 finite numbers (field 'goal'),
+            or ``q_cmd0`` is not 7 finite numbers inside the joint limits
+            (field 'q_cmd0').
     """
 
     def __init__(
@@ -49,21 +53,18 @@ class Controller:
         first: Measurement,
         fixture: SphereFixture | None = None,
         solver_settings: dict[str, object] | None = None,
+        solver_fault: AnswerFault | None = None,
     ) -> None:
-        q_cmd0 = np.asarray(q_cmd0, dtype=float)
-        if np.any(q_cmd0 < arm.q_lower) or np.any(q_cmd0 > arm.q_upper):
-            raise InvalidInputError(
-                "q_cmd0",
-                f"{np.round(q_cmd0, 4).tolist()} is outside the joint limits; accepted: "
-                f"{np.round(arm.q_lower, 4).tolist()} <= q_cmd0 <= {np.round(arm.q_upper, 4).tolist()} rad",
-            )
-        self.goal = np.array(goal, dtype=float)
+        goal = finite_vector(goal, "goal", 3, "m")
+        q_cmd0 = finite_vector(q_cmd0, "q_cmd0", arm.nq, "rad")
+        within_limits(q_cmd0, arm.q_lower, arm.q_upper, "q_cmd0")
+        self.goal = goal
         self._q_cmd = q_cmd0.copy()
         self._q_cmd_view = self._q_cmd.view()
         self._q_cmd_view.setflags(write=False)
         self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s)
         self.build(first)
-        self.solver = IncrementSolver(self.problem, solver_settings)
+        self.solver = IncrementSolver(self.problem, solver_settings, solver_fault)
 
     @property
     def q_cmd(self) -> np.ndarray:
@@ -71,8 +72,12 @@ class Controller:
         return self._q_cmd_view
 
     def set_goal(self, goal: np.ndarray) -> None:
-        """Moves the goal; the fixture goes back to its approach rows."""
-        self.goal[:] = goal
+        """Moves the goal; the fixture goes back to its approach rows.
+
+        Raises:
+            InvalidInputError: If ``goal`` is not 3 finite numbers; the old goal is kept.
+        """
+        self.goal[:] = finite_vector(goal, "goal", 3, "m")
         self.problem.reset_capture()
 
     def build(self, meas: Measurement) -> None:

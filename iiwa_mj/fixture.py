@@ -27,11 +27,44 @@ import scipy.optimize
 import scipy.spatial
 
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.validation import finite_number, whole_number
 
 DEFAULT_RADIUS_M = 3e-3
 DEFAULT_GRID = (8, 8)
 MAX_GRID = 32
 """Largest accepted rings or directions per ring: 32 x 32 is already 1024 rows."""
+MIN_RADIUS_M = 1e-4
+"""Smallest accepted fixture radius [m]: 0.1 mm, still 5000 times OSQP's
+resolution on a face row (about 20 nm at 100 Hz)."""
+MAX_RADIUS_M = 0.1
+"""Largest accepted fixture radius [m]: beyond 10 cm it no longer fixes anything."""
+
+
+def check_fixture_parameters(radius: object, grid: object) -> tuple[float, tuple[int, int]]:
+    """The fixture's radius and grid, checked, without building the polytope.
+
+    Args:
+        radius: Sphere radius ``eps`` [m], in ``[MIN_RADIUS_M, MAX_RADIUS_M]``.
+        grid: ``(n, m)``: ``2 <= n <= 32`` rings of ``3 <= m <= 32`` directions.
+
+    Returns:
+        ``(radius, (n, m))`` as a float and two ints.
+
+    Raises:
+        InvalidInputError: Naming 'fixture_radius' or 'fixture_grid' and the accepted range.
+    """
+    radius = finite_number(radius, "fixture_radius", minimum=MIN_RADIUS_M, maximum=MAX_RADIUS_M, unit="m")
+    accepted = f"accepted: N M with 2 <= N <= {MAX_GRID} rings and 3 <= M <= {MAX_GRID} per ring"
+    if isinstance(grid, str | bytes) or not hasattr(grid, "__len__") or len(grid) != 2:  # type: ignore[arg-type]
+        raise InvalidInputError("fixture_grid", f"expected two whole numbers N M, got {grid!r}; {accepted}")
+    try:
+        n = whole_number(grid[0], "fixture_grid")  # type: ignore[index]
+        m = whole_number(grid[1], "fixture_grid")  # type: ignore[index]
+    except InvalidInputError as err:
+        raise InvalidInputError("fixture_grid", f"expected two whole numbers N M, got {grid!r}; {accepted}") from err
+    if not (2 <= n <= MAX_GRID and 3 <= m <= MAX_GRID):
+        raise InvalidInputError("fixture_grid", f"{n} x {m} is out of range; {accepted}")
+    return radius, (n, m)
 
 
 def grid_directions(n: int, m: int) -> np.ndarray:
@@ -133,28 +166,16 @@ def sphere_fixture(radius: float = DEFAULT_RADIUS_M, grid: tuple[int, int] = DEF
     """Builds the inscribed polytope of an ``n x m`` grid.
 
     Args:
-        radius: Sphere radius ``eps`` [m], > 0.
+        radius: Sphere radius ``eps`` [m], in ``[MIN_RADIUS_M, MAX_RADIUS_M]``.
         grid: ``(n, m)`` with ``2 <= n <= 32`` rings and ``3 <= m <= 32`` directions per ring.
 
     Returns:
         The fixture.
 
     Raises:
-        InvalidInputError: If the radius or grid is out of range.
+        InvalidInputError: If the radius or grid is out of range (see :func:`check_fixture_parameters`).
     """
-    try:
-        radius = float(radius)
-    except (TypeError, ValueError) as err:
-        raise InvalidInputError("fixture_radius", f"expected a number [m], got {radius!r}") from err
-    if not (np.isfinite(radius) and radius > 0.0):
-        raise InvalidInputError("fixture_radius", f"must be a finite number > 0 [m], got {radius}")
-    if len(grid) != 2 or not all(isinstance(v, int | np.integer) for v in grid):
-        raise InvalidInputError("fixture_grid", f"expected two whole numbers N M, got {grid!r}")
-    n, m = int(grid[0]), int(grid[1])
-    if not (2 <= n <= MAX_GRID and 3 <= m <= MAX_GRID):
-        raise InvalidInputError(
-            "fixture_grid", f"{n} x {m}; accepted: 2 <= N <= {MAX_GRID} rings, 3 <= M <= {MAX_GRID} per ring"
-        )
+    radius, (n, m) = check_fixture_parameters(radius, grid)
     directions = grid_directions(n, m)
     unit = polytope_vertices(directions, np.ones(len(directions)))
     offset = radius / float(np.max(np.linalg.norm(unit, axis=1)))

@@ -190,9 +190,7 @@ class GifWriter:
         while frames:
             # GIF stores delays in hundredths of a second; round, not truncate.
             delays = [max(20, int(round(d / 10.0)) * 10) for d in durations]
-            frames[0].save(
-                self.path, format="GIF", save_all=True, append_images=frames[1:], duration=delays, loop=0
-            )
+            frames[0].save(self.path, format="GIF", save_all=True, append_images=frames[1:], duration=delays, loop=0)
             size = self.path.stat().st_size
             if size <= self.max_bytes:
                 self.frames_written = len(frames)

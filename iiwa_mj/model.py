@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import mujoco
@@ -10,7 +11,7 @@ import numpy as np
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.kinematics import ScrewChain, revolute_screw
-from iiwa_mj.validation import finite_vector
+from iiwa_mj.validation import finite_vector, joint_limits, positive_vector
 
 JOINT_NAMES: tuple[str, ...] = tuple(f"joint{i}" for i in range(1, 8))
 """The arm's hinge joints, base to flange."""
@@ -30,6 +31,12 @@ DEFAULT_TIP_OFFSET: tuple[float, float, float] = (0.0, 0.0, 0.1)
 
 MAX_TIP_OFFSET_M = 0.5
 """Largest accepted tool length [m]: beyond this the 'tool' outweighs the arm."""
+
+REACH_JOINTS: tuple[str, str, str] = ("joint2", "joint4", "joint6")
+"""Shoulder, elbow and wrist: the joints whose anchors split the arm into
+segments of fixed length (each next anchor lies on the axis of the joint
+between them), so that the tip is never farther from the shoulder than the
+sum of the segments and the wrist-to-tip distance."""
 
 FLANGE_SITE = "flange"
 TIP_SITE = "tool_tip"
@@ -67,6 +74,16 @@ class ArmModel:
         servo_lag_s: Time constant of the position servos, ``kv / kp`` [s]:
             how long a joint takes to close most of a step in its command
             when its inertia is small against ``kv``.
+        shoulder: The shoulder point (joint 2's anchor, on joint 1's axis) in
+            the world [m], (3,): it never moves.
+        reach_m: Farthest the tip can ever be from the shoulder [m]:
+            shoulder-elbow + elbow-wrist + wrist-tip (0.42 + 0.40 + 0.226 m
+            with the default tip). A goal farther than this is unreachable.
+
+    Raises:
+        InvalidInputError: If the limits are malformed: not ``nq`` finite
+            numbers each, a lower limit not below its upper limit, or a speed
+            limit not positive.
     """
 
     model: mujoco.MjModel
@@ -80,6 +97,30 @@ class ArmModel:
     qdot_max: np.ndarray
     goal_mocap_id: int
     servo_lag_s: float
+    shoulder: np.ndarray
+    reach_m: float
+
+    def __post_init__(self) -> None:
+        n = len(self.qpos_adr)
+        joint_limits(self.q_lower, self.q_upper, n)
+        positive_vector(self.qdot_max, "qdot_max", n, "rad/s")
+
+    def with_limits(self, q_lower: object, q_upper: object) -> ArmModel:
+        """This arm with narrower joint position limits (software limits inside the model's ranges).
+
+        Args:
+            q_lower: Lower limits [rad], 7 numbers, each at or above the model's.
+            q_upper: Upper limits [rad], 7 numbers, each at or below the model's.
+
+        Returns:
+            A copy whose ``q_lower`` and ``q_upper`` are the given ones.
+
+        Raises:
+            InvalidInputError: If they are malformed, a lower limit is not
+                below its upper limit, or either leaves the model's ranges.
+        """
+        lower, upper = check_limits_within(q_lower, q_upper, self.q_lower, self.q_upper)
+        return dataclasses.replace(self, q_lower=_readonly(lower), q_upper=_readonly(upper))
 
     @property
     def nq(self) -> int:
@@ -106,12 +147,7 @@ def load_model(
         InvalidInputError: If ``tip_offset`` is not 3 finite numbers within
             ``MAX_TIP_OFFSET_M`` of the flange.
     """
-    offset = finite_vector(tip_offset, "tip_offset", 3)
-    if np.linalg.norm(offset) > MAX_TIP_OFFSET_M:
-        raise InvalidInputError(
-            "tip_offset",
-            f"|offset| = {np.linalg.norm(offset):.3f} m; accepted: at most {MAX_TIP_OFFSET_M} m",
-        )
+    offset = check_tip_offset(tip_offset)
     path = models_dir() / ("scene.xml" if scene else "iiwa14.xml")
     spec = mujoco.MjSpec.from_file(str(path))
     flange = spec.site(FLANGE_SITE)
@@ -142,7 +178,86 @@ def load_model(
         goal_mocap_id=goal_mocap,
         # Position actuators: biasprm = (0, -kp, -kv).
         servo_lag_s=float(np.max(model.actuator_biasprm[:, 2] / model.actuator_biasprm[:, 1])),
+        **_reach(model),
     )
+
+
+def _reach(model: mujoco.MjModel) -> dict[str, object]:
+    """The shoulder point and the reach radius (see ``ArmModel``), read at q = 0."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    anchors = [data.xanchor[model.joint(name).id].copy() for name in REACH_JOINTS]
+    tip = data.site_xpos[model.site(TIP_SITE).id]
+    points = [*anchors, tip]
+    reach = sum(float(np.linalg.norm(b - a)) for a, b in zip(points[:-1], points[1:], strict=True))
+    return {"shoulder": _readonly(anchors[0]), "reach_m": reach}
+
+
+@functools.lru_cache(maxsize=1)
+def _model_ranges() -> tuple[tuple[float, ...], tuple[float, ...]]:
+    arm = load_model(scene=False)
+    return tuple(arm.q_lower.tolist()), tuple(arm.q_upper.tolist())
+
+
+def model_joint_ranges() -> tuple[np.ndarray, np.ndarray]:
+    """The model's joint position ranges [rad], ``(lower, upper)``, (7,) each (Table 1 of the report).
+
+    Read once from ``iiwa14.xml`` and cached: for checking inputs before a model is loaded.
+    """
+    lower, upper = _model_ranges()
+    return np.array(lower), np.array(upper)
+
+
+def check_limits_within(
+    q_lower: object, q_upper: object, model_lower: np.ndarray, model_upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Custom joint limits, checked well formed and inside the model's ranges.
+
+    Args:
+        q_lower: Lower limits [rad], 7 numbers.
+        q_upper: Upper limits [rad], 7 numbers.
+        model_lower: The model's lower limits [rad], (7,).
+        model_upper: The model's upper limits [rad], (7,).
+
+    Returns:
+        ``(lower, upper)`` as new float arrays.
+
+    Raises:
+        InvalidInputError: Naming 'q_lower' or 'q_upper' and the accepted range.
+    """
+    n = len(model_lower)
+    lower, upper = joint_limits(q_lower, q_upper, n)
+    for field, values, outside in (
+        ("q_lower", lower, lower < model_lower - 1e-12),
+        ("q_upper", upper, upper > model_upper + 1e-12),
+    ):
+        if outside.any():
+            i = int(np.flatnonzero(outside)[0])
+            raise InvalidInputError(
+                field,
+                f"joint{i + 1}: {values[i]:.6g} rad is outside the model's range; accepted: "
+                f"[{model_lower[i]:.6g}, {model_upper[i]:.6g}] rad (custom limits may only narrow it)",
+            )
+    return lower, upper
+
+
+def check_tip_offset(tip_offset: object) -> np.ndarray:
+    """The tool tip offset, checked: 3 finite numbers [m] within ``MAX_TIP_OFFSET_M`` of the flange.
+
+    Returns:
+        The offset as a new float array, (3,).
+
+    Raises:
+        InvalidInputError: Naming 'tip_offset' and the accepted length.
+    """
+    offset = finite_vector(tip_offset, "tip_offset", 3, "m")
+    length = float(np.linalg.norm(offset))
+    if length > MAX_TIP_OFFSET_M:
+        raise InvalidInputError(
+            "tip_offset",
+            f"the tool is {length:.3f} m long; accepted: 3 numbers [m] at most {MAX_TIP_OFFSET_M} m from the flange",
+        )
+    return offset
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:

@@ -29,6 +29,10 @@ def _new_figure(width_in: float, height_in: float) -> Figure:
     return figure
 
 
+# Labels are plain text: mathtext would parse each one with pyparsing, which
+# cost a quarter of a second a figure.
+
+
 def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> Figure:
     """Distance error (log axis), isotropy and condition number against tick, linear and angular.
 
@@ -53,11 +57,11 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
 
     tick_rows = np.arange(record.ticks)
     for ax, field, label in (
-        (ax_iso, "isotropy", r"isotropy $\sqrt{\lambda_{max}/\lambda_{min}}$"),
-        (ax_cond, "condition_number", r"condition number $\lambda_{max}/\lambda_{min}$"),
+        (ax_iso, "isotropy", "isotropy √(λmax/λmin)"),
+        (ax_cond, "condition_number", "condition number λmax/λmin"),
     ):
-        ax.plot(tick_rows, getattr(metrics.linear, field), color=LINEAR_COLOR, lw=1.2, label="linear ($J_p$)")
-        ax.plot(tick_rows, getattr(metrics.angular, field), color=ANGULAR_COLOR, lw=1.2, label="angular ($J_r$)")
+        ax.plot(tick_rows, getattr(metrics.linear, field), color=LINEAR_COLOR, lw=1.2, label="linear (Jp)")
+        ax.plot(tick_rows, getattr(metrics.angular, field), color=ANGULAR_COLOR, lw=1.2, label="angular (Jr)")
         ax.set_ylabel(label)
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(True, alpha=0.3)
@@ -67,7 +71,7 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
     return figure
 
 
-def _ellipsoid_surface(m: Manipulability, resolution: int = 28) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _ellipsoid_surface(m: Manipulability, resolution: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     u = np.linspace(0.0, 2.0 * np.pi, resolution)
     v = np.linspace(0.0, np.pi, resolution // 2)
     sphere = np.stack(
@@ -115,8 +119,8 @@ def ellipsoids_figure(linear: Manipulability, angular: Manipulability, title: st
     figure.subplots_adjust(left=0.0, right=0.95, top=0.82, bottom=0.04, wspace=0.15)
     ax_ang = figure.add_subplot(1, 2, 1, projection="3d")
     ax_lin = figure.add_subplot(1, 2, 2, projection="3d")
-    _draw_ellipsoid(ax_ang, angular, ANGULAR_COLOR, "angular ellipsoid ($J_r$)", "rad/rad")
-    _draw_ellipsoid(ax_lin, linear, LINEAR_COLOR, "linear ellipsoid ($J_p$)", "m/rad")
+    _draw_ellipsoid(ax_ang, angular, ANGULAR_COLOR, "angular ellipsoid (Jr)", "rad/rad")
+    _draw_ellipsoid(ax_lin, linear, LINEAR_COLOR, "linear ellipsoid (Jp)", "m/rad")
     if title:
         figure.suptitle(title)
     return figure

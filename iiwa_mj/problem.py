@@ -79,6 +79,7 @@ import scipy.sparse as sp
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import SphereFixture
+from iiwa_mj.validation import finite_number, joint_limits, positive_vector
 
 DEFAULT_GAIN_PER_S = 2.5
 """Default position gain [1/s]: the per-tick gain is ``gain * dt``."""
@@ -88,6 +89,15 @@ DEFAULT_DAMPING = 1e-4
 
 DEFAULT_MAX_TIP_SPEED = 0.5
 """Default cap on the tip speed one step asks for [m/s]."""
+
+MAX_R = 100.0
+"""Largest accepted axis weight [m^2/rad^2]: at 100 a tilt of 1 mrad already
+costs as much as 10 mm of tip error, and beyond a few hundred OSQP's
+iterations climb into the thousands and ticks start to be held."""
+
+MAX_DAMPING = 1e-2
+"""Largest accepted damping [m^2/rad^2]: at 1e-2 a joint direction moving the
+tip by less than 0.1 m/rad is already held back; much more and the arm crawls."""
 
 INFINITY = 1e30
 """OSQP's infinity (OSQP_INFTY): an absent bound."""
@@ -104,12 +114,18 @@ class ObjectiveWeights:
     """The knobs of the objective.
 
     Attributes:
-        r: Axis weight ``eta / zeta`` [m^2/rad^2]; 0 is the report's Part A.
-        gain_per_s: Position gain [1/s]; the per-tick gain is ``gain_per_s * dt``
-            and must come out in (0, 1].
-        damping: Damping ``lambda`` [m^2/rad^2].
-        max_tip_speed: Cap on the tip speed a step asks for [m/s]: the step
-            target ``g (t - p)`` is shortened to at most ``max_tip_speed * dt``.
+        r: Axis weight ``eta / zeta`` [m^2/rad^2] in ``[0, MAX_R]``; 0 is the
+            report's Part A.
+        gain_per_s: Position gain [1/s], > 0; the per-tick gain is
+            ``gain_per_s * dt`` and must come out in (0, 1] (checked by
+            :class:`IncrementProblem`, which knows ``dt``).
+        damping: Damping ``lambda`` [m^2/rad^2] in ``[0, MAX_DAMPING]``.
+        max_tip_speed: Cap on the tip speed a step asks for [m/s], > 0: the
+            step target ``g (t - p)`` is shortened to at most ``max_tip_speed * dt``.
+
+    Raises:
+        InvalidInputError: If a weight is not a finite number in its range
+            (the message names it and gives the range).
     """
 
     r: float = 0.0
@@ -118,18 +134,14 @@ class ObjectiveWeights:
     max_tip_speed: float = DEFAULT_MAX_TIP_SPEED
 
     def __post_init__(self) -> None:
-        for name in ("r", "gain_per_s", "damping", "max_tip_speed"):
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise InvalidInputError(name, f"must be a finite number, got {value}")
-        if self.r < 0.0:
-            raise InvalidInputError("r", f"must be >= 0 (0 = position only), got {self.r}")
-        if self.gain_per_s <= 0.0:
-            raise InvalidInputError("gain_per_s", f"must be > 0 [1/s], got {self.gain_per_s}")
-        if self.damping < 0.0:
-            raise InvalidInputError("damping", f"must be >= 0, got {self.damping}")
-        if self.max_tip_speed <= 0.0:
-            raise InvalidInputError("max_tip_speed", f"must be > 0 [m/s], got {self.max_tip_speed}")
+        checks = (
+            ("r", {"minimum": 0.0, "maximum": MAX_R, "unit": "m^2/rad^2"}),
+            ("gain_per_s", {"minimum": 0.0, "strict": True, "unit": "/s"}),
+            ("damping", {"minimum": 0.0, "maximum": MAX_DAMPING, "unit": "m^2/rad^2"}),
+            ("max_tip_speed", {"minimum": 0.0, "strict": True, "unit": "m/s"}),
+        )
+        for name, bounds in checks:
+            object.__setattr__(self, name, finite_number(getattr(self, name), name, **bounds))  # type: ignore[arg-type]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -188,6 +200,12 @@ class IncrementProblem:
         weights: Objective weights.
         fixture: The virtual fixture's polytope, or None for none.
         servo_lag_s: The servos' time constant ``tau`` [s], for the fixture.
+
+    Raises:
+        InvalidInputError: If the limits are not ``n`` finite numbers each, a
+            lower limit is not below its upper limit, a speed limit is not
+            positive, ``dt`` is not a positive finite period, or the per-tick
+            gain ``gain_per_s * dt`` leaves (0, 1].
     """
 
     def __init__(
@@ -200,9 +218,11 @@ class IncrementProblem:
         fixture: SphereFixture | None = None,
         servo_lag_s: float = 0.0,
     ) -> None:
-        n = len(q_lower)
+        n = int(np.size(q_lower))
+        if n < 1:
+            raise InvalidInputError("q_lower", "no joints; accepted: one finite number [rad] per joint")
         self.n = n
-        self.dt = float(dt)
+        self.dt = finite_number(dt, "dt", minimum=0.0, strict=True, maximum=1.0, unit="s")
         self.weights = weights
         self.gain = weights.gain_per_s * self.dt
         if not 0.0 < self.gain <= 1.0:
@@ -211,9 +231,10 @@ class IncrementProblem:
                 f"gain_per_s * dt = {self.gain:g} must lie in (0, 1]; "
                 f"accepted gain_per_s at this rate: (0, {1.0 / self.dt:g}]",
             )
-        self.q_lower = np.asarray(q_lower, dtype=float)
-        self.q_upper = np.asarray(q_upper, dtype=float)
-        self.scale = np.asarray(qdot_max, dtype=float) * self.dt  # s [rad per unit z]
+        self.q_lower, self.q_upper = joint_limits(q_lower, q_upper, n)
+        qdot_max = positive_vector(qdot_max, "qdot_max", n, "rad/s")
+        servo_lag_s = finite_number(servo_lag_s, "servo_lag_s", minimum=0.0, unit="s")
+        self.scale = qdot_max * self.dt  # s [rad per unit z]
         self._inv_scale = 1.0 / self.scale
         self._f = float(np.sqrt(np.mean(self.scale**2)))  # metres per unit of y (and of sigma)
         self._col_scale = self.scale / self._f

@@ -12,7 +12,12 @@ from pathlib import Path
 import numpy as np
 
 from iiwa_mj.fixture import SphereFixture
-from iiwa_mj.solver import FIXTURE_TOLERANCE_M, TickStatus
+from iiwa_mj.solver import FIXTURE_TOLERANCE_M, OSQP_STATUS_NAMES, UNKNOWN_OSQP_STATUS, TickStatus, hold_reason
+
+RUN_STATUSES = ("converged", "unreachable", "stuck", "time_limit")
+"""How a run can end (``RunSummary.status``); only 'converged' is converged."""
+
+_OSQP_SOLVED = next(code for code, name in OSQP_STATUS_NAMES.items() if name == "solved")
 
 CAPTURE_RADIUS_M = 3e-3
 """The 3 mm sphere: once the tip is this close it must stay this close."""
@@ -39,7 +44,8 @@ class RunRecord:
         tool_axis: Measured tool axis, unit, (N, 3).
         jac_pos: Tip linear Jacobian ``Jp`` the tick used [m/rad], (N, 3, 7).
         jac_rot: Tip angular Jacobian ``Jr`` the tick used, (N, 3, 7).
-        status: :class:`TickStatus` code, (N,).
+        status: :class:`TickStatus` code, (N,): 0 commanded, else held.
+        osqp_status: OSQP's status value, (N,) (``solver.OSQP_STATUS_NAMES``; 1 is solved).
         iterations: OSQP iterations, (N,).
         solve_time_s: OSQP's internal solve time [s], (N,).
         fixture_excess_m: How far the commanded answer broke the worst fixture
@@ -68,6 +74,7 @@ class RunRecord:
     jac_pos: np.ndarray
     jac_rot: np.ndarray
     status: np.ndarray
+    osqp_status: np.ndarray
     iterations: np.ndarray
     solve_time_s: np.ndarray
     fixture_excess_m: np.ndarray
@@ -115,12 +122,28 @@ class RunRecord:
 
     @classmethod
     def load_npz(cls, path: Path) -> RunRecord:
-        """Reads a record written by :meth:`save_npz`."""
+        """Reads a record written by :meth:`save_npz`.
+
+        A record saved before ``osqp_status`` was kept gets it from ``status``:
+        solved where commanded, ``UNKNOWN_OSQP_STATUS`` (counted as 'unknown') where held.
+        """
         with np.load(path) as npz:
-            values = {f.name: npz[f.name] for f in dataclasses.fields(cls)}
+            values = {f.name: npz[f.name] for f in dataclasses.fields(cls) if f.name in npz.files}
+        if "osqp_status" not in values:
+            solved = values["status"] == TickStatus.SOLVED
+            values["osqp_status"] = np.where(solved, _OSQP_SOLVED, UNKNOWN_OSQP_STATUS).astype(np.int8)
         for name in ("final_t",):
             values[name] = float(values[name])
         return cls(**values)
+
+    def holds_by_reason(self) -> dict[str, int]:
+        """Held ticks counted by why (``solver.hold_reason``: OSQP's status name, 'not_finite', 'out_of_bounds')."""
+        held = np.flatnonzero(self.status != TickStatus.SOLVED)
+        counts: dict[str, int] = {}
+        for status, code in zip(self.status[held].tolist(), self.osqp_status[held].tolist(), strict=True):
+            reason = hold_reason(status, code)
+            counts[reason] = counts.get(reason, 0) + 1
+        return dict(sorted(counts.items()))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,8 +151,12 @@ class RunSummary:
     """The figures of a run that scripts rely on (``to_dict`` keys are stable).
 
     Attributes:
-        status: 'converged' or 'time_limit'.
-        converged: Tip within tolerance and at rest before the time limit.
+        status: How the run ended, one of :data:`RUN_STATUSES`: 'converged'
+            (tip within tolerance and at rest), 'unreachable' (stalled with the
+            goal beyond the arm's reach sphere), 'stuck' (stalled inside it: the
+            joint limits or the floor keep the tip away), 'time_limit'. The
+            stall rule is :mod:`iiwa_mj.progress`'s.
+        converged: ``status == 'converged'``.
         ticks: Control ticks run.
         sim_time_s: Simulated time at the end [s].
         final_error_m: Tip distance to the goal at the end [m].
@@ -141,6 +168,8 @@ class RunSummary:
             to its limit over the run [rad]; negative would be a violation.
         max_speed_ratio: Largest ``|dq_i| / (qdot_max_i dt)`` over the run.
         holds: Ticks whose answer was rejected and the command held.
+        holds_by_reason: ``holds`` split by reason (:meth:`RunRecord.holds_by_reason`);
+            its counts add up to ``holds``.
         fixture: The fixture's description (radius, grid, rows, offset, inner
             radius), or None when it was off.
         fixture_slack_ticks: Ticks whose commanded answer broke a fixture face
@@ -162,6 +191,7 @@ class RunSummary:
     min_limit_margin_rad: float
     max_speed_ratio: float
     holds: int
+    holds_by_reason: dict[str, int]
     fixture: dict[str, object] | None
     fixture_slack_ticks: int
     mean_iterations: float
@@ -188,7 +218,12 @@ def summarize(
 
     Returns:
         The summary.
+
+    Raises:
+        ValueError: If ``status`` is not one of :data:`RUN_STATUSES`.
     """
+    if status not in RUN_STATUSES:
+        raise ValueError(f"run status {status!r}; accepted: {list(RUN_STATUSES)}")
     errors = record.errors_with_final()
     inside = np.flatnonzero(errors <= CAPTURE_RADIUS_M)
     after_capture = float(errors[inside[0] :].max()) if inside.size else None
@@ -213,6 +248,7 @@ def summarize(
         min_limit_margin_rad=margin,
         max_speed_ratio=speed_ratio,
         holds=int(np.count_nonzero(record.status != TickStatus.SOLVED)),
+        holds_by_reason=record.holds_by_reason(),
         fixture=None if fixture is None else fixture.describe(),
         fixture_slack_ticks=int(np.count_nonzero(record.fixture_excess_m > FIXTURE_TOLERANCE_M)),
         mean_iterations=mean_iterations,

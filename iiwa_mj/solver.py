@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import logging
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -47,17 +48,94 @@ OSQP_SETTINGS: dict[str, object] = {
 """OSQP settings used for every tick."""
 
 
+_STATUSES: tuple[tuple[osqp.SolverStatus, str, str], ...] = (
+    (osqp.SolverStatus.OSQP_SOLVED, "solved", "solved"),
+    (osqp.SolverStatus.OSQP_SOLVED_INACCURATE, "solved_inaccurate", "solved inaccurate"),
+    (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, "primal_infeasible", "primal infeasible"),
+    (
+        osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+        "primal_infeasible_inaccurate",
+        "primal infeasible inaccurate",
+    ),
+    (osqp.SolverStatus.OSQP_DUAL_INFEASIBLE, "dual_infeasible", "dual infeasible"),
+    (osqp.SolverStatus.OSQP_DUAL_INFEASIBLE_INACCURATE, "dual_infeasible_inaccurate", "dual infeasible inaccurate"),
+    (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, "max_iter", "maximum iterations reached"),
+    (osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED, "time_limit", "run time limit reached"),
+    (osqp.SolverStatus.OSQP_NON_CVX, "non_convex", "problem non convex"),
+    (osqp.SolverStatus.OSQP_SIGINT, "interrupted", "interrupted"),
+    (osqp.SolverStatus.OSQP_UNSOLVED, "unsolved", "unsolved"),
+)
+
+OSQP_STATUS_NAMES: dict[int, str] = {int(status): name for status, name, _ in _STATUSES}
+"""Every OSQP status, by its value, as the short name holds are counted under.
+Only ``solved`` may be commanded; every other status is a hold. A value OSQP
+adds later is held too, named ``osqp_status_<value>``."""
+
+OSQP_STATUS_TEXT: dict[int, str] = {int(status): text for status, _, text in _STATUSES}
+"""OSQP's own words for each status value (its ``info.status``)."""
+
+
+UNKNOWN_OSQP_STATUS = 0
+"""Stands for OSQP's status where it was not kept (records saved before it was); OSQP has no status 0."""
+
+
+def osqp_status_name(status_val: int) -> str:
+    """The short name of an OSQP status value (:data:`OSQP_STATUS_NAMES`), for any value ('unknown' for 0)."""
+    if int(status_val) == UNKNOWN_OSQP_STATUS:
+        return "unknown"
+    return OSQP_STATUS_NAMES.get(int(status_val), f"osqp_status_{int(status_val)}")
+
+
 class TickStatus(enum.IntEnum):
     """What a tick did with its answer. Zero is the only commanded outcome."""
 
     SOLVED = 0
     """Solved, finite, within bounds: commanded."""
     NOT_SOLVED = 1
-    """OSQP returned another status (infeasible, max iterations, inaccurate...): held."""
+    """OSQP returned another status (infeasible, max iterations, inaccurate...): held.
+    Which one is in ``Solution.osqp_code`` and the record's ``osqp_status``."""
     NOT_FINITE = 2
-    """The answer held a NaN or infinity: held."""
+    """OSQP said solved but the answer held a NaN or infinity: held."""
     OUT_OF_BOUNDS = 3
-    """The answer broke a limit by more than LIMIT_TOLERANCE_RAD: held."""
+    """OSQP said solved but the answer broke a limit by more than LIMIT_TOLERANCE_RAD: held."""
+
+
+def hold_reason(status: int, osqp_code: int) -> str:
+    """The name a held tick is counted under in a summary's ``holds_by_reason``.
+
+    Args:
+        status: The tick's :class:`TickStatus` value (not ``SOLVED``).
+        osqp_code: OSQP's status value for the tick.
+
+    Returns:
+        OSQP's status name (:func:`osqp_status_name`) for ``NOT_SOLVED``;
+        'not_finite' or 'out_of_bounds' for an answer OSQP called solved.
+    """
+    if status == TickStatus.NOT_SOLVED:
+        return osqp_status_name(osqp_code)
+    return TickStatus(status).name.lower()
+
+
+class RawAnswer(NamedTuple):
+    """What one OSQP run returned, before any check (the fault-injection seam's currency).
+
+    Attributes:
+        status_val: OSQP's status value (``osqp.SolverStatus``).
+        x: The primal answer, ``(z, y[, sigma])``, (nx,).
+        iterations: ADMM iterations taken.
+        solve_time_s: OSQP's internal solve time [s].
+    """
+
+    status_val: int
+    x: np.ndarray
+    iterations: int
+    solve_time_s: float
+
+
+AnswerFault = Callable[[RawAnswer], RawAnswer]
+"""A replacement of OSQP's answer, for tests: given what OSQP returned, what
+:meth:`IncrementSolver.check` is to see instead (a NaN, an infeasible status,
+an answer past a bound...)."""
 
 
 class Solution(NamedTuple):
@@ -72,6 +150,7 @@ class Solution(NamedTuple):
         reason: Why it was held, empty when solved.
         fixture_excess_m: How far the commanded answer breaks the worst
             fixture face [m] (<= 0: none broken; 0 without a fixture).
+        osqp_code: OSQP's status value (``osqp.SolverStatus``; 1 is solved).
     """
 
     status: TickStatus
@@ -81,6 +160,7 @@ class Solution(NamedTuple):
     solve_time_s: float
     reason: str = ""
     fixture_excess_m: float = 0.0
+    osqp_code: int = int(_SOLVED)
 
     @property
     def fixture_gave(self) -> bool:
@@ -99,15 +179,24 @@ class IncrementSolver:
     The problem must have been built once before construction: its first QP
     fixes the sparsity pattern that every later tick updates in place.
 
+    A held answer (see :meth:`check`) also restarts OSQP: its warm start goes
+    back to zero and its step size ``rho`` to the setting's, so that an answer
+    full of NaN (from a NaN in the data, say) does not poison every later tick.
+
     Args:
         problem: The problem whose buffers are read at each solve.
         settings: Overrides of :data:`OSQP_SETTINGS`.
+        fault: For tests: a replacement of each raw answer (:data:`AnswerFault`),
+            applied after OSQP runs and before the answer is checked. None (the
+            default) leaves :meth:`run` exactly as it is.
 
     Raises:
         SolverError: If OSQP rejects the problem at setup.
     """
 
-    def __init__(self, problem: IncrementProblem, settings: dict[str, object] | None = None) -> None:
+    def __init__(
+        self, problem: IncrementProblem, settings: dict[str, object] | None = None, fault: AnswerFault | None = None
+    ) -> None:
         self.problem = problem
         self.settings = {**OSQP_SETTINGS, **(settings or {})}
         self._osqp = osqp.OSQP()
@@ -142,6 +231,13 @@ class IncrementSolver:
         self._solve_time = 0.0
         self.last_info: object = None
         """OSQP's info of the last run (status, iterations, timers)."""
+        self._restart_x = np.zeros(problem.nx)
+        self._restart_y = np.zeros(problem.m)
+        self._rho = float(self.settings.get("rho", 0.1))  # type: ignore[arg-type]
+        self._fault = fault
+        if fault is not None:
+            # An instance attribute: the default path keeps the plain method.
+            self.run = self._run_with_fault  # type: ignore[method-assign]
 
     @property
     def direct(self) -> bool:
@@ -176,18 +272,29 @@ class IncrementSolver:
         self._solve_time = info.solve_time
         self._x = x
 
+    def _run_with_fault(self) -> None:
+        IncrementSolver.run(self)
+        raw = self._fault(RawAnswer(int(self._status_val), self._x, self._iterations, self._solve_time))  # type: ignore[misc]
+        self._status_val = raw.status_val
+        self._x = np.array(raw.x, dtype=float)
+        self._iterations = raw.iterations
+        self._solve_time = raw.solve_time_s
+
     def check(self) -> Solution:
         """Checks the last answer and turns it into what may be commanded.
 
         Returns:
             The checked solution. Anything but a solved, finite answer within
             ``LIMIT_TOLERANCE_RAD`` of every joint bound comes back with a hold
-            status and a zero increment; a valid answer is clipped onto the
-            joint bounds, which are hard, and its fixture faces are measured.
+            status and a zero increment (every OSQP status other than solved,
+            :data:`OSQP_STATUS_NAMES`, is ``NOT_SOLVED``); a valid answer is
+            clipped onto the joint bounds, which are hard, and its fixture
+            faces are measured.
         """
         iterations, solve_time = self._iterations, self._solve_time
         if self._status_val != _SOLVED:
-            status_text = str(self.last_info.status)  # type: ignore[attr-defined]
+            code = int(self._status_val)
+            status_text = OSQP_STATUS_TEXT.get(code, f"status {code}")
             return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
         status_text = "solved"
         p, n = self.problem, self._n
@@ -226,4 +333,10 @@ class IncrementSolver:
 
     def _hold(self, status: TickStatus, osqp_status: str, iterations: int, solve_time: float, reason: str) -> Solution:
         logger.debug("tick held: %s", reason)
-        return Solution(status, self._zero, osqp_status, iterations, solve_time, reason)
+        self._restart()
+        return Solution(status, self._zero, osqp_status, iterations, solve_time, reason, 0.0, int(self._status_val))
+
+    def _restart(self) -> None:
+        """Warm start from zero and the configured rho: a failed run's iterate may be NaN or diverged."""
+        self._osqp.warm_start(x=self._restart_x, y=self._restart_y)
+        self._osqp.update_settings(rho=self._rho)

@@ -90,26 +90,55 @@ def test_scenarios_table_has_one_row_each(capsys: pytest.CaptureFixture[str]) ->
 
 
 @pytest.mark.parametrize(
-    ("args", "field"),
+    ("args", "flag"),
     [
-        (["run", "--goal", "0", "0", "1", "--rate", "300"], "rate_hz"),
-        (["run", "--goal", "0", "0", "nan"], "goal"),
-        (["run", "--goal", "0", "0", "1", "--r", "-1"], "r"),
-        (["run", "--goal", "0", "0", "1", "--tip", "0", "0", "2"], "tip_offset"),
-        (["scenarios", "--rate", "7"], "rate_hz"),
+        (["run", "--goal", "0", "0", "1", "--rate", "300"], "--rate"),
+        (["run", "--goal", "0", "0", "nan"], "--goal"),
+        (["run", "--goal", "0", "0", "1", "--r", "-1"], "--r"),
+        (["run", "--goal", "0", "0", "1", "--tip", "0", "0", "2"], "--tip"),
+        (["scenarios", "--rate", "7"], "--rate"),
     ],
 )
 def test_bad_input_prints_one_line_and_exits_2(
-    args: list[str], field: str, tmp_path, capsys: pytest.CaptureFixture[str]
+    args: list[str], flag: str, tmp_path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Bad input exits 2 with one line on stderr naming the field, and writes no output folder."""
+    """Bad input exits 2 with one line on stderr naming the flag typed, and writes no output folder."""
     out = tmp_path / "never"
     assert main([*args, "--out", str(out)]) == 2
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
-    assert len(lines) == 1 and field in lines[0]
+    assert len(lines) == 1 and lines[0].startswith(f"iiwa-mj: error: {flag}: ")
     assert captured.out == ""
     assert not out.exists()
+
+
+def test_malformed_arguments_print_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    """An argument argparse itself refuses (too few numbers) gives one stderr line, no usage block, status 2."""
+    assert main(["run", "--goal", "0", "0"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert lines == ["iiwa-mj run: error: argument --goal: expected 3 arguments (see iiwa-mj run --help)"]
+    assert captured.out == ""
+
+
+def test_diverged_physics_exits_1_with_one_line_and_no_output(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A push the physics cannot take ends the run with status 1, one line naming MuJoCo's warning, no --out folder."""
+    out = tmp_path / "run"
+    args = ["run", "--goal", "0.3", "0.5", "0.7", "--push", "1e9", "0", "0", "0.1", "0.05", "--max-time", "0.3"]
+    assert main([*args, "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and "mjWARN_BADQACC" in lines[0]
+    assert captured.out == ""
+    assert not out.exists()
+
+
+def test_unreachable_goal_is_reported_by_status(capsys: pytest.CaptureFixture[str]) -> None:
+    """`run --json` to a goal beyond the reach sphere ends with status 'unreachable', not converged, exit 0."""
+    assert main(["run", "--goal", "0", "0", "2", "--q0", *["0"] * 7, "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["status"] == "unreachable" and summary["converged"] is False
+    assert summary["holds"] == sum(summary["holds_by_reason"].values())
 
 
 def test_console_script_entry_point_runs() -> None:

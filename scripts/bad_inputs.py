@@ -1,0 +1,355 @@
+"""Every bad input tried, what the library raises and what the CLI prints: the README's table.
+
+Each case is a call into the library (which must raise ``InvalidInputError``
+naming the field and the accepted values) and, where the CLI can express it,
+the ``iiwa-mj`` arguments (which must exit 2 with one line on stderr naming
+the flag). ``tests/test_bad_input.py`` checks every case; this script prints
+them as a Markdown table from real output.
+
+Run: ``python scripts/bad_inputs.py``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from iiwa_mj.cli import main as cli_main
+from iiwa_mj.controller import Controller
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.fixture import sphere_fixture
+from iiwa_mj.measurement import Sensor
+from iiwa_mj.model import Q0, QDOT_MAX, load_model
+from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.simulation import Push, RunConfig, simulate
+
+FILE = "{file}"
+"""Stands for a file that exists, in CLI arguments (:func:`cli_result` makes one)."""
+
+GOAL = (0.3, 0.5, 0.7)
+RUN = ["run", "--goal", "0.3", "0.5", "0.7"]
+Q_UPPER = np.deg2rad([170, 120, 170, 120, 170, 120, 175])
+
+
+@dataclasses.dataclass(frozen=True)
+class BadInput:
+    """One bad input.
+
+    Attributes:
+        what: What is wrong, for the table.
+        call: The library call that must raise ``InvalidInputError``.
+        field: The field the error must name.
+        cli: The ``iiwa-mj`` arguments for the same input, or None where the
+            CLI cannot express it (argparse's types make some impossible).
+        flag: What the CLI's line must name (a flag, or argparse's 'argument --flag').
+    """
+
+    what: str
+    call: Callable[[], object] | None
+    field: str | None
+    cli: list[str] | None = None
+    flag: str | None = None
+
+
+def _config(**kwargs: object) -> Callable[[], object]:
+    return lambda: RunConfig(**{"goal": GOAL, **kwargs})  # type: ignore[arg-type]
+
+
+def _q0_with(index: int, value: float) -> tuple[float, ...]:
+    q = list(Q0)
+    q[index] = value
+    return tuple(q)
+
+
+def _qs(values: tuple[float, ...]) -> list[str]:
+    return [f"{v:g}" for v in values]
+
+
+def _arm_lower_above_upper() -> object:
+    arm = load_model()
+    return dataclasses.replace(arm, q_lower=np.r_[1.0, arm.q_lower[1:]], q_upper=np.r_[0.5, arm.q_upper[1:]])
+
+
+def _set_goal_nan() -> object:
+    arm = load_model()
+    data = mujoco.MjData(arm.model)
+    data.qpos[arm.qpos_adr] = Q0
+    mujoco.mj_forward(arm.model, data)
+    controller = Controller(arm, 1 / 500, ObjectiveWeights(), np.array(GOAL), Q0, Sensor(arm).read(data))
+    controller.set_goal(np.array([0.3, np.nan, 0.7]))
+    return controller
+
+
+NARROW_LOWER = (-1.0, -1.0, -1.0, 1.0, -1.0, -1.0, -1.0)
+NARROW_UPPER = (1.0, 1.0, 1.0, 2.0, 1.0, 1.0, 1.0)
+
+CASES: tuple[BadInput, ...] = (
+    BadInput(
+        "goal with a NaN", _config(goal=(0.3, float("nan"), 0.7)), "goal", [*RUN[:2], "0.3", "nan", "0.7"], "--goal"
+    ),
+    BadInput(
+        "goal with an infinity",
+        _config(goal=(0.3, 0.5, float("inf"))),
+        "goal",
+        [*RUN[:2], "0.3", "0.5", "inf"],
+        "--goal",
+    ),
+    BadInput("goal of 2 numbers", _config(goal=(0.3, 0.5)), "goal", [*RUN[:2], "0.3", "0.5"], "argument --goal"),
+    BadInput("goal not numbers", _config(goal="far"), "goal", [*RUN[:2], "0.3", "0.5", "far"], "argument --goal"),
+    BadInput("r negative", _config(r=-1.0), "r", [*RUN, "--r", "-1"], "--r"),
+    BadInput("r NaN", _config(r=float("nan")), "r", [*RUN, "--r", "nan"], "--r"),
+    BadInput("r above 100", _config(r=1e4), "r", [*RUN, "--r", "1e4"], "--r"),
+    BadInput("rate not dividing the physics rate", _config(rate_hz=300), "rate_hz", [*RUN, "--rate", "300"], "--rate"),
+    BadInput("rate zero", _config(rate_hz=0), "rate_hz", [*RUN, "--rate", "0"], "--rate"),
+    BadInput("rate negative", _config(rate_hz=-500), "rate_hz", [*RUN, "--rate", "-500"], "--rate"),
+    BadInput("rate above 2 kHz", _config(rate_hz=4000), "rate_hz", [*RUN, "--rate", "4000"], "--rate"),
+    BadInput("rate not whole", _config(rate_hz=500.5), "rate_hz", [*RUN, "--rate", "500.5"], "argument --rate"),
+    BadInput(
+        "tip offset of 2 numbers",
+        _config(tip_offset=(0.0, 0.1)),
+        "tip_offset",
+        [*RUN, "--tip", "0", "0.1"],
+        "argument --tip",
+    ),
+    BadInput(
+        "tip offset NaN",
+        _config(tip_offset=(0.0, 0.0, float("nan"))),
+        "tip_offset",
+        [*RUN, "--tip", "0", "0", "nan"],
+        "--tip",
+    ),
+    BadInput(
+        "tip offset 2 m (absurd)",
+        _config(tip_offset=(0.0, 0.0, 2.0)),
+        "tip_offset",
+        [*RUN, "--tip", "0", "0", "2"],
+        "--tip",
+    ),
+    BadInput("start of 6 numbers", _config(q0=(0.0,) * 6), "q0", [*RUN, "--q0", *["0"] * 6], "argument --q0"),
+    BadInput(
+        "start with a NaN",
+        _config(q0=_q0_with(0, float("nan"))),
+        "q0",
+        [*RUN, "--q0", *_qs(_q0_with(0, float("nan")))],
+        "--q0",
+    ),
+    BadInput(
+        "start outside the joint limits",
+        _config(q0=_q0_with(1, 2.2)),
+        "q0",
+        [*RUN, "--q0", *_qs(_q0_with(1, 2.2))],
+        "--q0",
+    ),
+    BadInput(
+        "start outside custom limits",
+        _config(q_lower=NARROW_LOWER, q_upper=NARROW_UPPER, q0=(0.0,) * 7),
+        "q0",
+        [*RUN, "--q-lower", *_qs(NARROW_LOWER), "--q-upper", *_qs(NARROW_UPPER), "--q0", *["0"] * 7],
+        "--q0",
+    ),
+    BadInput(
+        "joint limits: lower above upper",
+        _config(q_lower=(1.0, *NARROW_LOWER[1:]), q_upper=(0.5, *NARROW_UPPER[1:])),
+        "q_lower",
+        [*RUN, "--q-lower", "1", *_qs(NARROW_LOWER[1:]), "--q-upper", "0.5", *_qs(NARROW_UPPER[1:])],
+        "--q-lower",
+    ),
+    BadInput(
+        "joint limit beyond the model's",
+        _config(q_upper=(3.5, *NARROW_UPPER[1:])),
+        "q_upper",
+        [*RUN, "--q-upper", "3.5", *_qs(NARROW_UPPER[1:])],
+        "--q-upper",
+    ),
+    BadInput(
+        "joint limits with a NaN",
+        _config(q_lower=(float("nan"),) * 7),
+        "q_lower",
+        [*RUN, "--q-lower", *["nan"] * 7],
+        "--q-lower",
+    ),
+    BadInput("model limits: lower above upper", _arm_lower_above_upper, "q_lower"),
+    BadInput(
+        "problem limits: lower above upper",
+        lambda: IncrementProblem(Q_UPPER, -Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights()),
+        "q_lower",
+    ),
+    BadInput(
+        "problem speed limit zero",
+        lambda: IncrementProblem(-Q_UPPER, Q_UPPER, np.r_[0.0, QDOT_MAX[1:]], 1 / 500, ObjectiveWeights()),
+        "qdot_max",
+    ),
+    BadInput("max time zero", _config(max_time_s=0.0), "max_time_s", [*RUN, "--max-time", "0"], "--max-time"),
+    BadInput(
+        "max time under one tick", _config(max_time_s=1e-4), "max_time_s", [*RUN, "--max-time", "1e-4"], "--max-time"
+    ),
+    BadInput("max time 1 h", _config(max_time_s=3600.0), "max_time_s", [*RUN, "--max-time", "3600"], "--max-time"),
+    BadInput("tolerance zero", _config(tolerance_m=0.0), "tolerance_m", [*RUN, "--tolerance", "0"], "--tolerance"),
+    BadInput("tolerance 1 m", _config(tolerance_m=1.0), "tolerance_m", [*RUN, "--tolerance", "1"], "--tolerance"),
+    BadInput("gain zero", _config(gain_per_s=0.0), "gain_per_s", [*RUN, "--gain", "0"], "--gain"),
+    BadInput(
+        "gain above one step per tick", _config(gain_per_s=1000.0), "gain_per_s", [*RUN, "--gain", "1000"], "--gain"
+    ),
+    BadInput("damping negative", _config(damping=-1e-4), "damping", [*RUN, "--damping", "-0.0001"], "--damping"),
+    BadInput("damping 1", _config(damping=1.0), "damping", [*RUN, "--damping", "1"], "--damping"),
+    BadInput(
+        "tip speed cap zero",
+        _config(max_tip_speed=0.0),
+        "max_tip_speed",
+        [*RUN, "--max-tip-speed", "0"],
+        "--max-tip-speed",
+    ),
+    BadInput("fixture unknown", _config(fixture="cube"), "fixture", [*RUN, "--fixture", "cube"], "argument --fixture"),
+    BadInput(
+        "fixture radius zero",
+        _config(fixture_radius=0.0),
+        "fixture_radius",
+        [*RUN, "--fixture-radius", "0"],
+        "--fixture-radius",
+    ),
+    BadInput(
+        "fixture radius negative",
+        _config(fixture_radius=-3e-3),
+        "fixture_radius",
+        [*RUN, "--fixture-radius", "-0.003"],
+        "--fixture-radius",
+    ),
+    BadInput(
+        "fixture radius 1 m",
+        _config(fixture_radius=1.0),
+        "fixture_radius",
+        [*RUN, "--fixture-radius", "1"],
+        "--fixture-radius",
+    ),
+    BadInput(
+        "fixture grid 1 ring",
+        _config(fixture_grid=(1, 8)),
+        "fixture_grid",
+        [*RUN, "--fixture-grid", "1", "8"],
+        "--fixture-grid",
+    ),
+    BadInput(
+        "fixture grid 64 per ring",
+        _config(fixture_grid=(8, 64)),
+        "fixture_grid",
+        [*RUN, "--fixture-grid", "8", "64"],
+        "--fixture-grid",
+    ),
+    BadInput(
+        "fixture grid not whole",
+        _config(fixture_grid=(8.5, 8)),
+        "fixture_grid",
+        [*RUN, "--fixture-grid", "8.5", "8"],
+        "argument --fixture-grid",
+    ),
+    BadInput(
+        "fixture grid not a pair",
+        _config(fixture_grid=8),
+        "fixture_grid",
+        [*RUN, "--fixture-grid", "8"],
+        "argument --fixture-grid",
+    ),
+    BadInput("fixture radius zero (library, direct)", lambda: sphere_fixture(0.0), "fixture_radius"),
+    BadInput("noise negative", _config(noise_m=-1e-4), "noise_m", [*RUN, "--noise", "-0.0001"], "--noise"),
+    BadInput("noise 1 m", _config(noise_m=1.0), "noise_m", [*RUN, "--noise", "1"], "--noise"),
+    BadInput(
+        "push force NaN",
+        lambda: Push(force=(float("nan"), 0.0, 0.0), start_s=0.5, duration_s=0.1),
+        "push.force",
+        [*RUN, "--push", "nan", "0", "0", "0.5", "0.1"],
+        "--push FX FY FZ",
+    ),
+    BadInput(
+        "push duration negative",
+        lambda: Push(force=(10.0, 0.0, 0.0), start_s=0.5, duration_s=-0.1),
+        "push.duration_s",
+        [*RUN, "--push", "10", "0", "0", "0.5", "-0.1"],
+        "--push DURATION",
+    ),
+    BadInput(
+        "push after the time limit",
+        _config(push=Push(force=(10.0, 0.0, 0.0), start_s=20.0, duration_s=0.1)),
+        "push.start_s",
+        [*RUN, "--push", "10", "0", "0", "20", "0.1"],
+        "--push T0",
+    ),
+    BadInput("seed negative", _config(seed=-1), "seed", [*RUN, "--seed", "-1"], "--seed"),
+    BadInput("seed not whole", _config(seed=1.5), "seed", [*RUN, "--seed", "1.5"], "argument --seed"),
+    BadInput("new goal with a NaN (Controller.set_goal)", _set_goal_nan, "goal"),
+    BadInput(
+        "model loaded with another tip",
+        lambda: simulate(RunConfig(goal=GOAL, tip_offset=(0.0, 0.0, 0.2)), load_model()),
+        "arm",
+    ),
+    BadInput("scenarios at a bad rate", None, None, ["scenarios", "--rate", "7"], "--rate"),
+    BadInput("--out inside a file", None, None, [*RUN, "--max-time", "0.1", "--out", f"{FILE}/run"], "--out"),
+)
+"""Every bad input tried (the README's table)."""
+
+
+def library_error(case: BadInput) -> InvalidInputError | None:
+    """The error the case's library call raises (None if it raised nothing, which is a failure)."""
+    if case.call is None:
+        return None
+    try:
+        case.call()
+    except InvalidInputError as err:
+        return err
+    return None
+
+
+def cli_result(args: list[str], folder: Path | None = None) -> tuple[int, str, str]:
+    """Runs ``iiwa-mj`` in-process: exit status, stdout, stderr.
+
+    Args:
+        args: The arguments; ``FILE`` in them becomes a file made in ``folder``.
+        folder: Where to make that file (a temporary folder if None).
+    """
+    with contextlib.ExitStack() as stack:
+        if folder is None:
+            folder = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        file = folder / "a-file"
+        file.write_text("not a folder\n")
+        args = [a.replace(FILE, str(file)) for a in args]
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            status = cli_main(args)
+        # Shown with the file's name, not the temporary folder's.
+        return status, out.getvalue(), err.getvalue().replace(str(folder), "DIR")
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def main() -> int:
+    """Prints the table (Markdown); returns 1 if a case did not fail as it must."""
+    print("| bad input | library: `InvalidInputError` | CLI (exit status, stderr) |")
+    print("|---|---|---|")
+    failures = 0
+    for case in CASES:
+        err = library_error(case)
+        library = "-" if case.call is None else (f"`{err}`" if err is not None else "NOT REFUSED")
+        if case.call is not None and (err is None or err.field != case.field):
+            failures += 1
+        cli = "-"
+        if case.cli is not None:
+            status, out, stderr = cli_result(case.cli)
+            lines = stderr.strip().splitlines()
+            cli = f"{status}: `{lines[0] if lines else ''}`"
+            if status != 2 or len(lines) != 1 or out:
+                failures += 1
+        print(f"| {_cell(case.what)} | {_cell(library)} | {_cell(cli)} |")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""Soak: a million control ticks with the goal moving every few seconds; limits, fixture, holds, memory, worst tick.
+
+Drives the arm as :func:`iiwa_mj.simulation.simulate` does (the same sensor,
+controller, physics steps and physics watch) but keeps no per-tick record, so
+that memory stays flat however long it runs. Every ``--goal-period`` seconds
+the goal jumps to a new random reachable point (fixed seed) through
+``Controller.set_goal``, which puts the 3 mm fixture back on its approach rows.
+
+Each tick is checked as it happens:
+
+- limit violations: a command outside the joint limits, a step
+  ``|dq_i| > qdot_max_i dt + 1e-9`` rad, or a non-finite command (must be 0);
+- fixture violations: after the true tip first comes within 3 mm of the
+  current goal, a tick where it is farther than 3 mm (counted in ticks and in
+  goals with at least one such tick);
+- holds, by reason (``solver.hold_reason``);
+- the tick time: sensor read, QP build and solve, command (``perf_counter_ns``),
+  its median, 99.9th percentile and worst;
+- memory: the process's resident set (``VmRSS`` in ``/proc/self/status``) and
+  the number of live Python objects, after the first goal and at the end.
+
+Run: ``python scripts/soak.py`` (a million ticks at 1 kHz, 1000 s simulated;
+about two minutes on 2 cores) or ``--ticks 20000`` for a quick one (the test
+suite runs that).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import gc
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from iiwa_mj.controller import Controller
+from iiwa_mj.measurement import Sensor
+from iiwa_mj.model import Q0, load_model
+from iiwa_mj.record import CAPTURE_RADIUS_M
+from iiwa_mj.simulation import (
+    PhysicsWatch,
+    RunConfig,
+    capture_mujoco_warnings,
+    holding_command,
+    physics_rate_for,
+)
+from iiwa_mj.solver import TickStatus, hold_reason
+
+DEFAULT_TICKS = 1_000_000
+DEFAULT_RATE_HZ = 1000
+DEFAULT_GOAL_PERIOD_S = 5.0
+STEP_TOLERANCE_RAD = 1e-9
+"""A step may exceed ``qdot_max dt`` by rounding only."""
+
+GOAL_REGION = {"x": (-0.75, 0.15), "y": (-0.5, 0.5), "z": (0.15, 0.75)}
+"""Where the random goals are drawn [m]: in front of the start pose's tip
+(-0.4, 0, 0.554), where both of the report's goals lie, above the floor."""
+GOAL_SHOULDER_DISTANCE_M = (0.3, 0.8)
+"""...and this far from the shoulder [m], well inside the 1.046 m reach."""
+
+HISTOGRAM_US = 20_000
+"""Tick times are binned per microsecond up to this (longer ones in the last bin; the worst is kept exactly)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SoakReport:
+    """What a soak found.
+
+    Attributes:
+        ticks: Control ticks run.
+        rate_hz: Control rate [Hz].
+        sim_time_s: Simulated time [s].
+        goals: Goals driven to (including the first).
+        goals_captured: Goals whose 3 mm sphere the true tip entered.
+        uncaptured_error_median_m: Median, over the goals never captured, of
+            the tip error when the goal moved on [m] (0 if all were captured).
+        uncaptured_error_max_m: Largest such error [m].
+        limit_violations: Ticks whose command left the joint limits, broke a
+            speed limit by more than 1e-9 rad or was not finite.
+        fixture_violation_ticks: Ticks after capture with the true tip beyond 3 mm.
+        fixture_violation_goals: Goals with at least one such tick.
+        worst_error_after_capture_m: Largest true tip error after capture, over all goals [m].
+        holds: Ticks whose answer was refused (command held).
+        holds_by_reason: ``holds`` by reason.
+        rss_start_kib: Resident set after the first goal [KiB].
+        rss_end_kib: Resident set at the end [KiB].
+        rss_growth_kib: ``rss_end_kib - rss_start_kib``.
+        objects_start: Live Python objects (``gc``) after the first goal.
+        objects_end: Live Python objects at the end.
+        tick_p50_us: Median tick time [us].
+        tick_p999_us: 99.9th percentile tick time [us].
+        tick_worst_us: Worst tick time [us].
+        worst_tick: Index of the worst tick.
+        wall_s: Wall-clock time of the loop [s].
+    """
+
+    ticks: int
+    rate_hz: int
+    sim_time_s: float
+    goals: int
+    goals_captured: int
+    uncaptured_error_median_m: float
+    uncaptured_error_max_m: float
+    limit_violations: int
+    fixture_violation_ticks: int
+    fixture_violation_goals: int
+    worst_error_after_capture_m: float
+    holds: int
+    holds_by_reason: dict[str, int]
+    rss_start_kib: int
+    rss_end_kib: int
+    rss_growth_kib: int
+    objects_start: int
+    objects_end: int
+    tick_p50_us: float
+    tick_p999_us: float
+    tick_worst_us: float
+    worst_tick: int
+    wall_s: float
+
+    def lines(self) -> list[str]:
+        """The report as aligned ``name  value`` lines."""
+        rows = [
+            ("ticks", f"{self.ticks} at {self.rate_hz} Hz"),
+            ("simulated time", f"{self.sim_time_s:.1f} s"),
+            ("goals", f"{self.goals} ({self.goals_captured} captured within 3 mm)"),
+            (
+                "goals not captured",
+                f"{self.goals - self.goals_captured}: tip left {self.uncaptured_error_median_m * 1e3:.1f} mm "
+                f"(median), {self.uncaptured_error_max_m * 1e3:.1f} mm (worst) away when the goal moved",
+            ),
+            ("limit violations", str(self.limit_violations)),
+            ("fixture violations", f"{self.fixture_violation_ticks} ticks in {self.fixture_violation_goals} goals"),
+            ("worst error after capture", f"{self.worst_error_after_capture_m * 1e3:.3f} mm"),
+            ("holds", f"{self.holds} {self.holds_by_reason if self.holds else ''}".strip()),
+            ("resident memory", f"{self.rss_start_kib} -> {self.rss_end_kib} KiB ({self.rss_growth_kib:+d} KiB)"),
+            ("live Python objects", f"{self.objects_start} -> {self.objects_end}"),
+            (
+                "tick time",
+                f"median {self.tick_p50_us:.1f} us, 99.9 % {self.tick_p999_us:.1f} us, "
+                f"worst {self.tick_worst_us:.1f} us (tick {self.worst_tick})",
+            ),
+            ("wall time", f"{self.wall_s:.1f} s"),
+        ]
+        width = max(len(k) for k, _ in rows)
+        return [f"{k:<{width}}  {v}" for k, v in rows]
+
+
+def resident_kib() -> int:
+    """This process's resident set size [KiB] (``VmRSS``), or -1 where /proc is not there."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return -1
+
+
+def random_goal(rng: np.random.Generator, shoulder: np.ndarray) -> np.ndarray:
+    """A goal [m] in ``GOAL_REGION`` within ``GOAL_SHOULDER_DISTANCE_M`` of the shoulder (rejection sampling)."""
+    low = np.array([GOAL_REGION[a][0] for a in "xyz"])
+    high = np.array([GOAL_REGION[a][1] for a in "xyz"])
+    while True:
+        goal = rng.uniform(low, high)
+        if GOAL_SHOULDER_DISTANCE_M[0] <= np.linalg.norm(goal - shoulder) <= GOAL_SHOULDER_DISTANCE_M[1]:
+            return goal
+
+
+def _percentile_us(histogram: np.ndarray, fraction: float) -> float:
+    cumulative = np.cumsum(histogram)
+    return float(np.searchsorted(cumulative, fraction * cumulative[-1]))
+
+
+def soak(
+    ticks: int = DEFAULT_TICKS,
+    rate_hz: int = DEFAULT_RATE_HZ,
+    goal_period_s: float = DEFAULT_GOAL_PERIOD_S,
+    seed: int = 0,
+    r: float = 0.0,
+    fixture: str = "sphere",
+) -> SoakReport:
+    """Runs the soak (module docstring) and returns what it found.
+
+    Args:
+        ticks: Control ticks to run (>= 1).
+        rate_hz: Control rate [Hz], one of ``accepted_rates()``.
+        goal_period_s: The goal moves this often [s].
+        seed: Seed of the goals.
+        r: Axis weight.
+        fixture: 'sphere' or 'none'.
+
+    Returns:
+        The report.
+
+    Raises:
+        InvalidInputError: If an input is out of range.
+        SimulationError: If the physics diverged.
+    """
+    config = RunConfig(goal=(-0.5, 0.0, 0.1), r=r, rate_hz=rate_hz, fixture=fixture)
+    if ticks < 1 or not math.isfinite(goal_period_s) or goal_period_s <= 0.0:
+        raise ValueError(f"need ticks >= 1 and goal_period_s > 0, got {ticks} and {goal_period_s}")
+    arm = load_model()
+    model = arm.model
+    physics_hz = physics_rate_for(config.rate_hz)
+    model.opt.timestep = 1.0 / physics_hz
+    substeps = physics_hz // config.rate_hz
+    dt = config.dt
+    period_ticks = max(1, int(round(goal_period_s * config.rate_hz)))
+    rng = np.random.default_rng(seed)
+
+    data = mujoco.MjData(model)
+    data.ctrl[:] = holding_command(arm, data, Q0)
+    goal = random_goal(rng, arm.shoulder)
+    data.mocap_pos[arm.goal_mocap_id] = goal
+    sensor = Sensor(arm)
+    lower, upper = arm.q_lower, arm.q_upper
+    step_limit = arm.qdot_max * dt + STEP_TOLERANCE_RAD
+    histogram = np.zeros(HISTOGRAM_US + 1, dtype=np.int64)
+    clock = time.perf_counter_ns
+
+    limit_violations = fixture_ticks = holds = 0
+    goals, goals_captured = 1, 0
+    violated_goals: set[int] = set()
+    uncaptured: list[float] = []
+    holds_by_reason: dict[str, int] = {}
+    captured = False
+    worst_after = 0.0
+    worst_ns, worst_tick = 0, -1
+    rss_start = objects_start = -1
+    tip = np.zeros(3)
+    error = math.inf
+    with capture_mujoco_warnings() as texts:
+        physics = PhysicsWatch(data, dt, texts)
+        mujoco.mj_step1(model, data)
+        meas = sensor.read(data)
+        controller = Controller(arm, dt, config.weights(), goal, data.ctrl.copy(), meas, config.fixture_polytope())
+        ctrl, q_cmd = data.ctrl, controller.q_cmd
+        gc.collect()
+        wall_start = time.perf_counter()
+        for k in range(ticks):
+            if k:
+                mujoco.mj_step1(model, data)
+            if k and k % period_ticks == 0:
+                if k == period_ticks:  # the first goal's allocations are done: the baseline
+                    gc.collect()
+                    rss_start, objects_start = resident_kib(), len(gc.get_objects())
+                if not captured:
+                    uncaptured.append(error)
+                goal = random_goal(rng, arm.shoulder)
+                controller.set_goal(goal)
+                data.mocap_pos[arm.goal_mocap_id] = goal
+                goals += 1
+                captured = False
+            t0 = clock()
+            meas = sensor.read(data)
+            solution = controller.step(meas)
+            np.copyto(ctrl, q_cmd)
+            elapsed = clock() - t0
+
+            np.subtract(meas.tip, goal, out=tip)
+            error = math.sqrt(tip.dot(tip))
+            physics.check(error, k)
+            histogram[min(elapsed // 1000, HISTOGRAM_US)] += 1
+            if elapsed > worst_ns:
+                worst_ns, worst_tick = elapsed, k
+            if (
+                not np.all(np.isfinite(q_cmd))
+                or (q_cmd < lower).any()
+                or (q_cmd > upper).any()
+                or (np.abs(solution.dq) > step_limit).any()
+            ):
+                limit_violations += 1
+            if solution.status != TickStatus.SOLVED:
+                holds += 1
+                reason = hold_reason(solution.status, solution.osqp_code)
+                holds_by_reason[reason] = holds_by_reason.get(reason, 0) + 1
+            # The error measured this tick is the one the step just answered.
+            if captured:
+                worst_after = max(worst_after, error)
+                if error > CAPTURE_RADIUS_M:
+                    fixture_ticks += 1
+                    violated_goals.add(goals)
+            elif error <= CAPTURE_RADIUS_M:
+                captured = True
+                goals_captured += 1
+                worst_after = max(worst_after, error)
+            mujoco.mj_step2(model, data)
+            for _ in range(substeps - 1):
+                mujoco.mj_step(model, data)
+        wall_s = time.perf_counter() - wall_start
+    if not captured:
+        uncaptured.append(error)
+    gc.collect()
+    rss_end, objects_end = resident_kib(), len(gc.get_objects())
+    if rss_start < 0:  # shorter than one goal period: the baseline is the end
+        rss_start, objects_start = rss_end, objects_end
+    return SoakReport(
+        ticks=ticks,
+        rate_hz=config.rate_hz,
+        sim_time_s=float(data.time),
+        goals=goals,
+        goals_captured=goals_captured,
+        uncaptured_error_median_m=float(np.median(uncaptured)) if uncaptured else 0.0,
+        uncaptured_error_max_m=max(uncaptured, default=0.0),
+        limit_violations=limit_violations,
+        fixture_violation_ticks=fixture_ticks,
+        fixture_violation_goals=len(violated_goals),
+        worst_error_after_capture_m=worst_after,
+        holds=holds,
+        holds_by_reason=dict(sorted(holds_by_reason.items())),
+        rss_start_kib=rss_start,
+        rss_end_kib=rss_end,
+        rss_growth_kib=rss_end - rss_start,
+        objects_start=objects_start,
+        objects_end=objects_end,
+        tick_p50_us=_percentile_us(histogram, 0.5),
+        tick_p999_us=_percentile_us(histogram, 0.999),
+        tick_worst_us=worst_ns / 1e3,
+        worst_tick=worst_tick,
+        wall_s=wall_s,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> SoakReport:
+    """Command line: runs :func:`soak` and prints its report (or JSON with ``--json``).
+
+    Returns:
+        The report.
+    """
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=DEFAULT_TICKS, help=f"control ticks (default {DEFAULT_TICKS})")
+    parser.add_argument(
+        "--rate", type=int, default=DEFAULT_RATE_HZ, help=f"control rate [Hz] (default {DEFAULT_RATE_HZ})"
+    )
+    parser.add_argument(
+        "--goal-period",
+        type=float,
+        default=DEFAULT_GOAL_PERIOD_S,
+        metavar="S",
+        help=f"the goal moves this often [s] (default {DEFAULT_GOAL_PERIOD_S:g})",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the goals (default 0)")
+    parser.add_argument("--r", type=float, default=0.0, help="axis weight (default 0)")
+    parser.add_argument("--fixture", choices=("sphere", "none"), default="sphere", help="virtual fixture")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    args = parser.parse_args(argv)
+    report = soak(args.ticks, args.rate, args.goal_period, args.seed, args.r, args.fixture)
+    if args.json:
+        print(json.dumps(dataclasses.asdict(report)))
+    else:
+        print("\n".join(report.lines()))
+    return report
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main().limit_violations == 0 else 1)
