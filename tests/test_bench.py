@@ -32,7 +32,7 @@ def test_bench_rate_times_every_phase_and_the_tick_is_their_sum(arm: ArmModel) -
 
 
 def test_run_benchmark_json_has_the_documented_keys(tmp_path) -> None:
-    """`bench --json FILE` writes tick_us, floor_us, phases_us, ticks_per_s, realtime_factor, settings, versions."""
+    """`bench --json` writes tick_us, floor_us, phases_us, ticks_per_s, realtime_factor, settings, versions, cpu."""
     out = tmp_path / "bench.json"
     assert (
         main(["bench", "--rate", "200", "500", "--ticks", "40", "--warmup", "5", "--no-tracking", "--json", str(out)])
