@@ -51,8 +51,9 @@ plus the way it will still coast. The position servos lag their command like a
 first-order system of time constant ``tau = kv / kp`` (0.1 s here), so a tip
 moving at ``Jp qdot`` has about ``tau Jp qdot`` still to go; at rest nothing is
 owed, including the static sag under gravity, which the integrated command
-holds and which never comes back. The rows differ before and after capture
-(the first tick ``d`` lies inside the polytope):
+holds and which never comes back. The rows act once ``d`` is within
+``APPROACH_ZONE`` sphere radii of the goal (15 mm), and differ before and
+after capture (the first tick ``d`` lies inside the polytope):
 
     approach:  u_k . (d + Jp dq)  <=  max(b, u_k . d)
     captured:  u_k . (d + Jp dq)  <=  b + sigma,      sigma >= 0
@@ -98,6 +99,13 @@ iterations climb into the thousands and ticks start to be held."""
 MAX_DAMPING = 1e-2
 """Largest accepted damping [m^2/rad^2]: at 1e-2 a joint direction moving the
 tip by less than 0.1 m/rad is already held back; much more and the arm crawls."""
+
+APPROACH_ZONE = 5.0
+"""The fixture's faces act within this many sphere radii of the goal (15 mm for
+3 mm): from there in, the tip may only approach. From farther, rows that let
+no face's violation grow would allow only straight-line tip motion, and the
+arm often cannot move its tip straight at a distant goal (measured: the
+reachable goal (1.0, 0, 0.36) from q0 stuck 1.1 m away)."""
 
 INFINITY = 1e30
 """OSQP's infinity (OSQP_INFTY): an absent bound."""
@@ -307,6 +315,7 @@ class IncrementProblem:
             self.lower[self._face_row0 :] = -INFINITY
             self._fix_upper = self.upper[self._face_row0 :]
             self._dirs = fixture.directions.copy()  # (k, 3)
+            self._approach_radius_sq = (APPROACH_ZONE * fixture.radius) ** 2
             self._ahead = np.zeros(3)
             self._face_dist = np.zeros(k)
 
@@ -391,9 +400,15 @@ class IncrementProblem:
         np.matmul(jac_pos, qdot, out=ahead)
         ahead *= self.servo_lag_s
         ahead += self._err
+        upper = self._fix_upper
+        if not self.captured and ahead.dot(ahead) > self._approach_radius_sq:
+            # Beyond the approach zone the faces are off: the arm may take any
+            # path toward the goal (module docstring).
+            upper.fill(INFINITY)
+            self.upper[self.slack_index] = 0.0
+            return
         # Right-hand sides (rhs - U d) / f.
         np.matmul(self._dirs, ahead, out=self._face_dist)
-        upper = self._fix_upper
         np.subtract(self.fixture.offset, self._face_dist, out=upper)  # type: ignore[union-attr]
         slack_row = self.slack_index  # the slack's bound row has the slack's index
         if not self.captured and upper.min() >= 0.0:

@@ -10,7 +10,7 @@ import pytest
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import grid_directions, inner_radius, min_angle_between, sphere_fixture
 from iiwa_mj.model import QDOT_MAX, ArmModel
-from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.problem import APPROACH_ZONE, IncrementProblem, ObjectiveWeights
 from iiwa_mj.scenarios import scenario
 from iiwa_mj.simulation import Push, simulate
 from iiwa_mj.solver import FIXTURE_TOLERANCE_M, IncrementSolver, TickStatus
@@ -147,13 +147,14 @@ def test_zero_increment_is_feasible_wherever_the_tip_is() -> None:
 
 
 def test_approach_rows_let_no_face_violation_grow() -> None:
-    """Outside the polytope, every dq the rows admit keeps satisfied faces satisfied and violations no larger."""
+    """Outside the polytope but within the approach zone, every dq the rows admit lets no face's violation grow."""
     rng = np.random.default_rng(43)
     problem = _fixture_problem()
     f = problem.fixture
     admitted = 0
     for _ in range(10):
-        tick = _tick(rng, 0.02)
+        tick = _tick(rng, 0.01)
+        tick["qdot"] *= 0.02  # headed 10 mm away, give or take: outside, inside the zone
         problem.reset_capture()
         problem.build(**tick)
         assert not problem.captured
@@ -168,6 +169,20 @@ def test_approach_rows_let_no_face_violation_grow() -> None:
                 after = f.directions @ (d + tick["jac_pos"] @ dq) - f.offset
                 assert np.all(after <= np.maximum(before, 0.0) + 1e-15)
     assert admitted > 0
+
+
+def test_faces_are_off_beyond_the_approach_zone() -> None:
+    """Headed more than APPROACH_ZONE radii from the goal and not yet captured, no face constrains the step."""
+    rng = np.random.default_rng(47)
+    problem = _fixture_problem()
+    tick = _tick(rng, 0.2)
+    tick["qdot"][:] = 0.0
+    assert np.linalg.norm(_headed(tick)) > APPROACH_ZONE * problem.fixture.radius
+    problem.build(**tick)
+    qp = problem.snapshot()
+    assert np.all(qp.upper[problem.slack_index + 1 :] >= 1e30)
+    assert qp.upper[problem.slack_index] == 0.0  # and no slack either
+    assert not problem.captured
 
 
 def test_captured_rows_hold_every_face_up_to_the_slack() -> None:

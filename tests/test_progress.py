@@ -127,7 +127,7 @@ def test_goal_the_limits_keep_away_ends_stuck(arm: ArmModel, goal: tuple, kwargs
     result = simulate(RunConfig(goal=goal, max_time_s=10.0, **kwargs), arm)
     s = result.summary
     assert s.status == "stuck" and not s.converged
-    assert s.sim_time_s <= 5.0
+    assert s.sim_time_s <= 5.0 + 1e-9  # data.time accumulates rounding
     assert s.final_error_m > 0.01
     _assert_commands_safe(result.record)
 
