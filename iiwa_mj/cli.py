@@ -236,7 +236,12 @@ def _parser() -> argparse.ArgumentParser:
         "warm-up, compare the tick with its floor (mj_jacSite + OSQP alone) and, with --peer, with mink.",
     )
     bench.add_argument(
-        "--rate", type=int, nargs="+", default=[DEFAULT_RATE_HZ], metavar="HZ", help="control rate(s) [Hz]"
+        "--rate",
+        type=int,
+        nargs="+",
+        default=[DEFAULT_RATE_HZ],
+        metavar="HZ",
+        help=f"control rate(s) [Hz]; several give a sweep (default {DEFAULT_RATE_HZ})",
     )
     bench.add_argument(
         "--ticks", type=int, default=DEFAULT_TICKS, help=f"timed ticks per rate (default {DEFAULT_TICKS})"
@@ -245,8 +250,17 @@ def _parser() -> argparse.ArgumentParser:
         "--warmup", type=int, default=DEFAULT_WARMUP, help=f"untimed ticks first (default {DEFAULT_WARMUP})"
     )
     bench.add_argument("--r", type=float, default=0.0, help="axis weight (default 0; the mink peer needs 0)")
-    bench.add_argument("--fixture", choices=FIXTURE_KINDS, default=DEFAULT_FIXTURE, help="virtual fixture")
-    bench.add_argument("--fixture-grid", type=int, nargs=2, default=DEFAULT_GRID, metavar=("N", "M"))
+    bench.add_argument(
+        "--fixture", choices=FIXTURE_KINDS, default=DEFAULT_FIXTURE, help=f"virtual fixture (default {DEFAULT_FIXTURE})"
+    )
+    bench.add_argument(
+        "--fixture-grid",
+        type=int,
+        nargs=2,
+        default=DEFAULT_GRID,
+        metavar=("N", "M"),
+        help=f"fixture directions: N rings of M (default {DEFAULT_GRID[0]} {DEFAULT_GRID[1]})",
+    )
     bench.add_argument("--peer", choices=["mink"], default=None, help="also time mink's solve_ik (osqp, daqp)")
     bench.add_argument(
         "--no-tracking", action="store_true", help="skip running the four scenarios at each rate (timing only)"

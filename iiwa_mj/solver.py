@@ -138,6 +138,9 @@ AnswerFault = Callable[[RawAnswer], RawAnswer]
 an answer past a bound...)."""
 
 
+_SOLVED_TICK = TickStatus.SOLVED
+
+
 class Solution(NamedTuple):
     """One tick's answer (a NamedTuple: one is made every tick, and it is cheap).
 
@@ -217,6 +220,9 @@ class IncrementSolver:
         self._has_fixture = problem.fixture is not None
         # One tolerance in z for every joint: the strictest (fastest joint's).
         self._tol_z = float(np.min(LIMIT_TOLERANCE_RAD / problem.scale))
+        self._lower_z = problem.lower[:n]  # views: the joint box in z
+        self._upper_z = problem.upper[:n]
+        self._scale = problem.scale
         self._slack = np.zeros(n)
         self._other = np.zeros(n)
         if self._has_fixture:
@@ -297,9 +303,9 @@ class IncrementSolver:
             status_text = OSQP_STATUS_TEXT.get(code, f"status {code}")
             return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
         status_text = "solved"
-        p, n = self.problem, self._n
-        z = self._x[:n]
-        lower, upper = p.lower[:n], p.upper[:n]
+        p = self.problem
+        z = self._x[: self._n]
+        lower, upper = self._lower_z, self._upper_z
         # min(z - l, u - z) >= -tol for every joint; false for NaN as well.
         slack, other = self._slack, self._other
         np.subtract(z, lower, out=slack)
@@ -322,8 +328,8 @@ class IncrementSolver:
             np.matmul(p.face_directions, p.tip_step(z, self._step), out=self._rows)
             self._rows -= p.face_upper
             excess = float(_max(self._rows)) * p.fixture_scale
-        z *= p.scale
-        return Solution(TickStatus.SOLVED, z, status_text, iterations, solve_time, "", excess)
+        z *= self._scale
+        return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
 
     def solve(self) -> Solution:
         """Updates OSQP from the problem's buffers, solves and checks the answer (see :meth:`check`)."""
