@@ -212,6 +212,7 @@ def bench_rate(
     total = warmup + ticks
     times = np.zeros((len(PHASES), ticks), dtype=np.int64)
     jac_alone = np.zeros(ticks, dtype=np.int64)
+    osqp_calls = np.zeros(ticks, dtype=np.int64)
     fk_alone = np.zeros(ticks, dtype=np.int64)
     osqp_internal = np.zeros(ticks)
     iterations = np.zeros(ticks)
@@ -244,6 +245,7 @@ def bench_rate(
         controller.build(meas)
         t3 = clock()
         solver.update()
+        t3b = clock()
         solver.run()
         t4 = clock()
         solution = controller.apply(solver.check())
@@ -267,14 +269,14 @@ def bench_rate(
             i = k - warmup
             times[:, i] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t8 - t7, t7 - t6)
             jac_alone[i] = t6 - t5
+            osqp_calls[i] = (t3b - t3) + solver.solve_calls_ns
             fk_data.qpos[:] = data.qpos
             f0 = clock()
             mujoco.mj_kinematics(model, fk_data)
             mujoco.mj_comPos(model, fk_data)
             fk_alone[i] = clock() - f0
-            info = solver.last_info
-            osqp_internal[i] = (info.update_time + info.solve_time) * 1e6
-            iterations[i] = info.iter
+            osqp_internal[i] = solver.osqp_time_s * 1e6
+            iterations[i] = solution.iterations
             q_rows[i] = meas.q
             goal_rows[i] = controller.goal
             holds += solution.status != TickStatus.SOLVED
@@ -283,7 +285,7 @@ def bench_rate(
     us = times / 1e3
     tick = us[: len(TICK_PHASES)].sum(axis=0)
     jac_us = jac_alone / 1e3
-    floor = jac_us + us[PHASES.index("solve")]
+    floor = jac_us + osqp_calls / 1e3
     result = BenchResult(
         rate_hz=rate_hz,
         ticks=ticks,

@@ -296,8 +296,19 @@ class IncrementProblem:
         self.A_indices = np.concatenate(indices).astype(np.int32)
         self.A_indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])]).astype(np.int32)
         self.A_data = np.concatenate(data)
+        # The same QP without the fixture's faces and slack ("free"): its rows,
+        # bounds, c and P are prefixes of the full ones (views); its A is its
+        # own, and holds the per-tick tip-step entries Jp S / f, which
+        # sync_full() copies into the full A when the full QP is needed.
+        self.free_nx = n + 3
+        free_cols = [np.array([j, n, n + 1, n + 2]) for j in range(n)] + [np.array([n + i]) for i in range(3)]
+        self.free_A_indices = np.concatenate(free_cols).astype(np.int32)
+        self.free_A_indptr = np.concatenate([[0], np.cumsum([len(c) for c in free_cols])]).astype(np.int32)
+        self.free_A_data = self.A_data if fixture is None else np.concatenate([self.A_data[: 4 * n], -np.ones(3)])
+        self._A_z_block = self.A_data[: 4 * n]
+        self._free_A_z_block = self.free_A_data[: 4 * n]
         # The tip-step entries Jp S / f of the z columns, as a (n, 3) view: G'.
-        self._A_step_t = self.A_data[: 4 * n].reshape(n, 4)[:, 1:]
+        self._A_step_t = self.free_A_data[: 4 * n].reshape(n, 4)[:, 1:]
 
         # --- c and bounds.
         self.c = np.zeros(self.nx)
@@ -434,12 +445,47 @@ class IncrementProblem:
         """The faces' right-hand sides ``(rhs - U d) / f``, (k,), a view."""
         return self._fix_upper
 
-    def P_matrix(self) -> sp.csc_matrix:
-        """The current ``P`` (upper triangle) as a new CSC matrix."""
+    @property
+    def free_P_data(self) -> np.ndarray:
+        """``P``'s data without the slack's entry (a view)."""
+        return self.P_data[: len(self.P_data) - (self.nx - self.free_nx)]
+
+    @property
+    def free_c(self) -> np.ndarray:
+        """``c`` without the slack (a view)."""
+        return self.c[: self.free_nx]
+
+    @property
+    def free_lower(self) -> np.ndarray:
+        """Lower bounds of the joint box and tip-step rows (a view)."""
+        return self.lower[: self.free_nx]
+
+    @property
+    def free_upper(self) -> np.ndarray:
+        """Upper bounds of the joint box and tip-step rows (a view)."""
+        return self.upper[: self.free_nx]
+
+    def sync_full(self) -> None:
+        """Copies this tick's tip-step entries into the full ``A`` (a no-op without a fixture)."""
+        if self.fixture is not None:
+            np.copyto(self._A_z_block, self._free_A_z_block)
+
+    def P_matrix(self, free: bool = False) -> sp.csc_matrix:
+        """The current ``P`` (upper triangle) as a new CSC matrix; ``free``: without the slack."""
+        if free:
+            nx = self.free_nx
+            return sp.csc_matrix(
+                (self.free_P_data.copy(), self.P_indices[: len(self.free_P_data)], self.P_indptr[: nx + 1]),
+                shape=(nx, nx),
+            )
         return sp.csc_matrix((self.P_data.copy(), self.P_indices, self.P_indptr), shape=(self.nx, self.nx))
 
-    def A_matrix(self) -> sp.csc_matrix:
-        """The current constraint matrix ``A`` (m, nx) as a new CSC matrix."""
+    def A_matrix(self, free: bool = False) -> sp.csc_matrix:
+        """The current constraint matrix ``A`` (m, nx) as a new CSC matrix; ``free``: without the fixture."""
+        if free:
+            nx = self.free_nx
+            return sp.csc_matrix((self.free_A_data.copy(), self.free_A_indices, self.free_A_indptr), shape=(nx, nx))
+        self.sync_full()
         return sp.csc_matrix((self.A_data.copy(), self.A_indices, self.A_indptr), shape=(self.m, self.nx))
 
     @property

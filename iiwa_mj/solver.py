@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import time
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -16,6 +17,7 @@ from iiwa_mj.problem import IncrementProblem
 logger = logging.getLogger(__name__)
 
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
+_clock = time.perf_counter_ns
 _min = np.minimum.reduce
 _max = np.maximum.reduce
 
@@ -202,22 +204,32 @@ class IncrementSolver:
     ) -> None:
         self.problem = problem
         self.settings = {**OSQP_SETTINGS, **(settings or {})}
-        self._osqp = osqp.OSQP()
-        try:
-            self._osqp.setup(
-                problem.P_matrix(), problem.c, problem.A_matrix(), problem.lower, problem.upper, **self.settings
-            )
-        except (ValueError, osqp.OSQPException) as err:
-            raise SolverError(f"OSQP setup failed: {err}") from err
+        self._has_fixture = problem.fixture is not None
+        # With a fixture, two instances: the QP without its faces ("free"),
+        # solved every tick, and the full QP, solved only when the free answer
+        # breaks a face. An answer that satisfies constraints left out is also
+        # the answer with them in, so the result is the full QP's either way;
+        # the faces only cost their solve on the ticks they matter.
+        self._osqp = self._setup(
+            problem.P_matrix(free=True),
+            problem.free_c,
+            problem.A_matrix(free=True),
+            problem.free_lower,
+            problem.free_upper,
+        )
+        self._osqp_full = (
+            self._setup(problem.P_matrix(), problem.c, problem.A_matrix(), problem.lower, problem.upper)
+            if self._has_fixture
+            else None
+        )
         # The wrapper's update() and solve() spend most of a 7-variable solve in
         # Python (copies of l and u, a namespace of 20 info fields per solve).
         # Its compiled solver object takes the same calls directly; fall back to
         # the wrapper if a future osqp lays it out otherwise.
-        core = getattr(self._osqp, "_solver", None)
-        self._core = core if all(hasattr(core, a) for a in ("update_data_vec", "update_data_mat", "solve")) else None
+        self._core = _compiled(self._osqp)
+        self._core_full = _compiled(self._osqp_full) if self._osqp_full is not None else None
         n = problem.n
         self._n = n
-        self._has_fixture = problem.fixture is not None
         # One tolerance in z for every joint: the strictest (fastest joint's).
         self._tol_z = float(np.min(LIMIT_TOLERANCE_RAD / problem.scale))
         self._lower_z = problem.lower[:n]  # views: the joint box in z
@@ -228,6 +240,7 @@ class IncrementSolver:
         if self._has_fixture:
             self._step = np.zeros(3)
             self._rows = np.zeros(problem.fixture.rows)
+            self._face_tol = FIXTURE_TOLERANCE_M / problem.fixture_scale
         self._zero = np.zeros(n)
         self._zero.setflags(write=False)
         self._x: np.ndarray = np.zeros(problem.nx)
@@ -236,14 +249,28 @@ class IncrementSolver:
         self._iterations = 0
         self._solve_time = 0.0
         self.last_info: object = None
-        """OSQP's info of the last run (status, iterations, timers)."""
-        self._restart_x = np.zeros(problem.nx)
-        self._restart_y = np.zeros(problem.m)
+        """OSQP's info of the last run (of the instance whose answer was taken)."""
+        self.osqp_time_s = 0.0
+        """OSQP's own update + solve time of the last run, both instances [s]."""
+        self.full_solves = 0
+        """Runs that needed the full QP (the free answer broke a face)."""
+        self.solve_calls_ns = 0
+        """Wall time of the OSQP solve (and, when needed, full update + solve) calls of the last run [ns]."""
+        self._faces_checked = False
+        self._face_excess = 0.0
         self._rho = float(self.settings.get("rho", 0.1))  # type: ignore[arg-type]
         self._fault = fault
         if fault is not None:
             # An instance attribute: the default path keeps the plain method.
             self.run = self._run_with_fault  # type: ignore[method-assign]
+
+    def _setup(self, P: object, c: np.ndarray, A: object, lower: np.ndarray, upper: np.ndarray) -> osqp.OSQP:
+        solver = osqp.OSQP()
+        try:
+            solver.setup(P, c, A, lower, upper, **self.settings)
+        except (ValueError, osqp.OSQPException) as err:
+            raise SolverError(f"OSQP setup failed: {err}") from err
+        return solver
 
     @property
     def direct(self) -> bool:
@@ -251,32 +278,59 @@ class IncrementSolver:
         return self._core is not None
 
     def update(self) -> None:
-        """Pushes the problem's buffers into OSQP (same sparsity, values in place)."""
+        """Pushes the problem's buffers into OSQP (same sparsity, values in place): the free QP's."""
         p = self.problem
-        core = self._core
-        P_x = p.P_data if p.P_changes else None
-        if core is not None:
-            core.update_data_vec(q=p.c, l=p.lower, u=p.upper)
-            core.update_data_mat(P_x=P_x, P_i=None, A_x=p.A_data, A_i=None)
-        elif P_x is not None:
-            self._osqp.update(Px=P_x, Ax=p.A_data, q=p.c, l=p.lower, u=p.upper)
-        else:
-            self._osqp.update(Ax=p.A_data, q=p.c, l=p.lower, u=p.upper)
+        _update(
+            self._osqp,
+            self._core,
+            p.free_P_data if p.P_changes else None,
+            p.free_A_data,
+            p.free_c,
+            p.free_lower,
+            p.free_upper,
+        )
 
     def run(self) -> None:
-        """Runs OSQP on the data last pushed (warm started from the last answer)."""
-        core = self._core
-        if core is not None:
-            core.solve()
-            info, x = core.info, core.solution.x
-        else:
-            result = self._osqp.solve(raise_error=False)
-            info, x = result.info, result.x
+        """Runs OSQP on the data last pushed (warm started from the last answer).
+
+        With a fixture, when the free answer breaks a face (or is not solved),
+        the full QP is updated and solved too, warm started from it.
+        """
+        start = _clock()
+        info, x = _solve(self._osqp, self._core)
+        calls_ns = _clock() - start
+        time_s = info.update_time + info.solve_time
+        iterations = info.iter
+        self._faces_checked = False
+        if self._has_fixture and not (info.status_val == _SOLVED and self._faces_hold(x)):
+            p = self.problem
+            p.sync_full()
+            full, core = self._osqp_full, self._core_full
+            start = _clock()
+            _update(full, core, p.P_data if p.P_changes else None, p.A_data, p.c, p.lower, p.upper)
+            info, x = _solve(full, core)
+            calls_ns += _clock() - start
+            time_s += info.update_time + info.solve_time
+            iterations += info.iter
+            self.full_solves += 1
+            self._faces_checked = False
+        self.solve_calls_ns = calls_ns
         self.last_info = info
+        self.osqp_time_s = time_s
         self._status_val = info.status_val
-        self._iterations = info.iter
+        self._iterations = iterations
         self._solve_time = info.solve_time
         self._x = x
+
+    def _faces_hold(self, x: np.ndarray) -> bool:
+        """Whether the free answer ``x`` keeps every face (to FIXTURE_TOLERANCE_M)."""
+        p = self.problem
+        rows = self._rows
+        np.matmul(p.face_directions, p.tip_step(x[: self._n], self._step), out=rows)
+        rows -= p.face_upper
+        self._face_excess = float(_max(rows))
+        self._faces_checked = True
+        return self._face_excess <= self._face_tol
 
     def _run_with_fault(self) -> None:
         IncrementSolver.run(self)
@@ -319,11 +373,14 @@ class IncrementSolver:
             return self._hold(
                 TickStatus.OUT_OF_BOUNDS, status_text, iterations, solve_time, f"bound broken by {worst:.3g} rad"
             )
-        if margin < 0.0:  # within tolerance, but outside: put it on the bounds
+        clipped = margin < 0.0
+        if clipped:  # within tolerance, but outside: put it on the bounds
             np.minimum(z, upper, out=z)  # z is the solution's own copy
             np.maximum(z, lower, out=z)
         excess = 0.0
-        if self._has_fixture:
+        if self._has_fixture and self._faces_checked and not clipped:
+            excess = self._face_excess * p.fixture_scale  # the answer run() measured, unchanged
+        elif self._has_fixture:
             # The faces without the slack: how far the commanded increment breaks them.
             np.matmul(p.face_directions, p.tip_step(z, self._step), out=self._rows)
             self._rows -= p.face_upper
@@ -344,5 +401,40 @@ class IncrementSolver:
 
     def _restart(self) -> None:
         """Warm start from zero and the configured rho: a failed run's iterate may be NaN or diverged."""
-        self._osqp.warm_start(x=self._restart_x, y=self._restart_y)
+        p = self.problem
+        self._osqp.warm_start(x=np.zeros(p.free_nx), y=np.zeros(p.free_nx))
         self._osqp.update_settings(rho=self._rho)
+        if self._osqp_full is not None:
+            self._osqp_full.warm_start(x=np.zeros(p.nx), y=np.zeros(p.m))
+            self._osqp_full.update_settings(rho=self._rho)
+
+
+def _compiled(solver: osqp.OSQP) -> object | None:
+    core = getattr(solver, "_solver", None)
+    return core if all(hasattr(core, a) for a in ("update_data_vec", "update_data_mat", "solve")) else None
+
+
+def _update(
+    solver: osqp.OSQP,
+    core: object | None,
+    P_x: np.ndarray | None,
+    A_x: np.ndarray,
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> None:
+    if core is not None:
+        core.update_data_vec(q=q, l=lower, u=upper)  # type: ignore[attr-defined]
+        core.update_data_mat(P_x=P_x, P_i=None, A_x=A_x, A_i=None)  # type: ignore[attr-defined]
+    elif P_x is not None:
+        solver.update(Px=P_x, Ax=A_x, q=q, l=lower, u=upper)
+    else:
+        solver.update(Ax=A_x, q=q, l=lower, u=upper)
+
+
+def _solve(solver: osqp.OSQP, core: object | None) -> tuple[object, np.ndarray]:
+    if core is not None:
+        core.solve()  # type: ignore[attr-defined]
+        return core.info, core.solution.x  # type: ignore[attr-defined]
+    result = solver.solve(raise_error=False)
+    return result.info, result.x
