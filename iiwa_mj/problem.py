@@ -108,6 +108,8 @@ arm often cannot move its tip straight at a distant goal (measured: the
 reachable goal (1.0, 0, 0.36) from q0 stuck 1.1 m away)."""
 
 INFINITY = 1e30
+_OFF, _APPROACH, _CAPTURED = 0, 1, 2  # the fixture's rows this tick
+_max = np.maximum.reduce
 """OSQP's infinity (OSQP_INFTY): an absent bound."""
 
 SLACK_WEIGHT = 1e8
@@ -329,6 +331,12 @@ class IncrementProblem:
             self._approach_radius_sq = (APPROACH_ZONE * fixture.radius) ** 2
             self._ahead = np.zeros(3)
             self._face_dist = np.zeros(k)
+            self._approach_rhs = np.zeros(k)
+            self._face_rows_value = np.zeros(k)
+            self._point = np.zeros(3)
+            self._offset_f = fixture.offset / self._f
+            self._face_state = _OFF
+            self._bounds_fresh = False
 
         # --- Work buffers.
         self._G_pos = self._A_step_t.T  # Jp S / f, (3, n), a view into A's data
@@ -411,25 +419,68 @@ class IncrementProblem:
         np.matmul(jac_pos, qdot, out=ahead)
         ahead *= self.servo_lag_s
         ahead += self._err
-        upper = self._fix_upper
-        if not self.captured and ahead.dot(ahead) > self._approach_radius_sq:
+        self._bounds_fresh = False
+        if self.captured:
+            self._face_state = _CAPTURED
+            return
+        if ahead.dot(ahead) > self._approach_radius_sq:
             # Beyond the approach zone the faces are off: the arm may take any
             # path toward the goal (module docstring).
+            self._face_state = _OFF
+            return
+        np.matmul(self._dirs, ahead, out=self._face_dist)
+        offset = self.fixture.offset  # type: ignore[union-attr]
+        if _max(self._face_dist) <= offset:
+            self.captured = True
+            self._face_state = _CAPTURED
+            return
+        self._face_state = _APPROACH
+        np.maximum(self._face_dist, offset, out=self._approach_rhs)
+        self._approach_rhs *= 1.0 / self._f
+
+    def face_excess(self, step: np.ndarray) -> float:
+        """How far the tip step ``step`` (units of ``f``, (3,)) breaks the worst face, in units of ``f``.
+
+        <= 0 when every face holds (``-inf`` while the faces are off). The
+        faces are those of the rows this tick: on approach, a face violated
+        at ``d`` may not be violated more; once captured, every face must hold.
+        """
+        state = self._face_state
+        if state == _OFF:
+            return -math.inf
+        point = self._point
+        np.multiply(self._ahead, 1.0 / self._f, out=point)
+        point += step
+        rows = self._face_rows_value
+        np.matmul(self._dirs, point, out=rows)
+        if state == _CAPTURED:
+            return float(_max(rows)) - self._offset_f
+        rows -= self._approach_rhs
+        return float(_max(rows))
+
+    def face_bounds(self) -> None:
+        """Fills the face rows' right-hand sides and the slack's bound for this tick (for the full QP).
+
+        Built only when needed: most ticks never solve the full QP.
+        """
+        if self._bounds_fresh or self.fixture is None:
+            return
+        upper = self._fix_upper
+        state = self._face_state
+        if state == _OFF:
             upper.fill(INFINITY)
             self.upper[self.slack_index] = 0.0
-            return
-        # Right-hand sides (rhs - U d) / f.
-        np.matmul(self._dirs, ahead, out=self._face_dist)
-        np.subtract(self.fixture.offset, self._face_dist, out=upper)  # type: ignore[union-attr]
-        slack_row = self.slack_index  # the slack's bound row has the slack's index
-        if not self.captured and upper.min() >= 0.0:
-            self.captured = True
-        if self.captured:
-            self.upper[slack_row] = INFINITY  # the slack may take up what the joint limits refuse
+        elif state == _APPROACH:
+            # (max(b, u . d) - u . d) / f = max(b - u . d, 0) / f
+            np.multiply(self._face_dist, 1.0 / self._f, out=upper)
+            np.subtract(self._approach_rhs, upper, out=upper)
+            self.upper[self.slack_index] = 0.0
         else:
-            np.maximum(upper, 0.0, out=upper)
-            self.upper[slack_row] = 0.0
-        upper *= 1.0 / self._f
+            np.matmul(self._dirs, self._ahead, out=self._face_dist)
+            np.subtract(self.fixture.offset, self._face_dist, out=upper)
+            upper *= 1.0 / self._f
+            self.upper[self.slack_index] = INFINITY  # the slack may take up what the joint limits refuse
+        self._bounds_fresh = True
 
     def tip_step(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The tip step ``Jp S z / f`` that ``z`` makes (in units of ``f``), into ``out`` (3,)."""
@@ -466,9 +517,10 @@ class IncrementProblem:
         return self.upper[: self.free_nx]
 
     def sync_full(self) -> None:
-        """Copies this tick's tip-step entries into the full ``A`` (a no-op without a fixture)."""
+        """Completes the full QP of this tick: the tip-step entries of A and the face bounds (no-op without fixture)."""
         if self.fixture is not None:
             np.copyto(self._A_z_block, self._free_A_z_block)
+            self.face_bounds()
 
     def P_matrix(self, free: bool = False) -> sp.csc_matrix:
         """The current ``P`` (upper triangle) as a new CSC matrix; ``free``: without the slack."""
@@ -495,6 +547,7 @@ class IncrementProblem:
 
     def snapshot(self) -> QuadraticProgram:
         """A copy of the QP last built, for inspection."""
+        self.sync_full()
         return QuadraticProgram(
             P=self.P_matrix(),
             c=self.c.copy(),

@@ -239,7 +239,6 @@ class IncrementSolver:
         self._other = np.zeros(n)
         if self._has_fixture:
             self._step = np.zeros(3)
-            self._rows = np.zeros(problem.fixture.rows)
             self._face_tol = FIXTURE_TOLERANCE_M / problem.fixture_scale
         self._zero = np.zeros(n)
         self._zero.setflags(write=False)
@@ -325,10 +324,7 @@ class IncrementSolver:
     def _faces_hold(self, x: np.ndarray) -> bool:
         """Whether the free answer ``x`` keeps every face (to FIXTURE_TOLERANCE_M)."""
         p = self.problem
-        rows = self._rows
-        np.matmul(p.face_directions, p.tip_step(x[: self._n], self._step), out=rows)
-        rows -= p.face_upper
-        self._face_excess = float(_max(rows))
+        self._face_excess = p.face_excess(p.tip_step(x[: self._n], self._step))
         self._faces_checked = True
         return self._face_excess <= self._face_tol
 
@@ -382,9 +378,7 @@ class IncrementSolver:
             excess = self._face_excess * p.fixture_scale  # the answer run() measured, unchanged
         elif self._has_fixture:
             # The faces without the slack: how far the commanded increment breaks them.
-            np.matmul(p.face_directions, p.tip_step(z, self._step), out=self._rows)
-            self._rows -= p.face_upper
-            excess = float(_max(self._rows)) * p.fixture_scale
+            excess = p.face_excess(p.tip_step(z, self._step)) * p.fixture_scale
         z *= self._scale
         return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
 
