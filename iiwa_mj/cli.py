@@ -77,6 +77,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _add_fixture_grid(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--fixture-grid",
+        type=int,
+        nargs=2,
+        default=DEFAULT_GRID,
+        metavar=("N", "M"),
+        help=f"fixture directions: N rings of M (default {DEFAULT_GRID[0]} {DEFAULT_GRID[1]})",
+    )
+
+
 def _add_controller_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rate",
@@ -129,14 +140,7 @@ def _add_controller_options(parser: argparse.ArgumentParser) -> None:
         metavar="M",
         help=f"fixture sphere radius [m] (default {DEFAULT_RADIUS_M:g})",
     )
-    parser.add_argument(
-        "--fixture-grid",
-        type=int,
-        nargs=2,
-        default=DEFAULT_GRID,
-        metavar=("N", "M"),
-        help=f"fixture directions: N rings of M (default {DEFAULT_GRID[0]} {DEFAULT_GRID[1]})",
-    )
+    _add_fixture_grid(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
 
 
@@ -253,14 +257,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--fixture", choices=FIXTURE_KINDS, default=DEFAULT_FIXTURE, help=f"virtual fixture (default {DEFAULT_FIXTURE})"
     )
-    bench.add_argument(
-        "--fixture-grid",
-        type=int,
-        nargs=2,
-        default=DEFAULT_GRID,
-        metavar=("N", "M"),
-        help=f"fixture directions: N rings of M (default {DEFAULT_GRID[0]} {DEFAULT_GRID[1]})",
-    )
+    _add_fixture_grid(bench)
     bench.add_argument("--peer", choices=["mink"], default=None, help="also time mink's solve_ik (osqp, daqp)")
     bench.add_argument(
         "--no-tracking", action="store_true", help="skip running the four scenarios at each rate (timing only)"

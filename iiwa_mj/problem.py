@@ -487,16 +487,6 @@ class IncrementProblem:
         return np.matmul(self._G_pos, z, out=out)
 
     @property
-    def face_directions(self) -> np.ndarray:
-        """The fixture's face normals ``U``, (k, 3)."""
-        return self._dirs
-
-    @property
-    def face_upper(self) -> np.ndarray:
-        """The faces' right-hand sides ``(rhs - U d) / f``, (k,), a view."""
-        return self._fix_upper
-
-    @property
     def free_P_data(self) -> np.ndarray:
         """``P``'s data without the slack's entry (a view)."""
         return self.P_data[: len(self.P_data) - (self.nx - self.free_nx)]

@@ -244,7 +244,6 @@ class IncrementSolver:
         self._zero.setflags(write=False)
         self._x: np.ndarray = np.zeros(problem.nx)
         self._status_val = osqp.SolverStatus.OSQP_UNSOLVED
-        self._status = ""
         self._iterations = 0
         self._solve_time = 0.0
         self.last_info: object = None
