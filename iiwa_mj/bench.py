@@ -16,9 +16,11 @@ timed by ``time.perf_counter_ns``:
 
 The *tick* is the first five. Its *floor* is what no tick can avoid, timed in
 the same run on the same problems: one ``mj_jacSite`` call alone (a second
-call, into scratch buffers) plus the OSQP update and solve calls alone (the
-``solve`` phase). OSQP's own timers (``info.update_time`` and
-``info.solve_time``) say how much of the floor is the solver itself.
+call, into scratch buffers) plus the wall time inside the OSQP update and
+solve calls (with a fixture, the face check between the free and the full
+solve is ours and counts in the tick, not the floor). OSQP's own timers
+(``info.update_time`` and ``info.solve_time``) say how much of the floor is
+the solver itself.
 """
 
 from __future__ import annotations

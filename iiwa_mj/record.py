@@ -288,4 +288,9 @@ def save_run(out_dir: Path, record: RunRecord, summary: RunSummary, config: dict
 def _temp_path(folder: Path, suffix: str) -> Path:
     fd, name = tempfile.mkstemp(dir=folder, prefix=".partial-", suffix=suffix)
     os.close(fd)
+    # mkstemp makes the file private (0600); the renamed result should have
+    # the mode any other file the user writes gets.
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(name, 0o666 & ~mask)
     return Path(name)

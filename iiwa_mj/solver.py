@@ -298,6 +298,7 @@ class IncrementSolver:
         info, x = _solve(self._osqp, self._core)
         calls_ns = _clock() - start
         time_s = info.update_time + info.solve_time
+        solve_s = info.solve_time
         iterations = info.iter
         self._faces_checked = False
         if self._has_fixture and not (info.status_val == _SOLVED and self._faces_hold(x)):
@@ -309,6 +310,7 @@ class IncrementSolver:
             info, x = _solve(full, core)
             calls_ns += _clock() - start
             time_s += info.update_time + info.solve_time
+            solve_s += info.solve_time
             iterations += info.iter
             self.full_solves += 1
             self._faces_checked = False
@@ -317,7 +319,7 @@ class IncrementSolver:
         self.osqp_time_s = time_s
         self._status_val = info.status_val
         self._iterations = iterations
-        self._solve_time = info.solve_time
+        self._solve_time = solve_s  # both instances' when the full QP was solved too
         self._x = x
 
     def _faces_hold(self, x: np.ndarray) -> bool:

@@ -165,6 +165,20 @@ def test_bad_run_config_names_the_field(field: str, kwargs: dict) -> None:
         RunConfig(**base)
 
 
+def test_saved_run_files_get_the_users_file_mode(scenario_runs: dict, tmp_path) -> None:
+    """Under umask 022 the saved record and summary are 0644, not the temporary files' private 0600."""
+    import os
+
+    result = scenario_runs[("A-close", 200)]
+    old = os.umask(0o022)
+    try:
+        save_run(tmp_path, result.record, result.summary, result.config.to_dict())
+    finally:
+        os.umask(old)
+    for name in ("record.npz", "summary.json"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
+
+
 def test_saved_run_round_trips(scenario_runs: dict, tmp_path) -> None:
     """save_run writes record.npz and summary.json that read back to the same record and summary."""
     result = scenario_runs[("B-close", 200)]
