@@ -251,7 +251,7 @@ def bench_rate(
         solver.run()
         t4 = clock()
         solution = controller.apply(solver.check())
-        np.copyto(ctrl, q_cmd)
+        ctrl[:] = q_cmd
         t5 = clock()
         mujoco.mj_jacSite(model, data, jacp_scratch, jacr_scratch, arm.tip_site_id)
         t6 = clock()

@@ -90,7 +90,7 @@ class Sensor:
             np.take(data.qpos, self._arm.qpos_adr, out=self._q)
         if self._dof_slice is None:
             np.take(data.qvel, self._arm.dof_adr, out=self._qdot)
-        np.copyto(self._tip, self._tip_src)
+        self._tip[:] = self._tip_src
         return self.measurement  # type: ignore[return-value]
 
     def read_jacobians(self, data: mujoco.MjData) -> Measurement:

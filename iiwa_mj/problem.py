@@ -108,9 +108,10 @@ arm often cannot move its tip straight at a distant goal (measured: the
 reachable goal (1.0, 0, 0.36) from q0 stuck 1.1 m away)."""
 
 INFINITY = 1e30
+"""OSQP's infinity (OSQP_INFTY): an absent bound."""
+
 _OFF, _APPROACH, _CAPTURED = 0, 1, 2  # the fixture's rows this tick
 _max = np.maximum.reduce
-"""OSQP's infinity (OSQP_INFTY): an absent bound."""
 
 SLACK_WEIGHT = 1e8
 """Cost ``W`` of the fixture's slack (``W sigma^2 / 2`` in the scaled objective,
@@ -324,17 +325,30 @@ class IncrementProblem:
         self._q_s = np.zeros(n)
         self._ones = np.ones(n)
         self._minus_ones = -self._ones
+        # The free QP's vectors, as views made once (OSQP reads them every tick).
+        self._free_P_data = self.P_data[: len(self.P_data) - (self.nx - self.free_nx)]
+        self._free_c = self.c[: self.free_nx]
+        self._free_lower = self.lower[: self.free_nx]
+        self._free_upper = self.upper[: self.free_nx]
+        self._inv_f = 1.0 / self._f
         if has_slack:
             self.lower[self._face_row0 :] = -INFINITY
             self._fix_upper = self.upper[self._face_row0 :]
             self._dirs = fixture.directions.copy()  # (k, 3)
             self._approach_radius_sq = (APPROACH_ZONE * fixture.radius) ** 2
+            # d, where the tip is headed, as floats [m] and in units of f; the
+            # array is scratch for Jp qdot, and holds d only where a face
+            # product needs it.
             self._ahead = np.zeros(3)
+            self._ahead_m = (0.0, 0.0, 0.0)
+            self._ahead_f = (0.0, 0.0, 0.0)
             self._face_dist = np.zeros(k)
             self._approach_rhs = np.zeros(k)
             self._face_rows_value = np.zeros(k)
             self._point = np.zeros(3)
+            self._step = np.zeros(3)
             self._offset_f = fixture.offset / self._f
+            self._offset_f_sq = self._offset_f**2
             self._face_state = _OFF
             self._bounds_fresh = False
 
@@ -348,7 +362,6 @@ class IncrementProblem:
             self._neg_skew_a = np.zeros((3, 3))
             self._H = np.zeros((n, n))
             self._H_flat = self._H.reshape(-1)
-        self._err = np.zeros(3)
         self._max_step = weights.max_tip_speed * self.dt
 
     def reset_capture(self) -> None:
@@ -391,12 +404,16 @@ class IncrementProblem:
             np.take(self._H_flat, self._triu_flat, out=self._P_z)
 
         # c_y = g' (t - p) / f, the step target shortened to max_tip_speed dt.
-        err = self._err
-        np.subtract(tip, goal, out=err)
+        # Three-vectors in Python floats: a numpy call costs more than its arithmetic.
+        ex, ey, ez = tip.tolist()
+        gx, gy, gz = goal.tolist()
+        ex -= gx
+        ey -= gy
+        ez -= gz
         gain = self.gain
-        step = gain * math.sqrt(err.dot(err))
-        factor = gain if step <= self._max_step else gain * self._max_step / step
-        np.multiply(err, factor / self._f, out=self._c_y)
+        step = gain * math.sqrt(ex * ex + ey * ey + ez * ez)
+        factor = (gain if step <= self._max_step else gain * self._max_step / step) * self._inv_f
+        self._c_y[:] = (ex * factor, ey * factor, ez * factor)
 
         # Joint box: [max(-1, q_L/s - q_cmd/s), min(1, q_U/s - q_cmd/s)] on
         # contiguous slices, with the limits pre-divided by s.
@@ -411,24 +428,28 @@ class IncrementProblem:
         if self.fixture is not None:
             if qdot is None:
                 raise ValueError("qdot is needed to build the fixture rows")
-            self._build_fixture(jac_pos, qdot)
+            self._build_fixture(jac_pos, qdot, ex, ey, ez)
 
-    def _build_fixture(self, jac_pos: np.ndarray, qdot: np.ndarray) -> None:
+    def _build_fixture(self, jac_pos: np.ndarray, qdot: np.ndarray, ex: float, ey: float, ez: float) -> None:
         # d = (t - p) + tau Jp qdot: where the tip is headed.
         ahead = self._ahead
-        np.matmul(jac_pos, qdot, out=ahead)
-        ahead *= self.servo_lag_s
-        ahead += self._err
+        vx, vy, vz = np.dot(jac_pos, qdot, out=ahead).tolist()
+        tau = self.servo_lag_s
+        dx, dy, dz = ex + tau * vx, ey + tau * vy, ez + tau * vz
+        inv_f = self._inv_f
+        self._ahead_m = (dx, dy, dz)
+        self._ahead_f = (dx * inv_f, dy * inv_f, dz * inv_f)
         self._bounds_fresh = False
         if self.captured:
             self._face_state = _CAPTURED
             return
-        if ahead.dot(ahead) > self._approach_radius_sq:
+        if dx * dx + dy * dy + dz * dz > self._approach_radius_sq:
             # Beyond the approach zone the faces are off: the arm may take any
             # path toward the goal (module docstring).
             self._face_state = _OFF
             return
-        np.matmul(self._dirs, ahead, out=self._face_dist)
+        ahead[:] = self._ahead_m
+        np.dot(self._dirs, ahead, out=self._face_dist)
         offset = self.fixture.offset  # type: ignore[union-attr]
         if _max(self._face_dist) <= offset:
             self.captured = True
@@ -438,21 +459,31 @@ class IncrementProblem:
         np.maximum(self._face_dist, offset, out=self._approach_rhs)
         self._approach_rhs *= 1.0 / self._f
 
-    def face_excess(self, step: np.ndarray) -> float:
-        """How far the tip step ``step`` (units of ``f``, (3,)) breaks the worst face, in units of ``f``.
+    def face_excess(self, z: np.ndarray) -> float:
+        """How far the joint step ``z`` (scaled, (n,)) breaks the worst face of this tick, in units of ``f``.
 
-        <= 0 when every face holds (``-inf`` while the faces are off). The
-        faces are those of the rows this tick: on approach, a face violated
-        at ``d`` may not be violated more; once captured, every face must hold.
+        The faces are those of the rows this tick: on approach, a face
+        violated at ``d`` may not be violated more; once captured, every face
+        must hold. > 0: the worst face's excess. <= 0: every face holds; then
+        the value is a bound, not always the worst face's own margin: while
+        the faces are off it is ``-inf``, and where the tip is headed inside
+        the ball of radius ``b`` (the faces' offset, so inside every face:
+        ``u . p <= |p| <= b``) it is ``|p| - b``, with no face product.
         """
         state = self._face_state
         if state == _OFF:
             return -math.inf
+        sx, sy, sz = np.dot(self._G_pos, z, out=self._step).tolist()
+        ax, ay, az = self._ahead_f
+        px, py, pz = ax + sx, ay + sy, az + sz
+        r_sq = px * px + py * py + pz * pz
+        if r_sq <= self._offset_f_sq:
+            # Every row's bound is at least b: offset b once captured, max(b, u . d) on approach.
+            return math.sqrt(r_sq) - self._offset_f
         point = self._point
-        np.multiply(self._ahead, 1.0 / self._f, out=point)
-        point += step
+        point[:] = (px, py, pz)
         rows = self._face_rows_value
-        np.matmul(self._dirs, point, out=rows)
+        np.dot(self._dirs, point, out=rows)
         if state == _CAPTURED:
             return float(_max(rows)) - self._offset_f
         rows -= self._approach_rhs
@@ -476,7 +507,8 @@ class IncrementProblem:
             np.subtract(self._approach_rhs, upper, out=upper)
             self.upper[self.slack_index] = 0.0
         else:
-            np.matmul(self._dirs, self._ahead, out=self._face_dist)
+            self._ahead[:] = self._ahead_m
+            np.dot(self._dirs, self._ahead, out=self._face_dist)
             np.subtract(self.fixture.offset, self._face_dist, out=upper)
             upper *= 1.0 / self._f
             self.upper[self.slack_index] = INFINITY  # the slack may take up what the joint limits refuse
@@ -484,27 +516,27 @@ class IncrementProblem:
 
     def tip_step(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The tip step ``Jp S z / f`` that ``z`` makes (in units of ``f``), into ``out`` (3,)."""
-        return np.matmul(self._G_pos, z, out=out)
+        return np.dot(self._G_pos, z, out=out)
 
     @property
     def free_P_data(self) -> np.ndarray:
         """``P``'s data without the slack's entry (a view)."""
-        return self.P_data[: len(self.P_data) - (self.nx - self.free_nx)]
+        return self._free_P_data
 
     @property
     def free_c(self) -> np.ndarray:
         """``c`` without the slack (a view)."""
-        return self.c[: self.free_nx]
+        return self._free_c
 
     @property
     def free_lower(self) -> np.ndarray:
         """Lower bounds of the joint box and tip-step rows (a view)."""
-        return self.lower[: self.free_nx]
+        return self._free_lower
 
     @property
     def free_upper(self) -> np.ndarray:
         """Upper bounds of the joint box and tip-step rows (a view)."""
-        return self.upper[: self.free_nx]
+        return self._free_upper
 
     def sync_full(self) -> None:
         """Completes the full QP of this tick: the tip-step entries of A and the face bounds (no-op without fixture)."""

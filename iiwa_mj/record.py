@@ -49,7 +49,8 @@ class RunRecord:
         iterations: OSQP iterations, (N,).
         solve_time_s: OSQP's internal solve time [s], (N,).
         fixture_excess_m: How far the commanded answer broke the worst fixture
-            face [m], (N,); <= 0 where none was broken, 0 without a fixture.
+            face [m], (N,); <= 0 where none was broken (then only a bound:
+            -inf while the faces were off), 0 without a fixture.
         q_cmd0: The command the servos held at the start [rad], (7,): the start
             pose plus its static sag under gravity.
         final_t: Time of the final measurement [s].

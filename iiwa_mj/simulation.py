@@ -468,7 +468,7 @@ def simulate(config: RunConfig, arm: ArmModel | None = None, *, solver_fault: An
                 status = stall_status(arm, goal)
                 break
             solution = controller.step(meas)
-            np.copyto(ctrl, q_cmd)
+            ctrl[:] = q_cmd
             rec["t"][k] = data.time
             rec["q"][k] = meas.q
             rec["qdot"][k] = meas.qdot

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 import time
 from collections.abc import Callable
 from typing import NamedTuple
@@ -18,8 +19,7 @@ logger = logging.getLogger(__name__)
 
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _clock = time.perf_counter_ns
-_min = np.minimum.reduce
-_max = np.maximum.reduce
+_isfinite = math.isfinite
 
 LIMIT_TOLERANCE_RAD = 1e-6
 """Largest bound violation [rad] an answer may show and still be commanded
@@ -154,7 +154,8 @@ class Solution(NamedTuple):
         solve_time_s: OSQP's internal solve time [s].
         reason: Why it was held, empty when solved.
         fixture_excess_m: How far the commanded answer breaks the worst
-            fixture face [m] (<= 0: none broken; 0 without a fixture).
+            fixture face [m]; <= 0 when none is broken, and then only a bound
+            (see :meth:`IncrementProblem.face_excess`); 0 without a fixture.
         osqp_code: OSQP's status value (``osqp.SolverStatus``; 1 is solved).
     """
 
@@ -175,7 +176,7 @@ class Solution(NamedTuple):
     @property
     def ok(self) -> bool:
         """True when the increment may be commanded."""
-        return self.status == TickStatus.SOLVED
+        return self.status is _SOLVED_TICK
 
 
 class IncrementSolver:
@@ -238,8 +239,16 @@ class IncrementSolver:
         self._slack = np.zeros(n)
         self._other = np.zeros(n)
         if self._has_fixture:
-            self._step = np.zeros(3)
             self._face_tol = FIXTURE_TOLERANCE_M / problem.fixture_scale
+        self._f = problem.fixture_scale
+        # The free QP's data, views made once: (P's data or None when P is constant, A's data, c, l, u).
+        self._free_data = (
+            problem.free_P_data if problem.P_changes else None,
+            problem.free_A_data,
+            problem.free_c,
+            problem.free_lower,
+            problem.free_upper,
+        )
         self._zero = np.zeros(n)
         self._zero.setflags(write=False)
         self._x: np.ndarray = np.zeros(problem.nx)
@@ -277,16 +286,7 @@ class IncrementSolver:
 
     def update(self) -> None:
         """Pushes the problem's buffers into OSQP (same sparsity, values in place): the free QP's."""
-        p = self.problem
-        _update(
-            self._osqp,
-            self._core,
-            p.free_P_data if p.P_changes else None,
-            p.free_A_data,
-            p.free_c,
-            p.free_lower,
-            p.free_upper,
-        )
+        _update(self._osqp, self._core, *self._free_data)
 
     def run(self) -> None:
         """Runs OSQP on the data last pushed (warm started from the last answer).
@@ -297,11 +297,12 @@ class IncrementSolver:
         start = _clock()
         info, x = _solve(self._osqp, self._core)
         calls_ns = _clock() - start
-        time_s = info.update_time + info.solve_time
         solve_s = info.solve_time
+        time_s = info.update_time + solve_s
         iterations = info.iter
+        status_val = info.status_val
         self._faces_checked = False
-        if self._has_fixture and not (info.status_val == _SOLVED and self._faces_hold(x)):
+        if self._has_fixture and not (status_val == _SOLVED and self._faces_hold(x)):
             p = self.problem
             p.sync_full()
             full, core = self._osqp_full, self._core_full
@@ -309,23 +310,24 @@ class IncrementSolver:
             _update(full, core, p.P_data if p.P_changes else None, p.A_data, p.c, p.lower, p.upper)
             info, x = _solve(full, core)
             calls_ns += _clock() - start
-            time_s += info.update_time + info.solve_time
-            solve_s += info.solve_time
+            full_solve_s = info.solve_time
+            time_s += info.update_time + full_solve_s
+            solve_s += full_solve_s
             iterations += info.iter
+            status_val = info.status_val
             self.full_solves += 1
             self._faces_checked = False
         self.solve_calls_ns = calls_ns
         self.last_info = info
         self.osqp_time_s = time_s
-        self._status_val = info.status_val
+        self._status_val = status_val
         self._iterations = iterations
         self._solve_time = solve_s  # both instances' when the full QP was solved too
         self._x = x
 
     def _faces_hold(self, x: np.ndarray) -> bool:
         """Whether the free answer ``x`` keeps every face (to FIXTURE_TOLERANCE_M)."""
-        p = self.problem
-        self._face_excess = p.face_excess(p.tip_step(x[: self._n], self._step))
+        self._face_excess = self.problem.face_excess(x[: self._n])
         self._faces_checked = True
         return self._face_excess <= self._face_tol
 
@@ -357,13 +359,16 @@ class IncrementSolver:
         p = self.problem
         z = self._x[: self._n]
         lower, upper = self._lower_z, self._upper_z
-        # min(z - l, u - z) >= -tol for every joint; false for NaN as well.
+        # min(z - l, u - z) >= -tol for every joint. Python's min of the list
+        # is cheaper than numpy's reduction for 7 numbers, but may step over a
+        # NaN: the sum catches any NaN (the bounds are finite, within [-1, 1]).
         slack, other = self._slack, self._other
         np.subtract(z, lower, out=slack)
         np.subtract(upper, z, out=other)
         np.minimum(slack, other, out=slack)
-        margin = _min(slack)
-        if not margin >= -self._tol_z:
+        margins = slack.tolist()
+        margin = min(margins)
+        if not (margin >= -self._tol_z and _isfinite(sum(margins))):
             if not np.all(np.isfinite(z)):
                 return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
             worst = float(np.max(np.maximum(lower - z, z - upper) * p.scale))
@@ -376,10 +381,10 @@ class IncrementSolver:
             np.maximum(z, lower, out=z)
         excess = 0.0
         if self._has_fixture and self._faces_checked and not clipped:
-            excess = self._face_excess * p.fixture_scale  # the answer run() measured, unchanged
+            excess = self._face_excess * self._f  # the answer run() measured, unchanged
         elif self._has_fixture:
             # The faces without the slack: how far the commanded increment breaks them.
-            excess = p.face_excess(p.tip_step(z, self._step)) * p.fixture_scale
+            excess = p.face_excess(z) * self._f
         z *= self._scale
         return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
 

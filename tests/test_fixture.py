@@ -205,6 +205,42 @@ def test_captured_rows_hold_every_face_up_to_the_slack() -> None:
     assert qp.upper[problem.slack_index] >= 1e30 and qp.lower[problem.slack_index] == 0.0
 
 
+@pytest.mark.parametrize("distance", [1e-4, 2.5e-3, 4e-3, 1e-2, 0.2])
+def test_face_excess_agrees_with_the_qps_face_rows(distance: float) -> None:
+    """face_excess(z) > 0 exactly when a face row of the built QP is broken, by that row's excess; else a bound >= it.
+
+    The rows are read off the snapshot's A and bounds (U y <= rhs with no
+    slack), not from face_excess's own products, so its inscribed-ball
+    shortcut is checked against the whole polytope.
+    """
+    rng = np.random.default_rng(48)
+    problem = _fixture_problem()
+    broken = holding = 0
+    for capture in (False, True):
+        for _ in range(5):
+            tick = _tick(rng, distance)
+            problem.reset_capture()
+            if capture:  # enter once, then move the tip to ``distance``
+                inside = dict(tick, tip=np.zeros(3), qdot=np.zeros(7))
+                problem.build(**inside)
+                assert problem.captured
+            problem.build(**tick)
+            qp = problem.snapshot()
+            rows = slice(problem.slack_index + 1, None)
+            faces, rhs = qp.A.toarray()[rows, 7:10], qp.upper[rows]
+            for z in rng.uniform(-1, 1, size=(40, 7)) * rng.choice([1e-3, 0.1, 1.0]):
+                y = problem.tip_step(z, np.zeros(3))
+                exact = float(np.max(faces @ y - rhs)) if np.all(rhs < 1e29) else -np.inf
+                excess = problem.face_excess(z)
+                if exact > 0:
+                    broken += 1
+                    assert excess == pytest.approx(exact, rel=1e-9, abs=1e-12)
+                else:
+                    holding += 1
+                    assert exact - 1e-12 <= excess <= 0.0
+    assert broken > 0 and holding > 0
+
+
 def test_solved_increment_pulls_a_pushed_tip_back_inside() -> None:
     """A captured tip pushed 0.5 mm past a face is brought back inside by the commanded increment."""
     rng = np.random.default_rng(45)
