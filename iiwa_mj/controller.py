@@ -21,6 +21,11 @@ from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.solver import AnswerFault, IncrementSolver, Solution
 from iiwa_mj.validation import finite_vector, within_limits
 
+try:  # The ufunc under np.clip: np.clip's Python layer costs four times the clip of 7 numbers.
+    from numpy._core.umath import clip as _clip
+except ImportError:  # pragma: no cover - a numpy that keeps it elsewhere
+    _clip = np.clip
+
 
 class Controller:
     """Holds the command, the problem and its solver for one run.
@@ -63,6 +68,7 @@ class Controller:
         self._q_cmd_view = self._q_cmd.view()
         self._q_cmd_view.setflags(write=False)
         self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s)
+        self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
         self.build(first)
         self.solver = IncrementSolver(self.problem, solver_settings, solver_fault)
 
@@ -91,11 +97,11 @@ class Controller:
             ``solution``, for chaining.
         """
         if solution.ok:
-            self._q_cmd += solution.dq
+            q_cmd = self._q_cmd
+            q_cmd += solution.dq
             # The answer was clipped onto the bounds in z; this keeps rounding
             # in s * z from stepping past a limit by an ulp.
-            np.minimum(self._q_cmd, self.problem.q_upper, out=self._q_cmd)
-            np.maximum(self._q_cmd, self.problem.q_lower, out=self._q_cmd)
+            _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
         return solution
 
     def step(self, meas: Measurement) -> Solution:
