@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, NullFormatter
 from mpl_toolkits.mplot3d import Axes3D
 
 from iiwa_mj.metrics import Manipulability, RunMetrics
@@ -51,6 +52,10 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
     errors_mm = np.maximum(record.errors_with_final() * 1e3, 1e-6)
     ax_err.semilogy(ticks, errors_mm, color="k", lw=1.2, label="tip error")
     ax_err.axhline(CAPTURE_RADIUS_M * 1e3, color="tab:green", ls="--", lw=1, label="3 mm")
+    # Decades as plain numbers (0.1, 1, 10) and no minor labels: the log
+    # axis's default labels are mathtext, which cost a fifth of the figure.
+    ax_err.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    ax_err.yaxis.set_minor_formatter(NullFormatter())
     ax_err.set_ylabel("distance error [mm]")
     ax_err.legend(loc="upper right", fontsize=8)
     ax_err.grid(True, which="both", alpha=0.3)

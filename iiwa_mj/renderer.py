@@ -318,9 +318,6 @@ class RunRenderer:
         self._model = model
         self._data = mujoco.MjData(model)
         self._sensor = Sensor(self._arm)
-        self._record = record
-        self._metrics = metrics if metrics is not None else run_metrics(record)
-        self._final = self._final_metrics()
         self.ellipsoid_scale_rad = float(ellipsoid_scale_rad)
         self.angular_scale_m = ANGULAR_ELLIPSOID_SCALE_M
         self._option = mujoco.MjvOption()
@@ -338,9 +335,24 @@ class RunRenderer:
         }
         self._frame = np.zeros((height, width, 3), dtype=np.uint8)
         self._caption = ""
+        self.load(record, metrics)
+        logger.debug("renderer %d x %d on %s", width, height, backend)
+
+    def load(self, record: RunRecord, metrics: RunMetrics | None = None) -> None:
+        """Renders ``record`` from now on, in the same GL context.
+
+        Creating the context costs about 0.2 s in software GL, several frames'
+        worth; a renderer kept open across runs (``iiwa-mj demo``) pays it once.
+
+        Args:
+            record: A run of a model with this renderer's tip offset.
+            metrics: Its metrics (computed here if None).
+        """
+        self._record = record
+        self._metrics = metrics if metrics is not None else run_metrics(record)
+        self._final = self._final_metrics()
         stride = max(1, int(np.ceil(record.ticks / MAX_TRAIL_SEGMENTS)))
         self._trail_ticks = np.arange(0, record.ticks, stride)
-        logger.debug("renderer %d x %d on %s, trail stride %d ticks", width, height, backend, stride)
 
     @property
     def states(self) -> int:

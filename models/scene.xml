@@ -23,7 +23,10 @@
   <worldbody>
     <light pos="0.5 -0.8 2.5" dir="-0.2 0.3 -1" directional="true"/>
     <light pos="-1 1 2" dir="0.4 -0.4 -1" diffuse="0.3 0.3 0.3"/>
-    <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="0" conaffinity="1"/>
+    <!-- 12 m square, not infinite (size 0): an infinite plane is drawn as many
+         small quads and doubles the frame time in software GL. Collisions
+         treat a plane as infinite either way. -->
+    <geom name="floor" size="6 6 1" type="plane" material="groundplane" contype="0" conaffinity="1"/>
     <camera name="workspace" pos="1.45 -1.25 1.05" xyaxes="0.674 0.738 0 -0.209 0.191 0.959"/>
     <!-- The goal. Its position is set at run time (mocap_pos). -->
     <body name="goal" mocap="true" pos="-0.5 0 0.1">

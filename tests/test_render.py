@@ -21,6 +21,7 @@ from iiwa_mj.media import (
     GifWriter,
     MediaOptions,
     frame_states,
+    gif_palette,
     load_run,
     write_media,
     write_run_media,
@@ -155,6 +156,42 @@ def test_write_media_writes_every_file_with_moving_gifs_under_4_mib(
         assert iio.imread(tmp_path / name).std() > 5.0
     assert [c[0] for c in calls] == list(range(1, len(calls) + 1))
     assert calls[-1][0] == calls[-1][1]
+
+
+@needs_gl
+def test_a_reloaded_renderer_draws_what_a_new_one_draws(arm: ArmModel, short_record: RunRecord) -> None:
+    """A renderer kept open and loaded with another run draws that run's frames exactly as a fresh one does."""
+    other = simulate(scenario("B-far").config(max_time_s=0.2), arm).record
+    with RunRenderer(arm, other, width=WIDTH, height=HEIGHT) as fresh:
+        expected = [_frame(fresh, state, ellipsoid=True) for state in (0, other.ticks // 2, other.ticks)]
+    with RunRenderer(arm, short_record, width=WIDTH, height=HEIGHT) as reused:
+        _frame(reused, short_record.ticks)
+        reused.load(other)
+        assert reused.states == other.ticks + 1
+        got = [_frame(reused, state, ellipsoid=True) for state in (0, other.ticks // 2, other.ticks)]
+    for want, have in zip(expected, got, strict=True):
+        np.testing.assert_array_equal(have, want)
+
+
+@needs_gl
+def test_gif_frames_on_one_palette_stay_true_to_the_render(run_renderer: RunRenderer, tmp_path: Path) -> None:
+    """Mapped onto the palette of the first and last frames, every frame stays within a few levels of its render.
+
+    (Measured: a mean error of 2.4 levels in 255, against 1.5-1.8 with a
+    palette per frame, and 99 % of pixels within 7 levels.)
+    """
+    states = np.linspace(0, run_renderer.states - 1, 6).astype(int)
+    frames = [_frame(run_renderer, int(state), ellipsoid=True) for state in states]
+    path = tmp_path / "palette.gif"
+    with GifWriter(path, fps=10, palette=gif_palette([frames[0], frames[-1]])) as gif:
+        for frame in frames:
+            gif.append(frame)
+    written = iio.imread(path, index=None)[..., :3].astype(int)
+    assert len(written) == len(frames)
+    for frame, back in zip(frames, written, strict=True):
+        error = np.abs(back - frame)
+        assert error.mean() < 3.0
+        assert np.percentile(error, 99) <= 10
 
 
 @needs_gl
