@@ -507,11 +507,11 @@ class RunRenderer:
         return u * self.width, (1.0 - v) * self.height
 
     def _add_trail(self, scene: mujoco.MjvScene, points: np.ndarray) -> None:
-        for a, b in zip(points[:-1], points[1:], strict=True):
+        steps = np.diff(points, axis=0)
+        moved = np.einsum("ij,ij->i", steps, steps) >= 1e-12  # segments of at least 1 um
+        for a, b in zip(points[:-1][moved], points[1:][moved], strict=True):
             if scene.ngeom >= scene.maxgeom:
                 return
-            if np.linalg.norm(b - a) < 1e-6:
-                continue
             geom = scene.geoms[scene.ngeom]
             mujoco.mjv_initGeom(geom, TRAIL_TYPE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), TRAIL_RGBA)
             mujoco.mjv_connector(geom, TRAIL_TYPE, TRAIL_WIDTH_PX, a, b)
