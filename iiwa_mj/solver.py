@@ -255,10 +255,8 @@ class IncrementSolver:
         self._status_val = osqp.SolverStatus.OSQP_UNSOLVED
         self._iterations = 0
         self._solve_time = 0.0
-        self.last_info: object = None
-        """OSQP's info of the last run (of the instance whose answer was taken)."""
-        self.osqp_time_s = 0.0
-        """OSQP's own update + solve time of the last run, both instances [s]."""
+        self._info_free: object = None
+        self._info_full: object = None
         self.full_solves = 0
         """Runs that needed the full QP (the free answer broke a face)."""
         self.solve_calls_ns = 0
@@ -280,6 +278,20 @@ class IncrementSolver:
         return solver
 
     @property
+    def last_info(self) -> object:
+        """OSQP's info of the last run (of the instance whose answer was taken; None before any run)."""
+        return self._info_full if self._info_full is not None else self._info_free
+
+    @property
+    def osqp_time_s(self) -> float:
+        """OSQP's own update + solve time of the last run, both instances when the full QP ran [s]."""
+        return sum(
+            info.update_time + info.solve_time  # type: ignore[attr-defined]
+            for info in (self._info_free, self._info_full)
+            if info is not None
+        )
+
+    @property
     def direct(self) -> bool:
         """Whether OSQP is driven through its compiled solver object rather than the Python wrapper."""
         return self._core is not None
@@ -294,11 +306,18 @@ class IncrementSolver:
         With a fixture, when the free answer breaks a face (or is not solved),
         the full QP is updated and solved too, warm started from it.
         """
+        core = self._core
         start = _clock()
-        info, x = _solve(self._osqp, self._core)
+        if core is not None:
+            core.solve()  # type: ignore[attr-defined]
+            info, x = core.info, core.solution.x  # type: ignore[attr-defined]
+        else:
+            info, x = _solve(self._osqp, None)
         calls_ns = _clock() - start
+        # OSQP's info is a view of the solver's own: read now what the tick
+        # needs, the rest (osqp_time_s, last_info) only when asked.
+        self._info_free, self._info_full = info, None
         solve_s = info.solve_time
-        time_s = info.update_time + solve_s
         iterations = info.iter
         status_val = info.status_val
         self._faces_checked = False
@@ -310,16 +329,13 @@ class IncrementSolver:
             _update(full, core, p.P_data if p.P_changes else None, p.A_data, p.c, p.lower, p.upper)
             info, x = _solve(full, core)
             calls_ns += _clock() - start
-            full_solve_s = info.solve_time
-            time_s += info.update_time + full_solve_s
-            solve_s += full_solve_s
+            self._info_full = info
+            solve_s += info.solve_time
             iterations += info.iter
             status_val = info.status_val
             self.full_solves += 1
             self._faces_checked = False
         self.solve_calls_ns = calls_ns
-        self.last_info = info
-        self.osqp_time_s = time_s
         self._status_val = status_val
         self._iterations = iterations
         self._solve_time = solve_s  # both instances' when the full QP was solved too
