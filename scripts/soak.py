@@ -137,7 +137,7 @@ class SoakReport:
             ),
             ("limit violations", str(self.limit_violations)),
             ("fixture violations", f"{self.fixture_violation_ticks} ticks in {self.fixture_violation_goals} goals"),
-            ("worst error after capture", f"{self.worst_error_after_capture_m * 1e3:.3f} mm"),
+            ("worst error after capture", f"{self.worst_error_after_capture_m * 1e3:.5f} mm"),
             ("holds", f"{self.holds} {self.holds_by_reason if self.holds else ''}".strip()),
             ("resident memory", f"{self.rss_start_kib} -> {self.rss_end_kib} KiB ({self.rss_growth_kib:+d} KiB)"),
             ("live Python objects", f"{self.objects_start} -> {self.objects_end}"),
