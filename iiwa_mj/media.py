@@ -287,8 +287,9 @@ def write_media(
         options: Sizes, frame rate and speed; defaults if None.
         title: Title of the figures (the scenario's name, say).
         progress: Called after each frame and file (see :data:`ProgressCallback`).
-        renderer: An open renderer of ``arm`` at the options' size, to reuse
-            (it is loaded with ``record`` and left open); one is made and
+        renderer: An open renderer at the options' size, of a model with
+            the run's tip offset, to reuse: it is loaded with ``record``, given
+            the options' ellipsoid scale, and left open. One is made and
             closed here if None.
 
     Returns:
@@ -297,8 +298,22 @@ def write_media(
     Raises:
         GLBackendError: If no off-screen OpenGL backend works.
         InvalidInputError: If ``tip_offset`` is malformed.
+        ValueError: If ``renderer`` is of another size than the options'
+            or of a model with another tip offset than ``arm``'s (nothing
+            is written).
     """
     options = options or MediaOptions()
+    if renderer is not None:
+        if (renderer.width, renderer.height) != (options.width, options.height):
+            raise ValueError(
+                f"renderer is {renderer.width} x {renderer.height}, options ask {options.width} x {options.height}"
+            )
+        if arm is None:
+            arm = renderer.arm
+        elif not np.array_equal(renderer.arm.tip_offset, arm.tip_offset):
+            raise ValueError(
+                f"renderer has tip offset {renderer.arm.tip_offset.tolist()}, arm {arm.tip_offset.tolist()}"
+            )
     if arm is None:
         arm = load_model() if tip_offset is None else load_model(tip_offset)
     out_dir = Path(out_dir)
@@ -328,10 +343,6 @@ def write_media(
             ellipsoid_scale_rad=options.ellipsoid_scale_rad,
         )
     else:
-        if (renderer.width, renderer.height) != (options.width, options.height):
-            raise ValueError(
-                f"renderer is {renderer.width} x {renderer.height}, options ask {options.width} x {options.height}"
-            )
         renderer.ellipsoid_scale_rad = options.ellipsoid_scale_rad
         renderer.load(record, metrics)
         own = contextlib.nullcontext(renderer)

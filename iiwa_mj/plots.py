@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter, NullFormatter
+from matplotlib.ticker import FuncFormatter
 from mpl_toolkits.mplot3d import Axes3D
 
 from iiwa_mj.metrics import Manipulability, RunMetrics
@@ -34,6 +34,16 @@ def _new_figure(width_in: float, height_in: float) -> Figure:
 # cost a quarter of a second a figure.
 
 
+def _plain(value: float, _position: object = None) -> str:
+    return f"{value:g}"
+
+
+def minor_log_label(ax: object, value: float) -> str:
+    """The label of a minor tick at ``value`` on the log y axis ``ax``: its value within a decade, else none."""
+    low, high = ax.get_ylim()  # type: ignore[attr-defined]
+    return _plain(value) if high < 10.0 * low else ""
+
+
 def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> Figure:
     """Distance error (log axis), isotropy and condition number against tick, linear and angular.
 
@@ -52,10 +62,11 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
     errors_mm = np.maximum(record.errors_with_final() * 1e3, 1e-6)
     ax_err.semilogy(ticks, errors_mm, color="k", lw=1.2, label="tip error")
     ax_err.axhline(CAPTURE_RADIUS_M * 1e3, color="tab:green", ls="--", lw=1, label="3 mm")
-    # Decades as plain numbers (0.1, 1, 10) and no minor labels: the log
-    # axis's default labels are mathtext, which cost a fifth of the figure.
-    ax_err.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
-    ax_err.yaxis.set_minor_formatter(NullFormatter())
+    # Decades as plain numbers (0.1, 1, 10), and minor ticks labelled only
+    # when the axis spans less than a decade: the log axis's default labels
+    # are mathtext, which cost a fifth of the figure.
+    ax_err.yaxis.set_major_formatter(FuncFormatter(_plain))
+    ax_err.yaxis.set_minor_formatter(FuncFormatter(lambda value, _: minor_log_label(ax_err, value)))
     ax_err.set_ylabel("distance error [mm]")
     ax_err.legend(loc="upper right", fontsize=8)
     ax_err.grid(True, which="both", alpha=0.3)

@@ -348,7 +348,10 @@ class IncrementProblem:
             self._point = np.zeros(3)
             self._step = np.zeros(3)
             self._offset_f = fixture.offset / self._f
-            self._offset_f_sq = self._offset_f**2
+            # Radius of a ball inside every face (u . p <= |u| |p| <= b): b
+            # itself for unit normals, as sphere_fixture makes them.
+            self._normal_max = float(np.max(np.linalg.norm(self._dirs, axis=1)))
+            self._ball_f_sq = (self._offset_f / self._normal_max) ** 2
             self._face_state = _OFF
             self._bounds_fresh = False
 
@@ -379,6 +382,9 @@ class IncrementProblem:
         qdot: np.ndarray | None = None,
     ) -> None:
         """Fills the buffers ``P_data``, ``c``, ``A_data``, ``lower``, ``upper`` for one tick.
+
+        Every argument is a float64 numpy array (the sensor's buffers, say):
+        for speed, nothing is converted.
 
         Args:
             tip: Measured tip position [m], (3,).
@@ -467,8 +473,10 @@ class IncrementProblem:
         must hold. > 0: the worst face's excess. <= 0: every face holds; then
         the value is a bound, not always the worst face's own margin: while
         the faces are off it is ``-inf``, and where the tip is headed inside
-        the ball of radius ``b`` (the faces' offset, so inside every face:
-        ``u . p <= |p| <= b``) it is ``|p| - b``, with no face product.
+        the ball of radius ``b / max |u|`` (``b`` the faces' offset; 1 is
+        ``max |u|`` for the unit normals of :func:`iiwa_mj.fixture.sphere_fixture`), which
+        lies inside every face since ``u . p <= |u| |p| <= b``, it is
+        ``max |u| |p| - b``, with no face product.
         """
         state = self._face_state
         if state == _OFF:
@@ -477,9 +485,9 @@ class IncrementProblem:
         ax, ay, az = self._ahead_f
         px, py, pz = ax + sx, ay + sy, az + sz
         r_sq = px * px + py * py + pz * pz
-        if r_sq <= self._offset_f_sq:
+        if r_sq <= self._ball_f_sq:
             # Every row's bound is at least b: offset b once captured, max(b, u . d) on approach.
-            return math.sqrt(r_sq) - self._offset_f
+            return self._normal_max * math.sqrt(r_sq) - self._offset_f
         point = self._point
         point[:] = (px, py, pz)
         rows = self._face_rows_value

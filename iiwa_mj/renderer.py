@@ -360,6 +360,11 @@ class RunRenderer:
         return self._record.ticks + 1
 
     @property
+    def arm(self) -> ArmModel:
+        """The renderer's model (its own copy, with the goal's geoms in their group)."""
+        return self._arm
+
+    @property
     def width(self) -> int:
         """Frame width [px]."""
         return self._frame.shape[1]

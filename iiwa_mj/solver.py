@@ -176,7 +176,7 @@ class Solution(NamedTuple):
     @property
     def ok(self) -> bool:
         """True when the increment may be commanded."""
-        return self.status is _SOLVED_TICK
+        return self.status == _SOLVED_TICK
 
 
 class IncrementSolver:
@@ -257,6 +257,8 @@ class IncrementSolver:
         self._solve_time = 0.0
         self._info_free: object = None
         self._info_full: object = None
+        self.osqp_time_s = 0.0
+        """OSQP's own update + solve time of the last run, both instances when the full QP ran [s]."""
         self.full_solves = 0
         """Runs that needed the full QP (the free answer broke a face)."""
         self.solve_calls_ns = 0
@@ -279,17 +281,11 @@ class IncrementSolver:
 
     @property
     def last_info(self) -> object:
-        """OSQP's info of the last run (of the instance whose answer was taken; None before any run)."""
-        return self._info_full if self._info_full is not None else self._info_free
+        """OSQP's info of the last run, of the instance whose answer was taken (None before any run).
 
-    @property
-    def osqp_time_s(self) -> float:
-        """OSQP's own update + solve time of the last run, both instances when the full QP ran [s]."""
-        return sum(
-            info.update_time + info.solve_time  # type: ignore[attr-defined]
-            for info in (self._info_free, self._info_full)
-            if info is not None
-        )
+        A live view of the solver's own: valid until its next update or restart.
+        """
+        return self._info_full if self._info_full is not None else self._info_free
 
     @property
     def direct(self) -> bool:
@@ -314,10 +310,11 @@ class IncrementSolver:
         else:
             info, x = _solve(self._osqp, None)
         calls_ns = _clock() - start
-        # OSQP's info is a view of the solver's own: read now what the tick
-        # needs, the rest (osqp_time_s, last_info) only when asked.
+        # OSQP's info is a live view of the solver's own (a restart adds to
+        # its update_time): read what the figures need now.
         self._info_free, self._info_full = info, None
         solve_s = info.solve_time
+        time_s = info.update_time + solve_s
         iterations = info.iter
         status_val = info.status_val
         self._faces_checked = False
@@ -330,12 +327,15 @@ class IncrementSolver:
             info, x = _solve(full, core)
             calls_ns += _clock() - start
             self._info_full = info
-            solve_s += info.solve_time
+            full_solve_s = info.solve_time
+            solve_s += full_solve_s
+            time_s += info.update_time + full_solve_s
             iterations += info.iter
             status_val = info.status_val
             self.full_solves += 1
             self._faces_checked = False
         self.solve_calls_ns = calls_ns
+        self.osqp_time_s = time_s
         self._status_val = status_val
         self._iterations = iterations
         self._solve_time = solve_s  # both instances' when the full QP was solved too
@@ -352,6 +352,7 @@ class IncrementSolver:
         raw = self._fault(RawAnswer(int(self._status_val), self._x, self._iterations, self._solve_time))  # type: ignore[misc]
         self._status_val = raw.status_val
         self._x = np.array(raw.x, dtype=float)
+        self._faces_checked = False  # the faces were measured on OSQP's answer, not this one
         self._iterations = raw.iterations
         self._solve_time = raw.solve_time_s
 

@@ -13,7 +13,7 @@ from iiwa_mj.model import QDOT_MAX, ArmModel
 from iiwa_mj.problem import APPROACH_ZONE, IncrementProblem, ObjectiveWeights
 from iiwa_mj.scenarios import scenario
 from iiwa_mj.simulation import Push, simulate
-from iiwa_mj.solver import FIXTURE_TOLERANCE_M, IncrementSolver, TickStatus
+from iiwa_mj.solver import FIXTURE_TOLERANCE_M, IncrementSolver, RawAnswer, TickStatus
 
 GRIDS = [(2, 3), (4, 4), (8, 8), (12, 12), (3, 7)]
 EPS = 3e-3
@@ -318,3 +318,31 @@ def test_noisy_runs_are_reproducible(arm: ArmModel, hold_pose: tuple[float, ...]
     np.testing.assert_array_equal(a.tip_measured, b.tip_measured)
     c = simulate(scenario("A-close").config(q0=hold_pose, noise_m=3e-4, max_time_s=0.2, seed=1), arm).record
     assert not np.array_equal(a.tip_measured, c.tip_measured)
+
+
+def test_an_answer_that_breaks_a_face_is_reported_by_how_much() -> None:
+    """A commanded answer that leaves the polytope (here a fault's) reports its own worst face's excess and gives."""
+    rng = np.random.default_rng(49)
+    problem = _fixture_problem()
+    tick = _tick(rng, 1e-4)
+    tick["qdot"][:] = 0.0
+    problem.build(**tick)
+    assert problem.captured
+    z_fault = np.zeros(7)
+    # Every joint at its speed limit, in the direction that moves the tip along +x: a few mm in one tick.
+    z_fault[:] = np.sign(tick["jac_pos"][0])
+
+    def fault(raw: RawAnswer) -> RawAnswer:
+        x = raw.x.copy()
+        x[:7] = z_fault
+        return raw._replace(x=x)
+
+    solver = IncrementSolver(problem, fault=fault)
+    problem.build(**tick)
+    solution = solver.solve()
+    assert solution.status is TickStatus.SOLVED  # in the box: nothing to hold for
+    f = problem.fixture
+    expected = float(np.max(f.directions @ (_headed(tick) + tick["jac_pos"] @ solution.dq)) - f.offset)
+    assert expected > 1e-3  # the step leaves the sphere by more than a millimetre
+    assert solution.fixture_excess_m == pytest.approx(expected, rel=1e-9)
+    assert solution.fixture_gave

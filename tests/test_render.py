@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes.util
+import json
 import os
 import subprocess
 import sys
@@ -12,7 +13,9 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 
+from iiwa_mj import media as media_module
 from iiwa_mj import renderer as renderer_module
 from iiwa_mj.errors import IiwaMjError
 from iiwa_mj.media import (
@@ -23,13 +26,16 @@ from iiwa_mj.media import (
     frame_states,
     gif_palette,
     load_run,
+    write_demo,
     write_media,
     write_run_media,
 )
-from iiwa_mj.model import ArmModel
+from iiwa_mj.metrics import run_metrics
+from iiwa_mj.model import ArmModel, load_model
+from iiwa_mj.plots import minor_log_label, metrics_figure
 from iiwa_mj.record import RunRecord, save_run
 from iiwa_mj.renderer import GLBackendError, RunRenderer, gl_backend
-from iiwa_mj.scenarios import scenario
+from iiwa_mj.scenarios import SCENARIOS, scenario
 from iiwa_mj.simulation import RunResult, simulate
 
 WIDTH, HEIGHT = 240, 180
@@ -161,7 +167,7 @@ def test_write_media_writes_every_file_with_moving_gifs_under_4_mib(
 @needs_gl
 def test_a_reloaded_renderer_draws_what_a_new_one_draws(arm: ArmModel, short_record: RunRecord) -> None:
     """A renderer kept open and loaded with another run draws that run's frames exactly as a fresh one does."""
-    other = simulate(scenario("B-far").config(max_time_s=0.2), arm).record
+    other = simulate(scenario("B-far").config(max_time_s=0.4), arm).record  # 200 ticks: a trail stride of 2
     with RunRenderer(arm, other, width=WIDTH, height=HEIGHT) as fresh:
         expected = [_frame(fresh, state, ellipsoid=True) for state in (0, other.ticks // 2, other.ticks)]
     with RunRenderer(arm, short_record, width=WIDTH, height=HEIGHT) as reused:
@@ -171,6 +177,43 @@ def test_a_reloaded_renderer_draws_what_a_new_one_draws(arm: ArmModel, short_rec
         got = [_frame(reused, state, ellipsoid=True) for state in (0, other.ticks // 2, other.ticks)]
     for want, have in zip(expected, got, strict=True):
         np.testing.assert_array_equal(have, want)
+
+
+@needs_gl
+def test_write_media_refuses_a_renderer_of_another_size_or_tip_before_writing(
+    arm: ArmModel, short_record: RunRecord, tmp_path: Path
+) -> None:
+    """A renderer that does not match the options' size or the arm's tip offset is refused, and no folder is made."""
+    other_tip = load_model((0.0, 0.0, 0.2))
+    with RunRenderer(arm, short_record, width=WIDTH, height=HEIGHT) as renderer:
+        with pytest.raises(ValueError, match="options ask"):
+            write_media(tmp_path / "a", short_record, arm, options=MediaOptions(width=96, height=72), renderer=renderer)
+        with pytest.raises(ValueError, match="tip offset"):
+            write_media(
+                tmp_path / "b", short_record, other_tip, options=MediaOptions(width=WIDTH, height=HEIGHT), renderer=renderer
+            )
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+@needs_gl
+def test_demo_writes_every_scenarios_run_and_media(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """write_demo leaves each scenario's record, summary and six media files in its folder, through one renderer."""
+    made: list[RunRenderer] = []
+
+    class Counted(RunRenderer):
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+            made.append(self)
+
+    monkeypatch.setattr(media_module, "RunRenderer", Counted)
+    results = write_demo(tmp_path, options=MediaOptions(width=64, height=48, max_frames=2, hold_s=0.0))
+    assert len(made) == 1
+    assert [r.out_dir.name for r in results] == [s.name for s in SCENARIOS]
+    for result in results:
+        names = {p.name for p in result.out_dir.iterdir()}
+        assert names == set(MEDIA_FILES) | {"record.npz", "summary.json"}
+        assert result.frames == 2
+        assert json.loads((result.out_dir / "summary.json").read_text())["summary"]["status"] == "converged"
 
 
 @needs_gl
@@ -204,6 +247,32 @@ def test_write_run_media_redraws_a_saved_run(short_run: RunResult, tmp_path: Pat
     result = write_run_media(tmp_path, options=MediaOptions(width=96, height=72, max_frames=2))
     assert result.frames == 2
     assert all(path.parent == tmp_path and path.is_file() for path in result.files)
+
+
+def test_error_axis_is_labelled_in_plain_decades(arm: ArmModel) -> None:
+    """A whole run's log error axis carries plain-number labels (no mathtext), one per decade, each its tick's value."""
+    record = simulate(scenario("A-close").config(), arm).record
+    figure = metrics_figure(record, run_metrics(record))
+    figure.canvas.draw()
+    axis = figure.axes[0]
+    low, high = axis.get_ylim()
+    ticks = axis.yaxis.get_major_ticks() + axis.yaxis.get_minor_ticks()
+    shown = [(t.get_loc(), t.label1.get_text()) for t in ticks if low <= t.get_loc() <= high and t.label1.get_text()]
+    assert len(shown) >= 3
+    for where, text in shown:
+        assert float(text) == pytest.approx(where)
+        assert np.log10(where) == pytest.approx(round(np.log10(where)))
+
+
+def test_minor_error_ticks_are_labelled_only_within_a_decade() -> None:
+    """Spanning less than a decade (say 1.5 to 6 mm) the minor ticks carry the labels; over more, only decades do."""
+    figure = Figure()
+    axis = figure.add_subplot()
+    axis.set_yscale("log")
+    axis.set_ylim(1.5, 6.0)
+    assert minor_log_label(axis, 2.0) == "2" and minor_log_label(axis, 5.0) == "5"
+    axis.set_ylim(0.1, 600.0)
+    assert minor_log_label(axis, 2.0) == ""
 
 
 def test_load_run_of_a_folder_without_a_run_says_how_to_make_one(tmp_path: Path) -> None:
