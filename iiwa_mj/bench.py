@@ -49,8 +49,12 @@ logger = logging.getLogger(__name__)
 
 PHASES: tuple[str, ...] = ("measure", "jacobian", "build", "solve", "check_command", "physics", "record")
 TICK_PHASES: tuple[str, ...] = PHASES[:5]
-DEFAULT_TICKS = 5000
-DEFAULT_WARMUP = 500
+DEFAULT_WINDOW_S = 10.0
+"""Control time timed at each rate by default: two close-far cycles of the
+goal, so that every rate of a sweep is timed on the same motion (5000 ticks
+at 500 Hz, 20000 at 2000 Hz)."""
+DEFAULT_WARMUP_S = 1.0
+"""Control time run untimed first at each rate by default (500 ticks at 500 Hz)."""
 DEFAULT_GOAL_PERIOD_S = 2.5
 GOALS: tuple[tuple[float, float, float], ...] = (CLOSE_GOAL, FAR_GOAL)
 
@@ -119,6 +123,7 @@ class BenchResult:
     Attributes:
         rate_hz: Control rate [Hz].
         ticks: Timed ticks.
+        warmup: Untimed ticks before them.
         tick_us: The tick (measure to command) [us].
         floor_us: ``mj_jacSite`` alone plus OSQP update and solve alone [us].
         phases_us: Each phase [us].
@@ -138,6 +143,7 @@ class BenchResult:
 
     rate_hz: int
     ticks: int
+    warmup: int
     tick_us: Percentiles
     floor_us: Percentiles
     phases_us: dict[str, Percentiles]
@@ -158,11 +164,18 @@ class BenchResult:
         return out
 
 
+def ticks_for(rate_hz: int, ticks: int | None, warmup: int | None) -> tuple[int, int]:
+    """Timed and warm-up ticks at ``rate_hz``: those given, else DEFAULT_WINDOW_S and DEFAULT_WARMUP_S of control."""
+    timed = int(round(DEFAULT_WINDOW_S * rate_hz)) if ticks is None else ticks
+    untimed = int(round(DEFAULT_WARMUP_S * rate_hz)) if warmup is None else warmup
+    return timed, untimed
+
+
 def bench_rate(
     arm: ArmModel,
     rate_hz: int,
-    ticks: int = DEFAULT_TICKS,
-    warmup: int = DEFAULT_WARMUP,
+    ticks: int | None = None,
+    warmup: int | None = None,
     r: float = 0.0,
     fixture: str = "sphere",
     fixture_grid: tuple[int, int] = (8, 8),
@@ -173,8 +186,8 @@ def bench_rate(
     Args:
         arm: The loaded model (default tip).
         rate_hz: Control rate [Hz].
-        ticks: Timed ticks.
-        warmup: Untimed ticks first.
+        ticks: Timed ticks; None: :data:`DEFAULT_WINDOW_S` of control.
+        warmup: Untimed ticks first; None: :data:`DEFAULT_WARMUP_S` of control.
         r: Axis weight.
         fixture: 'sphere' or 'none'.
         fixture_grid: The fixture's grid.
@@ -187,6 +200,7 @@ def bench_rate(
     Raises:
         InvalidInputError: If an input is out of range.
     """
+    ticks, warmup = ticks_for(rate_hz, ticks, warmup)
     if ticks < 1 or warmup < 0:
         raise InvalidInputError("ticks", f"need ticks >= 1 and warmup >= 0, got {ticks} and {warmup}")
     config = RunConfig(goal=GOALS[0], r=r, rate_hz=rate_hz, fixture=fixture, fixture_grid=fixture_grid)
@@ -291,6 +305,7 @@ def bench_rate(
     result = BenchResult(
         rate_hz=rate_hz,
         ticks=ticks,
+        warmup=warmup,
         tick_us=Percentiles.of(tick),
         floor_us=Percentiles.of(floor),
         phases_us={name: Percentiles.of(us[i]) for i, name in enumerate(PHASES)},
@@ -366,8 +381,8 @@ def environment() -> dict[str, object]:
 
 def run_benchmark(
     rates: Sequence[int],
-    ticks: int = DEFAULT_TICKS,
-    warmup: int = DEFAULT_WARMUP,
+    ticks: int | None = None,
+    warmup: int | None = None,
     r: float = 0.0,
     fixture: str = "sphere",
     fixture_grid: tuple[int, int] = (8, 8),
@@ -383,8 +398,8 @@ def run_benchmark(
 
     Args:
         rates: Control rates [Hz].
-        ticks: Timed ticks per rate.
-        warmup: Untimed ticks first.
+        ticks: Timed ticks per rate; None: :data:`DEFAULT_WINDOW_S` of control at each.
+        warmup: Untimed ticks first; None: :data:`DEFAULT_WARMUP_S` of control at each.
         r: Axis weight (the mink peer is position only: r must be 0 with a peer).
         fixture: 'sphere' or 'none'.
         fixture_grid: The fixture's grid.
@@ -412,7 +427,7 @@ def run_benchmark(
             result = dataclasses.replace(result, tracking=tracking_at(arm, rate, fixture, fixture_grid))
             report(f"{rate} Hz: scenarios run")
         if peer is not None and i == 0:
-            peers = peer_results(arm, rate, q_rows, goal_rows, ticks, warmup)
+            peers = peer_results(arm, rate, q_rows, goal_rows, result.ticks, result.warmup)
             report(f"{rate} Hz: mink timed")
         results.append(result)
 
@@ -427,6 +442,8 @@ def run_benchmark(
             "rates_hz": list(rates),
             "ticks": ticks,
             "warmup": warmup,
+            "window_s": DEFAULT_WINDOW_S if ticks is None else None,
+            "warmup_s": DEFAULT_WARMUP_S if warmup is None else None,
             "r": r,
             "fixture": fixture,
             "fixture_grid": list(fixture_grid) if fixture != "none" else None,
@@ -451,11 +468,20 @@ def _row(name: str, p: dict[str, float]) -> str:
     return f"  {name:<24} {p['p50']:>8.1f} {p['p95']:>8.1f} {p['p99']:>8.1f} {p['max']:>8.1f}"
 
 
+def window_text(settings: dict[str, object]) -> str:
+    """What each rate timed, from a result's settings: '10 s of control per rate after 1 s warm-up', say."""
+    ticks = (
+        f"{settings['ticks']} ticks" if settings.get("ticks") is not None else f"{settings['window_s']:g} s of control"
+    )
+    warmup = f"{settings['warmup']}" if settings.get("warmup") is not None else f"{settings['warmup_s']:g} s"
+    return f"{ticks} per rate after {warmup} warm-up"
+
+
 def format_report(result: dict[str, object]) -> str:
     """The benchmark as text: per rate, phases and tick against floor; then the sweep and the peers."""
     settings = result["settings"]  # type: ignore[index]
     lines = [
-        f"iiwa-mj bench: {settings['ticks']} ticks per rate after {settings['warmup']} warm-up, "  # type: ignore[index]
+        f"iiwa-mj bench: {window_text(settings)}, "  # type: ignore[arg-type]
         f"r = {settings['r']}, fixture {settings['fixture']}"  # type: ignore[index]
         + (f" {settings['fixture_grid'][0]}x{settings['fixture_grid'][1]}" if settings["fixture_grid"] else ""),  # type: ignore[index]
         f"cpu: {result['cpu']} ({result['cores']} cores); "
@@ -463,7 +489,9 @@ def format_report(result: dict[str, object]) -> str:
     ]
     for rate in result["rates"]:  # type: ignore[union-attr]
         lines.append("")
-        lines.append(f"{rate['rate_hz']} Hz control [us]        p50      p95      p99      max")
+        lines.append(
+            f"{rate['rate_hz']} Hz control [us]        p50      p95      p99      max   ({rate['ticks']} ticks)"
+        )
         for name, p in rate["phases_us"].items():
             tag = "" if name in TICK_PHASES else "  (not in tick)"
             lines.append(_row(name + tag, p))

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from iiwa_mj import __version__
-from iiwa_mj.bench import DEFAULT_TICKS, DEFAULT_WARMUP, format_comparison, format_report, run_benchmark
+from iiwa_mj.bench import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S, format_comparison, format_report, run_benchmark
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError
 from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
 from iiwa_mj.media import MediaOptions, write_demo, write_run_media
@@ -248,10 +248,18 @@ def _parser() -> argparse.ArgumentParser:
         help=f"control rate(s) [Hz]; several give a sweep (default {DEFAULT_RATE_HZ})",
     )
     bench.add_argument(
-        "--ticks", type=int, default=DEFAULT_TICKS, help=f"timed ticks per rate (default {DEFAULT_TICKS})"
+        "--ticks",
+        type=int,
+        default=None,
+        help=f"timed ticks per rate (default {DEFAULT_WINDOW_S:g} s of control at each rate: "
+        f"{int(DEFAULT_WINDOW_S * DEFAULT_RATE_HZ)} at {DEFAULT_RATE_HZ} Hz, the same motion at every rate)",
     )
     bench.add_argument(
-        "--warmup", type=int, default=DEFAULT_WARMUP, help=f"untimed ticks first (default {DEFAULT_WARMUP})"
+        "--warmup",
+        type=int,
+        default=None,
+        help=f"untimed ticks first (default {DEFAULT_WARMUP_S:g} s of control: "
+        f"{int(DEFAULT_WARMUP_S * DEFAULT_RATE_HZ)} at {DEFAULT_RATE_HZ} Hz)",
     )
     bench.add_argument("--r", type=float, default=0.0, help="axis weight (default 0; the mink peer needs 0)")
     bench.add_argument(

@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 import sys
 
+from iiwa_mj.bench import window_text
+
 RATE_COLUMNS = (
     "rate [Hz]",
     "tick p50 / p95 / p99 / max [us]",
@@ -40,7 +42,7 @@ def table(path: str, result: dict) -> None:
     """Prints the rate sweep, the peers and the first rate's phases of one result."""
     s = result["settings"]
     grid = "x".join(str(v) for v in s["fixture_grid"]) if s["fixture_grid"] else ""
-    print(f"\n`{path}`: fixture {s['fixture']} {grid}, {s['ticks']} ticks after {s['warmup']} warm-up\n")
+    print(f"\n`{path}`: fixture {s['fixture']} {grid}, {window_text(s)}\n")
     print(row(list(RATE_COLUMNS)))
     print(row(["---:"] * len(RATE_COLUMNS)))
     for x in result["rates"]:

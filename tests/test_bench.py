@@ -6,7 +6,17 @@ import json
 
 import pytest
 
-from iiwa_mj.bench import PHASES, TICK_PHASES, bench_rate, format_comparison, format_report, run_benchmark
+from iiwa_mj.bench import (
+    DEFAULT_WARMUP_S,
+    DEFAULT_WINDOW_S,
+    PHASES,
+    TICK_PHASES,
+    bench_rate,
+    format_comparison,
+    format_report,
+    run_benchmark,
+    ticks_for,
+)
 from iiwa_mj.cli import main
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.model import ArmModel
@@ -84,3 +94,12 @@ def test_peer_ratios_are_reported_when_mink_is_installed() -> None:
     for name, peer in result["peers"].items():
         assert set(peer["tick_us"]) == PERCENTILE_KEYS
         assert result["peer_ratio_p50"][name] == pytest.approx(peer["tick_us"]["p50"] / result["peer_baseline_us"])
+
+
+def test_default_window_is_the_same_control_time_at_every_rate() -> None:
+    """Unless ticks are given, every rate times DEFAULT_WINDOW_S of control after DEFAULT_WARMUP_S: the same motion."""
+    assert ticks_for(500, None, None) == (5000, 500)
+    for rate in (100, 200, 1000, 2000):
+        timed, untimed = ticks_for(rate, None, None)
+        assert timed / rate == DEFAULT_WINDOW_S and untimed / rate == DEFAULT_WARMUP_S
+    assert ticks_for(2000, 30, 0) == (30, 0)

@@ -32,7 +32,7 @@ from iiwa_mj.media import (
 )
 from iiwa_mj.metrics import run_metrics
 from iiwa_mj.model import ArmModel, load_model
-from iiwa_mj.plots import minor_log_label, metrics_figure
+from iiwa_mj.plots import metrics_figure, minor_log_label
 from iiwa_mj.record import RunRecord, save_run
 from iiwa_mj.renderer import GLBackendError, RunRenderer, gl_backend
 from iiwa_mj.scenarios import SCENARIOS, scenario
@@ -190,7 +190,11 @@ def test_write_media_refuses_a_renderer_of_another_size_or_tip_before_writing(
             write_media(tmp_path / "a", short_record, arm, options=MediaOptions(width=96, height=72), renderer=renderer)
         with pytest.raises(ValueError, match="tip offset"):
             write_media(
-                tmp_path / "b", short_record, other_tip, options=MediaOptions(width=WIDTH, height=HEIGHT), renderer=renderer
+                tmp_path / "b",
+                short_record,
+                other_tip,
+                options=MediaOptions(width=WIDTH, height=HEIGHT),
+                renderer=renderer,
             )
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
