@@ -253,6 +253,8 @@ class IncrementProblem:
         self.servo_lag_s = float(servo_lag_s)
         self.captured = False
         """Whether the fixture has captured the tip (see the module docstring)."""
+        self.faces_on = False
+        """Whether this tick's face rows act (approach or captured); False without a fixture."""
 
         has_slack = fixture is not None
         k = 0 if fixture is None else fixture.rows
@@ -335,14 +337,13 @@ class IncrementProblem:
             self.lower[self._face_row0 :] = -INFINITY
             self._fix_upper = self.upper[self._face_row0 :]
             self._dirs = fixture.directions.copy()  # (k, 3)
+            self._dirs_f = self._dirs / self._f  # u / f: face distances of d [m] in units of f
             self._approach_radius_sq = (APPROACH_ZONE * fixture.radius) ** 2
-            # d, where the tip is headed, as floats [m] and in units of f; the
-            # array is scratch for Jp qdot, and holds d only where a face
-            # product needs it.
+            # d, where the tip is headed, as floats [m]; the array is scratch
+            # for Jp qdot, and holds d only where a face product needs it.
             self._ahead = np.zeros(3)
             self._ahead_m = (0.0, 0.0, 0.0)
-            self._ahead_f = (0.0, 0.0, 0.0)
-            self._face_dist = np.zeros(k)
+            self._face_dist_f = np.zeros(k)  # u . d / f
             self._approach_rhs = np.zeros(k)
             self._face_rows_value = np.zeros(k)
             self._point = np.zeros(3)
@@ -442,10 +443,9 @@ class IncrementProblem:
         vx, vy, vz = np.dot(jac_pos, qdot, out=ahead).tolist()
         tau = self.servo_lag_s
         dx, dy, dz = ex + tau * vx, ey + tau * vy, ez + tau * vz
-        inv_f = self._inv_f
         self._ahead_m = (dx, dy, dz)
-        self._ahead_f = (dx * inv_f, dy * inv_f, dz * inv_f)
         self._bounds_fresh = False
+        self.faces_on = True
         if self.captured:
             self._face_state = _CAPTURED
             return
@@ -453,17 +453,16 @@ class IncrementProblem:
             # Beyond the approach zone the faces are off: the arm may take any
             # path toward the goal (module docstring).
             self._face_state = _OFF
+            self.faces_on = False
             return
         ahead[:] = self._ahead_m
-        np.dot(self._dirs, ahead, out=self._face_dist)
-        offset = self.fixture.offset  # type: ignore[union-attr]
-        if _max(self._face_dist) <= offset:
+        np.dot(self._dirs_f, ahead, out=self._face_dist_f)
+        if _max(self._face_dist_f) <= self._offset_f:
             self.captured = True
             self._face_state = _CAPTURED
             return
         self._face_state = _APPROACH
-        np.maximum(self._face_dist, offset, out=self._approach_rhs)
-        self._approach_rhs *= 1.0 / self._f
+        np.maximum(self._face_dist_f, self._offset_f, out=self._approach_rhs)  # max(u . d, b) / f
 
     def face_excess(self, z: np.ndarray) -> float:
         """How far the joint step ``z`` (scaled, (n,)) breaks the worst face of this tick, in units of ``f``.
@@ -482,8 +481,9 @@ class IncrementProblem:
         if state == _OFF:
             return -math.inf
         sx, sy, sz = np.dot(self._G_pos, z, out=self._step).tolist()
-        ax, ay, az = self._ahead_f
-        px, py, pz = ax + sx, ay + sy, az + sz
+        dx, dy, dz = self._ahead_m
+        inv_f = self._inv_f
+        px, py, pz = dx * inv_f + sx, dy * inv_f + sy, dz * inv_f + sz
         r_sq = px * px + py * py + pz * pz
         if r_sq <= self._ball_f_sq:
             # Every row's bound is at least b: offset b once captured, max(b, u . d) on approach.
@@ -511,14 +511,12 @@ class IncrementProblem:
             self.upper[self.slack_index] = 0.0
         elif state == _APPROACH:
             # (max(b, u . d) - u . d) / f = max(b - u . d, 0) / f
-            np.multiply(self._face_dist, 1.0 / self._f, out=upper)
-            np.subtract(self._approach_rhs, upper, out=upper)
+            np.subtract(self._approach_rhs, self._face_dist_f, out=upper)
             self.upper[self.slack_index] = 0.0
         else:
             self._ahead[:] = self._ahead_m
-            np.dot(self._dirs, self._ahead, out=self._face_dist)
-            np.subtract(self.fixture.offset, self._face_dist, out=upper)
-            upper *= 1.0 / self._f
+            np.dot(self._dirs_f, self._ahead, out=self._face_dist_f)
+            np.subtract(self._offset_f, self._face_dist_f, out=upper)
             self.upper[self.slack_index] = INFINITY  # the slack may take up what the joint limits refuse
         self._bounds_fresh = True
 

@@ -318,7 +318,10 @@ class IncrementSolver:
         iterations = info.iter
         status_val = info.status_val
         self._faces_checked = False
-        if self._has_fixture and not (status_val == _SOLVED and self._faces_hold(x)):
+        if self._has_fixture and status_val == _SOLVED and not self.problem.faces_on:
+            # No face acts this tick: the free QP is the whole of it.
+            self._face_excess, self._faces_checked = -math.inf, True
+        elif self._has_fixture and not (status_val == _SOLVED and self._faces_hold(x)):
             p = self.problem
             p.sync_full()
             full, core = self._osqp_full, self._core_full
