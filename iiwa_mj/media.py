@@ -18,7 +18,6 @@ from PIL import Image
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.metrics import run_metrics
 from iiwa_mj.model import DEFAULT_TIP_OFFSET, ArmModel, load_model
-from iiwa_mj.plots import save_ellipsoids_png, save_metrics_png
 from iiwa_mj.record import RECORD_FILE, SUMMARY_FILE, RunRecord, save_run
 from iiwa_mj.renderer import (
     DEFAULT_CAMERA,
@@ -28,6 +27,7 @@ from iiwa_mj.renderer import (
     RunRenderer,
     close_up_camera,
     gl_backend,
+    start_gl_probe,
 )
 from iiwa_mj.scenarios import SCENARIOS
 from iiwa_mj.simulation import DEFAULT_RATE_HZ, simulate
@@ -302,6 +302,10 @@ def write_media(
             or of a model with another tip offset than ``arm``'s (nothing
             is written).
     """
+    # matplotlib is imported here, not with this module: it costs 0.4 s that
+    # every other command (run, scenarios, bench) would pay for nothing.
+    from iiwa_mj.plots import save_ellipsoids_png, save_metrics_png
+
     options = options or MediaOptions()
     if renderer is not None:
         if (renderer.width, renderer.height) != (options.width, options.height):
@@ -428,6 +432,7 @@ def write_run_media(
     """
     record, tip_offset, title = load_run(run_dir)
     arm = load_model(tip_offset)
+    start_gl_probe()  # on another core, while write_media imports matplotlib
     return write_media(
         out_dir if out_dir is not None else run_dir, record, arm, options=options, title=title, progress=progress
     )

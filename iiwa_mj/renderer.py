@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import copy
 import dataclasses
 import functools
@@ -80,29 +81,69 @@ class GLBackendError(IiwaMjError):
     """No OpenGL backend for off-screen rendering could be started."""
 
 
+_started_probes: dict[str, subprocess.Popen[str]] = {}
+"""Probes started ahead by :func:`start_gl_probe`, by backend, not yet waited for."""
+
+
+@atexit.register
+def _reap_started_probes() -> None:
+    """Ends probes started ahead that no render collected (the caller failed first)."""
+    while _started_probes:
+        _, child = _started_probes.popitem()
+        child.kill()
+        child.communicate()
+
+
+def _spawn_probe(backend: str) -> subprocess.Popen[str]:
+    env = dict(os.environ, MUJOCO_GL=backend)
+    env.pop("PYOPENGL_PLATFORM", None)
+    return subprocess.Popen(
+        [sys.executable, "-c", _PROBE_SCRIPT],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 def _probe(backend: str) -> str | None:
     """Renders one tiny frame in a child process with ``MUJOCO_GL=backend``; None if it worked, else why not.
 
     A child process, because a failed backend can leave PyOpenGL bound to its
-    platform in this one, and the next backend could then not be tried.
+    platform in this one, and the next backend could then not be tried. A
+    probe :func:`start_gl_probe` started is waited for rather than run again.
     """
-    env = dict(os.environ, MUJOCO_GL=backend)
-    env.pop("PYOPENGL_PLATFORM", None)
     try:
-        done = subprocess.run(
-            [sys.executable, "-c", _PROBE_SCRIPT],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=_PROBE_TIMEOUT_S,
-            check=False,
-        )
-    except (OSError, subprocess.TimeoutExpired) as err:
+        child = _started_probes.pop(backend, None) or _spawn_probe(backend)
+    except OSError as err:
         return str(err)
-    if done.returncode == 0 and done.stdout.strip().endswith("ok"):
+    try:
+        stdout, stderr = child.communicate(timeout=_PROBE_TIMEOUT_S)
+    except subprocess.TimeoutExpired as err:
+        child.kill()
+        child.communicate()
+        return str(err)
+    if child.returncode == 0 and stdout.strip().endswith("ok"):
         return None
-    lines = [line for line in done.stderr.strip().splitlines() if line.strip()]
-    return lines[-1] if lines else f"exit status {done.returncode}"
+    lines = [line for line in stderr.strip().splitlines() if line.strip()]
+    return lines[-1] if lines else f"exit status {child.returncode}"
+
+
+def start_gl_probe() -> None:
+    """Starts probing the first off-screen backend in a child process and returns at once.
+
+    The probe (about 0.4 s of another core) then overlaps whatever the caller
+    does next, and :func:`gl_backend` only collects its answer. Does nothing
+    when the backend is already chosen or ``MUJOCO_GL`` is set.
+    """
+    if os.environ.get("MUJOCO_GL", "").strip() or gl_backend.cache_info().currsize:
+        return
+    backend = GL_BACKENDS[0]
+    if backend not in _started_probes:
+        try:
+            _started_probes[backend] = _spawn_probe(backend)
+        except OSError as err:  # gl_backend will try again and report it
+            logger.debug("could not start the %s probe: %s", backend, err)
 
 
 def _install_hint() -> str:

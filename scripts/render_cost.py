@@ -7,13 +7,20 @@ the time of the GIFs and stills, of the two figures, and the ratios of the
 media's time to the simulated duration and to the simulation's wall time.
 Each figure is the median of ``--repeat`` rounds (default 3).
 
+Then, as a user meets them: the wall time of the commands ``iiwa-mj run
+--goal ... --r ... --out DIR`` and ``iiwa-mj render DIR`` per scenario, each
+a fresh process (imports, model, GL probe and all), medians too.
+
 Run: ``python scripts/render_cost.py [--repeat N] [--out DIR]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -35,6 +42,13 @@ def frame_rate(renderer: RunRenderer, states: int) -> float:
         renderer.update_scene(i * (states - 1) // (FPS_FRAMES - 1), ellipsoid=i % 2 == 1)
         renderer.render()
     return FPS_FRAMES / (time.perf_counter() - started)
+
+
+def command_s(args: list[str]) -> float:
+    """Wall time of ``python -m iiwa_mj.cli ARGS`` in a fresh process, MUJOCO_GL as the user left it [s]."""
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "iiwa_mj.cli", *args], check=True, capture_output=True, env=dict(os.environ))
+    return time.perf_counter() - started
 
 
 def main() -> None:
@@ -85,6 +99,16 @@ def main() -> None:
             f"| {m['render']:.2f} | {m['plots']:.2f} | {m['media']:.2f} "
             f"| {m['media'] / m['simulated']:.2f} | {m['media'] / m['sim']:.1f} |"
         )
+    print("\n| scenario | iiwa-mj run --out [s] | iiwa-mj render [s] | render / run |")
+    print("|---|---:|---:|---:|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in SCENARIOS:
+            run_dir = str(Path(tmp) / s.name)
+            goal = [str(v) for v in s.goal]
+            runs = [command_s(["run", "--goal", *goal, "--r", str(s.r), "--out", run_dir]) for _ in range(args.repeat)]
+            renders = [command_s(["render", run_dir]) for _ in range(args.repeat)]
+            run_s, render_s = statistics.median(runs), statistics.median(renders)
+            print(f"| {s.name} | {run_s:.2f} | {render_s:.2f} | {render_s / run_s:.1f} |")
 
 
 if __name__ == "__main__":

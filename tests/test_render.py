@@ -360,3 +360,26 @@ def test_broken_egl_falls_back_to_osmesa() -> None:
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["osmesa", "osmesa"]
+
+
+_AHEAD_SCRIPT = """
+import os
+from iiwa_mj import renderer
+renderer.start_gl_probe()
+started = dict(renderer._started_probes)
+backend = renderer.gl_backend()
+print(list(started), backend, os.environ["MUJOCO_GL"], len(renderer._started_probes), started["egl"].returncode)
+"""
+
+
+@needs_gl
+def test_a_probe_started_ahead_is_the_one_gl_backend_uses() -> None:
+    """start_gl_probe launches the EGL probe; gl_backend collects that child (it has exited) instead of starting one."""
+    env = dict(os.environ)
+    env.pop("MUJOCO_GL", None)
+    env.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run([sys.executable, "-c", _AHEAD_SCRIPT], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    started, backend, chosen, left, code = done.stdout.split()
+    assert started == "['egl']" and backend == chosen and left == "0"
+    assert backend != "egl" or code == "0"  # chosen EGL from the probe started ahead, which rendered
