@@ -44,10 +44,14 @@ def frame_rate(renderer: RunRenderer, states: int) -> float:
     return FPS_FRAMES / (time.perf_counter() - started)
 
 
+USER_ENV = dict(os.environ)
+"""The environment as the user left it: gl_backend() below writes MUJOCO_GL into this process's."""
+
+
 def command_s(args: list[str]) -> float:
-    """Wall time of ``python -m iiwa_mj.cli ARGS`` in a fresh process, MUJOCO_GL as the user left it [s]."""
+    """Wall time of ``python -m iiwa_mj.cli ARGS`` in a fresh process with the user's environment [s]."""
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "iiwa_mj.cli", *args], check=True, capture_output=True, env=dict(os.environ))
+    subprocess.run([sys.executable, "-m", "iiwa_mj.cli", *args], check=True, capture_output=True, env=USER_ENV)
     return time.perf_counter() - started
 
 
