@@ -200,10 +200,13 @@ def bench_rate(
     Raises:
         InvalidInputError: If an input is out of range.
     """
-    ticks, warmup = ticks_for(rate_hz, ticks, warmup)
-    if ticks < 1 or warmup < 0:
-        raise InvalidInputError("ticks", f"need ticks >= 1 and warmup >= 0, got {ticks} and {warmup}")
+    # The rate first: the default window is counted in its ticks.
     config = RunConfig(goal=GOALS[0], r=r, rate_hz=rate_hz, fixture=fixture, fixture_grid=fixture_grid)
+    ticks, warmup = ticks_for(rate_hz, ticks, warmup)
+    if ticks < 1:
+        raise InvalidInputError("ticks", f"{ticks} timed ticks; accepted: a whole number >= 1")
+    if warmup < 0:
+        raise InvalidInputError("warmup", f"{warmup} warm-up ticks; accepted: a whole number >= 0")
     model = arm.model
     physics_hz = physics_rate_for(rate_hz)
     model.opt.timestep = 1.0 / physics_hz
@@ -469,11 +472,18 @@ def _row(name: str, p: dict[str, float]) -> str:
 
 
 def window_text(settings: dict[str, object]) -> str:
-    """What each rate timed, from a result's settings: '10 s of control per rate after 1 s warm-up', say."""
-    ticks = (
-        f"{settings['ticks']} ticks" if settings.get("ticks") is not None else f"{settings['window_s']:g} s of control"
-    )
-    warmup = f"{settings['warmup']}" if settings.get("warmup") is not None else f"{settings['warmup_s']:g} s"
+    """What each rate timed, from a result's settings: '10 s of control per rate after 1 s warm-up', say.
+
+    Results saved before the window was counted in seconds hold only ``ticks`` and ``warmup``.
+    """
+    if settings.get("ticks") is not None:
+        ticks = f"{settings['ticks']} ticks"
+    else:
+        ticks = f"{settings.get('window_s') or DEFAULT_WINDOW_S:g} s of control"
+    if settings.get("warmup") is not None:
+        warmup = f"{settings['warmup']}"
+    else:
+        warmup = f"{settings.get('warmup_s') or DEFAULT_WARMUP_S:g} s"
     return f"{ticks} per rate after {warmup} warm-up"
 
 
@@ -549,6 +559,11 @@ def format_comparison(result: dict[str, object], baseline: dict[str, object]) ->
         if old is None:
             lines.append(f"{rate['rate_hz']} Hz: not in the saved result")
             continue
+        if rate.get("ticks") != old.get("ticks"):
+            lines.append(
+                f"  {rate['rate_hz']:>4} Hz timed {rate.get('ticks')} ticks, the saved result "
+                f"{old.get('ticks')}: not the same stretch of motion"
+            )
         for key in ("tick_us", "floor_us"):
             cells = " ".join(f"{rate[key][p] / old[key][p]:>8.2f}" for p in ("p50", "p95", "p99", "max"))
             lines.append(f"  {rate['rate_hz']:>4} Hz {key:<32} {cells}")

@@ -87,7 +87,7 @@ _started_probes: dict[str, subprocess.Popen[str]] = {}
 
 @atexit.register
 def _reap_started_probes() -> None:
-    """Ends probes started ahead that no render collected (the caller failed first)."""
+    """Ends the probes started ahead that nothing collected (a choice made without them, or a caller that failed)."""
     while _started_probes:
         _, child = _started_probes.popitem()
         child.kill()
@@ -123,6 +123,10 @@ def _probe(backend: str) -> str | None:
         child.kill()
         child.communicate()
         return str(err)
+    except BaseException:  # Ctrl-C, say: leave no child behind
+        child.kill()
+        child.communicate()
+        raise
     if child.returncode == 0 and stdout.strip().endswith("ok"):
         return None
     lines = [line for line in stderr.strip().splitlines() if line.strip()]
@@ -134,7 +138,9 @@ def start_gl_probe() -> None:
 
     The probe (about 0.4 s of another core) then overlaps whatever the caller
     does next, and :func:`gl_backend` only collects its answer. Does nothing
-    when the backend is already chosen or ``MUJOCO_GL`` is set.
+    when the backend is already chosen or ``MUJOCO_GL`` is set. Call it from
+    one thread (the CLI's); a probe nothing collects is ended by
+    :func:`gl_backend` or at exit.
     """
     if os.environ.get("MUJOCO_GL", "").strip() or gl_backend.cache_info().currsize:
         return
@@ -200,6 +206,7 @@ def gl_backend() -> str:
     """
     requested = os.environ.get("MUJOCO_GL", "").strip().lower()
     if requested:
+        _reap_started_probes()  # set after a probe started: that probe is not needed
         _bind(requested)
         logger.info("off-screen rendering with MUJOCO_GL=%s (set by the user)", requested)
         return requested
@@ -207,6 +214,7 @@ def gl_backend() -> str:
     for backend in GL_BACKENDS:
         why = _probe(backend)
         if why is None:
+            _reap_started_probes()
             os.environ["MUJOCO_GL"] = backend
             _bind(backend)
             logger.info("off-screen rendering with MUJOCO_GL=%s", backend)

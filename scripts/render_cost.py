@@ -61,6 +61,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="where the media go (default: a temporary folder)")
     args = parser.parse_args()
     backend = gl_backend()
+    import iiwa_mj.plots  # noqa: F401  (write_media imports it lazily: not inside the first timed round)
+
     arm = load_model()
     options = MediaOptions()
     rows: dict[str, list[dict[str, float]]] = {s.name: [] for s in SCENARIOS}

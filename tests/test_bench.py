@@ -16,6 +16,7 @@ from iiwa_mj.bench import (
     format_report,
     run_benchmark,
     ticks_for,
+    window_text,
 )
 from iiwa_mj.cli import main
 from iiwa_mj.errors import InvalidInputError
@@ -103,3 +104,33 @@ def test_default_window_is_the_same_control_time_at_every_rate() -> None:
         timed, untimed = ticks_for(rate, None, None)
         assert timed / rate == DEFAULT_WINDOW_S and untimed / rate == DEFAULT_WARMUP_S
     assert ticks_for(2000, 30, 0) == (30, 0)
+
+
+@pytest.mark.parametrize(
+    ("args", "flag"),
+    [(["--rate", "0"], "--rate"), (["--ticks", "0"], "--ticks"), (["--warmup", "-1"], "--warmup")],
+    ids=["rate 0", "ticks 0", "warmup negative"],
+)
+def test_bad_bench_numbers_name_their_own_flag(args: list[str], flag: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """A bad rate, tick count or warm-up is refused with exit 2 and one line naming that flag and what is accepted."""
+    assert main(["bench", "--no-tracking", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"error: {flag}" in err[0] and "accepted" in err[0]
+
+
+def test_window_text_reads_new_and_old_settings() -> None:
+    """Settings in seconds (the default) and in ticks (given, or saved before the window was in seconds) both read."""
+    assert window_text({"ticks": None, "warmup": None, "window_s": 10.0, "warmup_s": 1.0}) == (
+        "10 s of control per rate after 1 s warm-up"
+    )
+    assert window_text({"ticks": 5000, "warmup": 500}) == "5000 ticks per rate after 500 warm-up"
+    assert window_text({"ticks": None, "warmup": None}) == "10 s of control per rate after 1 s warm-up"
+
+
+def test_compare_flags_a_saved_result_of_another_window(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--compare against a result that timed another number of ticks at a rate says so."""
+    new = run_benchmark([500], ticks=30, warmup=5, tracking=False)
+    old = run_benchmark([500], ticks=20, warmup=5, tracking=False)
+    text = format_comparison(new, old)
+    assert "timed 30 ticks, the saved result 20" in text
+    assert "timed" not in format_comparison(new, new)

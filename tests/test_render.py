@@ -365,21 +365,49 @@ def test_broken_egl_falls_back_to_osmesa() -> None:
 _AHEAD_SCRIPT = """
 import os
 from iiwa_mj import renderer
+spawned = []
+spawn = renderer._spawn_probe
+renderer._spawn_probe = lambda backend: spawned.append(backend) or spawn(backend)
 renderer.start_gl_probe()
 started = dict(renderer._started_probes)
 backend = renderer.gl_backend()
-print(list(started), backend, os.environ["MUJOCO_GL"], len(renderer._started_probes), started["egl"].returncode)
+print(",".join(started), ",".join(spawned), backend, os.environ["MUJOCO_GL"], len(renderer._started_probes),
+      started["egl"].returncode)
 """
 
 
 @needs_gl
 def test_a_probe_started_ahead_is_the_one_gl_backend_uses() -> None:
-    """start_gl_probe launches the EGL probe; gl_backend collects that child (it has exited) instead of starting one."""
+    """start_gl_probe launches the EGL probe; gl_backend waits for that child rather than starting another."""
     env = dict(os.environ)
     env.pop("MUJOCO_GL", None)
     env.pop("PYOPENGL_PLATFORM", None)
     done = subprocess.run([sys.executable, "-c", _AHEAD_SCRIPT], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    started, backend, chosen, left, code = done.stdout.split()
-    assert started == "['egl']" and backend == chosen and left == "0"
-    assert backend != "egl" or code == "0"  # chosen EGL from the probe started ahead, which rendered
+    started, spawned, backend, chosen, left, code = done.stdout.split()
+    assert started == "egl" and backend == chosen and left == "0"
+    assert code != "None"  # the child started ahead was waited for, whichever backend won
+    # EGL chosen: one child in all, the one started ahead; else OSMesa was probed after it.
+    assert spawned == ("egl" if backend == "egl" else "egl,osmesa")
+
+
+_LATE_SCRIPT = """
+import os
+from iiwa_mj import renderer
+renderer.start_gl_probe()
+child = renderer._started_probes["egl"]
+os.environ["MUJOCO_GL"] = "egl"
+renderer.gl_backend()
+print(len(renderer._started_probes), child.returncode is not None)
+"""
+
+
+@needs_gl
+def test_a_probe_made_needless_by_mujoco_gl_is_ended() -> None:
+    """MUJOCO_GL set after a probe started: gl_backend uses it and ends (and reaps) the probe at once."""
+    env = dict(os.environ)
+    env.pop("MUJOCO_GL", None)
+    env.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run([sys.executable, "-c", _LATE_SCRIPT], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["0", "True"]
