@@ -88,7 +88,10 @@ class Controller:
 
     def build(self, meas: Measurement) -> None:
         """Builds this tick's QP from the measurement and the current command."""
-        self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot)
+        # within_a_step: the command moves only through apply(), by at most a step.
+        self.problem.build(
+            meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, True
+        )
 
     def apply(self, solution: Solution) -> Solution:
         """Integrates a valid increment into the command; a held answer leaves it.

@@ -110,6 +110,10 @@ reachable goal (1.0, 0, 0.36) from q0 stuck 1.1 m away)."""
 INFINITY = 1e30
 """OSQP's infinity (OSQP_INFTY): an absent bound."""
 
+BOX_ROOM_SLACK = 1e-6
+"""Steps of room to a limit left unused when counting builds that keep the speed
+box (rounding in ``q / s`` is some 1e-13 steps)."""
+
 _OFF, _APPROACH, _CAPTURED = 0, 1, 2  # the fixture's rows this tick
 _max = np.maximum.reduce
 
@@ -325,6 +329,7 @@ class IncrementProblem:
         self._lower_s = self.q_lower * self._inv_scale
         self._upper_s = self.q_upper * self._inv_scale
         self._q_s = np.zeros(n)
+        self._speed_box_builds = 0  # builds within a step that may keep the box [-1, 1] (_fill_box)
         self._ones = np.ones(n)
         self._minus_ones = -self._ones
         # The free QP's vectors, as views made once (OSQP reads them every tick).
@@ -381,11 +386,12 @@ class IncrementProblem:
         goal: np.ndarray,
         q_cmd: np.ndarray,
         qdot: np.ndarray | None = None,
+        within_a_step: bool = False,
     ) -> None:
         """Fills the buffers ``P_data``, ``c``, ``A_data``, ``lower``, ``upper`` for one tick.
 
-        Every argument is a float64 numpy array (the sensor's buffers, say):
-        for speed, nothing is converted.
+        Every array is float64 numpy (the sensor's buffers, say): for speed,
+        nothing is converted.
 
         Args:
             tip: Measured tip position [m], (3,).
@@ -395,6 +401,12 @@ class IncrementProblem:
             goal: Goal position [m], (3,).
             q_cmd: Position commanded now [rad], (n,).
             qdot: Measured joint speeds [rad/s], (n,); needed with a fixture.
+            within_a_step: The caller's promise that ``q_cmd`` is within one
+                step (``qdot_max dt`` a joint) of the last build's, as a
+                :class:`~iiwa_mj.controller.Controller`'s commands are. The
+                joint box is then filled only when a joint may have come
+                within a step of a limit; elsewhere it is the speed box
+                [-1, 1] already in the buffer.
         """
         # Tip-step rows: Jp S / f, written straight into A's data (G_pos is a view of them).
         np.multiply(jac_pos, self._col_scale, out=self._G_pos)
@@ -422,20 +434,35 @@ class IncrementProblem:
         factor = (gain if step <= self._max_step else gain * self._max_step / step) * self._inv_f
         self._c_y[:] = (ex * factor, ey * factor, ez * factor)
 
+        if within_a_step and self._speed_box_builds > 0:
+            # At the last fill every joint had room for this build's step and
+            # more, and each build since moved it at most a step: the box is
+            # still the speed box [-1, 1] (see _fill_box).
+            self._speed_box_builds -= 1
+        else:
+            self._fill_box(q_cmd)
+
+        if self.fixture is not None:
+            if qdot is None:
+                raise ValueError("qdot is needed to build the fixture rows")
+            self._build_fixture(jac_pos, qdot, ex, ey, ez)
+
+    def _fill_box(self, q_cmd: np.ndarray) -> None:
         # Joint box: [max(-1, q_L/s - q_cmd/s), min(1, q_U/s - q_cmd/s)] on
         # contiguous slices, with the limits pre-divided by s.
         q_s = self._q_s
         np.multiply(q_cmd, self._inv_scale, out=q_s)
         lo, hi = self._box_lower, self._box_upper
         np.subtract(self._lower_s, q_s, out=lo)
-        np.maximum(lo, self._minus_ones, out=lo)
         np.subtract(self._upper_s, q_s, out=hi)
+        # The room to the nearest limit, in steps of qdot_max dt, before the
+        # speed box cuts it: with room m, k builds later (each moving a joint
+        # at most a step) every joint still has m - k >= 1 for k <= m - 1, so
+        # the box stays [-1, 1] for floor(m - 1) builds.
+        room = min(-max(lo.tolist()), min(hi.tolist()))
+        np.maximum(lo, self._minus_ones, out=lo)
         np.minimum(hi, self._ones, out=hi)
-
-        if self.fixture is not None:
-            if qdot is None:
-                raise ValueError("qdot is needed to build the fixture rows")
-            self._build_fixture(jac_pos, qdot, ex, ey, ez)
+        self._speed_box_builds = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if math.isfinite(room) else 0
 
     def _build_fixture(self, jac_pos: np.ndarray, qdot: np.ndarray, ex: float, ey: float, ez: float) -> None:
         # d = (t - p) + tau Jp qdot: where the tip is headed.

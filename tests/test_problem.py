@@ -149,3 +149,45 @@ def test_gain_above_one_step_per_tick_is_refused() -> None:
     """A gain whose per-tick fraction gain * dt exceeds 1 is refused, naming the accepted range."""
     with pytest.raises(InvalidInputError, match=r"gain_per_s.*\(0, 100\]"):
         IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 100, ObjectiveWeights(gain_per_s=150.0))
+
+
+def test_box_kept_within_a_step_is_the_box_filled_afresh() -> None:
+    """Builds promising a step at most keep the speed box only while it is exact: against fresh fills, every tick.
+
+    The walk drives joints into their limits and back at up to full speed,
+    so both the kept box and the refills near a limit are exercised.
+    """
+    rng = np.random.default_rng(21)
+    dt = 1 / 500
+    kept = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights())
+    fresh = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights())
+    step = QDOT_MAX * dt
+    q = Q_UPPER - 30 * step  # 30 steps from the upper limits
+    direction = np.ones(7)
+    tick = _random_tick(rng)
+    at_speed_box = 0
+    for k in range(3000):
+        tick["q_cmd"] = q
+        kept.build(**tick, within_a_step=True)
+        fresh.build(**tick)
+        np.testing.assert_array_equal(kept.lower[:7], fresh.lower[:7])
+        np.testing.assert_array_equal(kept.upper[:7], fresh.upper[:7])
+        at_speed_box += bool(np.all(fresh.lower[:7] == -1.0) and np.all(fresh.upper[:7] == 1.0))
+        if k % 400 == 0:
+            direction = rng.choice([-1.0, 1.0], size=7)
+        q = np.clip(q + direction * step * rng.uniform(0.5, 1.0, size=7), Q_LOWER, Q_UPPER)
+    assert 0 < at_speed_box < 3000  # both regimes were visited
+
+
+def test_a_broken_step_promise_keeps_the_old_box() -> None:
+    """within_a_step is a promise the problem does not check: a jump past it keeps the speed box (why only the
+    Controller, whose commands move a step at most, makes it)."""
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights())
+    tick = _random_tick(np.random.default_rng(22))
+    tick["q_cmd"] = np.zeros(7)
+    problem.build(**tick, within_a_step=True)
+    tick["q_cmd"] = Q_UPPER.copy()  # at the limits: the box's upper side should be 0
+    problem.build(**tick, within_a_step=True)
+    np.testing.assert_array_equal(problem.upper[:7], 1.0)
+    problem.build(**tick)
+    np.testing.assert_array_equal(problem.upper[:7], 0.0)
