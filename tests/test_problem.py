@@ -8,21 +8,7 @@ import pytest
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.model import QDOT_MAX
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
-
-Q_UPPER = np.deg2rad([170, 120, 170, 120, 170, 120, 175])
-Q_LOWER = -Q_UPPER
-
-
-def _random_tick(rng: np.random.Generator) -> dict[str, np.ndarray]:
-    axis = rng.normal(size=3)
-    return {
-        "tip": rng.uniform(-0.8, 0.8, size=3),
-        "tool_axis": axis / np.linalg.norm(axis),
-        "jac_pos": rng.normal(scale=0.4, size=(3, 7)),
-        "jac_rot": rng.normal(size=(3, 7)),
-        "goal": rng.uniform(-0.8, 0.8, size=3),
-        "q_cmd": rng.uniform(Q_LOWER, Q_UPPER),
-    }
+from tests.ticks import Q_LOWER, Q_UPPER, random_tick
 
 
 def _objective(tick: dict[str, np.ndarray], dq: np.ndarray, g: float, w: ObjectiveWeights) -> float:
@@ -42,7 +28,7 @@ def test_qp_objective_is_the_spec_objective_up_to_scale(r: float) -> None:
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, w)
     s2 = np.mean((QDOT_MAX * dt) ** 2)
     for _ in range(10):
-        tick = _random_tick(rng)
+        tick = random_tick(rng)
         problem.build(**tick)
         qp = problem.snapshot()
         for dq in rng.normal(scale=1e-3, size=(5, 7)):
@@ -56,7 +42,7 @@ def test_p_is_positive_definite_upper_triangle(r: float, z_entries: int) -> None
     """P is upper triangular and positive definite: the joints' dense triangle (r > 0) or diagonal, I for the step."""
     rng = np.random.default_rng(12)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=r))
-    problem.build(**_random_tick(rng))
+    problem.build(**random_tick(rng))
     P = problem.P_matrix().toarray()
     assert problem.P_matrix().nnz == z_entries + 3
     assert problem.P_changes == (r > 0)
@@ -70,7 +56,7 @@ def test_tip_step_rows_tie_y_to_the_increment() -> None:
     """The equality rows make y the tip step Jp dq in units of f, and hold with zero bounds."""
     rng = np.random.default_rng(15)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights())
-    tick = _random_tick(rng)
+    tick = random_tick(rng)
     problem.build(**tick)
     qp = problem.snapshot()
     dq = rng.normal(scale=1e-3, size=7)
@@ -88,7 +74,7 @@ def test_bounds_are_the_joint_position_and_speed_limits() -> None:
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights())
     step = QDOT_MAX * dt
     for _ in range(20):
-        tick = _random_tick(rng)
+        tick = random_tick(rng)
         # Commands near a limit, so that the position bound is the active one.
         tick["q_cmd"] = np.where(
             rng.random(7) < 0.5, Q_UPPER - rng.uniform(0, 2, 7) * step, Q_LOWER + rng.uniform(0, 2, 7) * step
@@ -122,9 +108,9 @@ def test_build_reuses_its_buffers() -> None:
     rng = np.random.default_rng(14)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
     buffers = [problem.P_data, problem.c, problem.lower, problem.upper]
-    problem.build(**_random_tick(rng))
+    problem.build(**random_tick(rng))
     first = [b.copy() for b in buffers]
-    problem.build(**_random_tick(rng))
+    problem.build(**random_tick(rng))
     assert all(a is b for a, b in zip(buffers, [problem.P_data, problem.c, problem.lower, problem.upper], strict=True))
     assert not np.allclose(first[0], problem.P_data)
 
@@ -164,7 +150,7 @@ def test_box_kept_within_a_step_is_the_box_filled_afresh() -> None:
     step = QDOT_MAX * dt
     q = Q_UPPER - 30 * step  # 30 steps from the upper limits
     direction = np.ones(7)
-    tick = _random_tick(rng)
+    tick = random_tick(rng)
     at_speed_box = 0
     for k in range(3000):
         tick["q_cmd"] = q
@@ -183,7 +169,7 @@ def test_a_broken_step_promise_keeps_the_old_box() -> None:
     """within_a_step is a promise the problem does not check: a jump past it keeps the speed box (why only the
     Controller, whose commands move a step at most, makes it)."""
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights())
-    tick = _random_tick(np.random.default_rng(22))
+    tick = random_tick(np.random.default_rng(22))
     tick["q_cmd"] = np.zeros(7)
     problem.build(**tick, within_a_step=True)
     tick["q_cmd"] = Q_UPPER.copy()  # at the limits: the box's upper side should be 0

@@ -342,6 +342,16 @@ def test_media_options_refuse_bad_values() -> None:
             MediaOptions(**{field: value})
 
 
+def _run_unset(script: str, **env: str) -> str:
+    """Runs ``script`` in a fresh Python with MUJOCO_GL and PYOPENGL_PLATFORM unset (plus ``env``); its stdout."""
+    environ = dict(os.environ, **env)
+    environ.pop("MUJOCO_GL", None)
+    environ.pop("PYOPENGL_PLATFORM", None)
+    done = subprocess.run([sys.executable, "-c", script], env=environ, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
 _FALLBACK_SCRIPT = """
 import os
 from iiwa_mj.renderer import gl_backend
@@ -352,14 +362,7 @@ print(gl_backend(), os.environ["MUJOCO_GL"])
 @pytest.mark.skipif(ctypes.util.find_library("OSMesa") is None, reason="libOSMesa is not installed (libosmesa6)")
 def test_broken_egl_falls_back_to_osmesa() -> None:
     """With EGL made unusable (no vendor library), the backend chosen is OSMesa."""
-    env = dict(os.environ, __EGL_VENDOR_LIBRARY_FILENAMES=os.devnull)
-    env.pop("MUJOCO_GL", None)
-    env.pop("PYOPENGL_PLATFORM", None)
-    done = subprocess.run(
-        [sys.executable, "-c", _FALLBACK_SCRIPT], env=env, capture_output=True, text=True, timeout=120
-    )
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["osmesa", "osmesa"]
+    assert _run_unset(_FALLBACK_SCRIPT, __EGL_VENDOR_LIBRARY_FILENAMES=os.devnull).split() == ["osmesa", "osmesa"]
 
 
 _AHEAD_SCRIPT = """
@@ -379,12 +382,7 @@ print(",".join(started), ",".join(spawned), backend, os.environ["MUJOCO_GL"], le
 @needs_gl
 def test_a_probe_started_ahead_is_the_one_gl_backend_uses() -> None:
     """start_gl_probe launches the EGL probe; gl_backend waits for that child rather than starting another."""
-    env = dict(os.environ)
-    env.pop("MUJOCO_GL", None)
-    env.pop("PYOPENGL_PLATFORM", None)
-    done = subprocess.run([sys.executable, "-c", _AHEAD_SCRIPT], env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    started, spawned, backend, chosen, left, code = done.stdout.split()
+    started, spawned, backend, chosen, left, code = _run_unset(_AHEAD_SCRIPT).split()
     assert started == "egl" and backend == chosen and left == "0"
     assert code != "None"  # the child started ahead was waited for, whichever backend won
     # EGL chosen: one child in all, the one started ahead; else OSMesa was probed after it.
@@ -405,9 +403,4 @@ print(len(renderer._started_probes), child.returncode is not None)
 @needs_gl
 def test_a_probe_made_needless_by_mujoco_gl_is_ended() -> None:
     """MUJOCO_GL set after a probe started: gl_backend uses it and ends (and reaps) the probe at once."""
-    env = dict(os.environ)
-    env.pop("MUJOCO_GL", None)
-    env.pop("PYOPENGL_PLATFORM", None)
-    done = subprocess.run([sys.executable, "-c", _LATE_SCRIPT], env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["0", "True"]
+    assert _run_unset(_LATE_SCRIPT).split() == ["0", "True"]

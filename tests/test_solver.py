@@ -9,28 +9,7 @@ import scipy.optimize
 from iiwa_mj.model import QDOT_MAX
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.solver import LIMIT_TOLERANCE_RAD, IncrementSolver, TickStatus
-
-Q_UPPER = np.deg2rad([170, 120, 170, 120, 170, 120, 175])
-Q_LOWER = -Q_UPPER
-
-
-def _tick(rng: np.random.Generator, dt: float, near_limits: bool) -> dict[str, np.ndarray]:
-    axis = rng.normal(size=3)
-    step = QDOT_MAX * dt
-    q_cmd = rng.uniform(Q_LOWER, Q_UPPER)
-    if near_limits:
-        q_cmd = np.where(
-            rng.random(7) < 0.5, Q_UPPER - rng.uniform(0, 1, 7) * step, Q_LOWER + rng.uniform(0, 1, 7) * step
-        )
-    return {
-        "tip": rng.uniform(-0.8, 0.8, size=3),
-        "tool_axis": axis / np.linalg.norm(axis),
-        "jac_pos": rng.normal(scale=0.4, size=(3, 7)),
-        "jac_rot": rng.normal(size=(3, 7)),
-        # Goals from 0.05 mm to 0.5 m away: tiny and speed-saturated steps.
-        "goal": rng.uniform(-0.8, 0.8, size=3),
-        "q_cmd": q_cmd,
-    }
+from tests.ticks import Q_LOWER, Q_UPPER, random_tick
 
 
 def _reference(tick: dict[str, np.ndarray], problem: IncrementProblem) -> np.ndarray:
@@ -69,7 +48,7 @@ def test_osqp_answer_matches_bounded_least_squares(rate: int, r: float, near_lim
     rng = np.random.default_rng(rate + int(10 * r) + near_limits)
     dt = 1 / rate
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights(r=r))
-    ticks = [_tick(rng, dt, near_limits) for _ in range(30)]
+    ticks = [random_tick(rng, dt, near_limits) for _ in range(30)]
     for tick in ticks:
         tick["goal"] = tick["tip"] + rng.normal(size=3) * 10 ** rng.uniform(-4.3, -0.3)
     problem.build(**ticks[0])
@@ -101,10 +80,10 @@ def test_updated_solver_equals_fresh_solver() -> None:
     dt = 1 / 500
     step = QDOT_MAX * dt
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights(r=1.0))
-    problem.build(**_tick(rng, dt, False))
+    problem.build(**random_tick(rng, dt, False))
     reused = IncrementSolver(problem)
     for _ in range(10):
-        tick = _tick(rng, dt, False)
+        tick = random_tick(rng, dt, False)
         problem.build(**tick)
         a = reused.solve().dq.copy()
         b = IncrementSolver(problem).solve().dq
@@ -119,7 +98,7 @@ def test_unsolved_answer_is_held_with_its_reason() -> None:
     """When OSQP stops short (max_iter 1) the tick is held: status, zero increment, reason recorded."""
     rng = np.random.default_rng(22)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
-    problem.build(**_tick(rng, 1 / 500, False))
+    problem.build(**random_tick(rng, 1 / 500, False))
     solver = IncrementSolver(problem, {"max_iter": 1})
     solution = solver.solve()
     assert solution.status is TickStatus.NOT_SOLVED
@@ -132,10 +111,10 @@ def test_osqp_prints_nothing(capfd: pytest.CaptureFixture[str]) -> None:
     """Setting up and solving writes nothing to stdout or stderr."""
     rng = np.random.default_rng(23)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights())
-    problem.build(**_tick(rng, 1 / 500, False))
+    problem.build(**random_tick(rng, 1 / 500, False))
     solver = IncrementSolver(problem)
     for _ in range(3):
-        problem.build(**_tick(rng, 1 / 500, False))
+        problem.build(**random_tick(rng, 1 / 500, False))
         solver.solve()
     out, err = capfd.readouterr()
     assert out == "" and err == ""
