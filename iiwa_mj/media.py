@@ -16,7 +16,7 @@ import numpy as np
 from PIL import Image
 
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
-from iiwa_mj.metrics import run_metrics
+from iiwa_mj.metrics import RunMetrics, run_metrics
 from iiwa_mj.model import DEFAULT_TIP_OFFSET, ArmModel, load_model
 from iiwa_mj.record import RECORD_FILE, SUMMARY_FILE, RunRecord, save_run
 from iiwa_mj.renderer import (
@@ -264,6 +264,7 @@ def write_media(
     title: str = "",
     progress: ProgressCallback | None = None,
     renderer: RunRenderer | None = None,
+    metrics: RunMetrics | None = None,
 ) -> MediaResult:
     """Writes :data:`MEDIA_FILES` for one recorded run into ``out_dir``.
 
@@ -291,6 +292,8 @@ def write_media(
             the run's tip offset, to reuse: it is loaded with ``record``, given
             the options' ellipsoid scale, and left open. One is made and
             closed here if None.
+        metrics: The run's metrics (:func:`iiwa_mj.metrics.run_metrics`),
+            computed here if None.
 
     Returns:
         What was written and how long it took.
@@ -322,7 +325,7 @@ def write_media(
         arm = load_model() if tip_offset is None else load_model(tip_offset)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    metrics = run_metrics(record)
+    metrics = metrics if metrics is not None else run_metrics(record)
     states, speedup = frame_states(record, options.fps, options.speedup, options.max_frames)
     if speedup != options.speedup:
         logger.info("run of %.2f s sped up %.2fx to fit %d frames", record.final_t, speedup, options.max_frames)
@@ -480,17 +483,26 @@ def write_demo(
                 if progress is not None:
                     progress(done, total, f"{name}: {what}")
 
+            metrics = run_metrics(result.record)  # once, for the renderer and the figures
             if renderer is None:  # one GL context for the four runs
                 renderer = RunRenderer(
                     arm,
                     result.record,
                     width=options.width,
                     height=options.height,
+                    metrics=metrics,
                     ellipsoid_scale_rad=options.ellipsoid_scale_rad,
                 )
             results.append(
                 write_media(
-                    folder, result.record, arm, options=options, title=s.name, progress=named, renderer=renderer
+                    folder,
+                    result.record,
+                    arm,
+                    options=options,
+                    title=s.name,
+                    progress=named,
+                    renderer=renderer,
+                    metrics=metrics,
                 )
             )
     finally:
