@@ -459,10 +459,13 @@ class IncrementProblem:
         # speed box cuts it: with room m, k builds later (each moving a joint
         # at most a step) every joint still has m - k >= 1 for k <= m - 1, so
         # the box stays [-1, 1] for floor(m - 1) builds.
-        room = min(-max(lo.tolist()), min(hi.tolist()))
+        below, above = lo.tolist(), hi.tolist()
+        room = min(-max(below), min(above))
         np.maximum(lo, self._minus_ones, out=lo)
         np.minimum(hi, self._ones, out=hi)
-        self._speed_box_builds = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if math.isfinite(room) else 0
+        # Python's max and min may step over a NaN; the sum does not: no room then.
+        finite = math.isfinite(room + sum(below) + sum(above))
+        self._speed_box_builds = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if finite else 0
 
     def _build_fixture(self, jac_pos: np.ndarray, qdot: np.ndarray, ex: float, ey: float, ez: float) -> None:
         # d = (t - p) + tau Jp qdot: where the tip is headed.

@@ -177,3 +177,16 @@ def test_a_broken_step_promise_keeps_the_old_box() -> None:
     np.testing.assert_array_equal(problem.upper[:7], 1.0)
     problem.build(**tick)
     np.testing.assert_array_equal(problem.upper[:7], 0.0)
+
+
+def test_a_command_with_a_nan_keeps_no_box() -> None:
+    """A NaN in the command leaves no room to count: the next build within a step fills the box again."""
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights())
+    tick = random_tick(np.random.default_rng(23))
+    tick["q_cmd"] = np.zeros(7)
+    tick["q_cmd"][3] = np.nan
+    problem.build(**tick, within_a_step=True)
+    assert np.isnan(problem.lower[3])
+    tick["q_cmd"] = np.zeros(7)
+    problem.build(**tick, within_a_step=True)
+    np.testing.assert_array_equal(problem.lower[:7], -1.0)
