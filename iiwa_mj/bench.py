@@ -56,6 +56,10 @@ at 500 Hz, 20000 at 2000 Hz)."""
 DEFAULT_WARMUP_S = 1.0
 """Control time run untimed first at each rate by default (500 ticks at 500 Hz)."""
 DEFAULT_GOAL_PERIOD_S = 2.5
+PEER_STRETCH_TICKS = 250
+"""With a peer, it replays each stretch of this many of our timed ticks right
+after our loop ran it, so that the host's changes of speed (this project's VM
+runs in fast and slow spells) meet both sides of the ratio alike."""
 GOALS: tuple[tuple[float, float, float], ...] = (CLOSE_GOAL, FAR_GOAL)
 
 ProgressFn = Callable[[str], None]
@@ -180,6 +184,7 @@ def bench_rate(
     fixture: str = "sphere",
     fixture_grid: tuple[int, int] = (8, 8),
     goal_period_s: float = DEFAULT_GOAL_PERIOD_S,
+    after_stretch: Callable[[np.ndarray, np.ndarray], None] | None = None,
 ) -> tuple[BenchResult, np.ndarray, np.ndarray]:
     """Times ``ticks`` control ticks at ``rate_hz`` after ``warmup`` untimed ones.
 
@@ -192,6 +197,9 @@ def bench_rate(
         fixture: 'sphere' or 'none'.
         fixture_grid: The fixture's grid.
         goal_period_s: The goal alternates between the close and far goals this often [s].
+        after_stretch: Called with the measured joint angles and goals of each
+            :data:`PEER_STRETCH_TICKS` timed ticks as soon as they are timed
+            (a peer replays them), outside every timing and the loop's wall time.
 
     Returns:
         The result, and the measured joint angles and goals of the timed ticks
@@ -247,6 +255,7 @@ def bench_rate(
     holds = 0
     clock = time.perf_counter_ns
     goal_index = 0
+    outside_ns = 0  # time spent in after_stretch
     gc.collect()
     wall_start = 0
     for k in range(total):
@@ -298,8 +307,13 @@ def bench_rate(
             iterations[i] = solution.iterations
             q_rows[i] = meas.q
             goal_rows[i] = controller.goal
+            if after_stretch is not None and ((i + 1) % PEER_STRETCH_TICKS == 0 or i + 1 == ticks):
+                h0 = clock()
+                first = i - i % PEER_STRETCH_TICKS
+                after_stretch(q_rows[first : i + 1], goal_rows[first : i + 1])
+                outside_ns += clock() - h0
             holds += solution.status != TickStatus.SOLVED
-    wall_s = (clock() - wall_start - fk_alone.sum() - jac_alone.sum()) / 1e9
+    wall_s = (clock() - wall_start - fk_alone.sum() - jac_alone.sum() - outside_ns) / 1e9
 
     us = times / 1e3
     tick = us[: len(TICK_PHASES)].sum(axis=0)
@@ -345,20 +359,25 @@ def tracking_at(arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[i
     return Tracking(converged, ticks, final, after, limits, capture, slack, holds)
 
 
-def peer_results(
-    arm: ArmModel, rate_hz: int, q_rows: np.ndarray, goal_rows: np.ndarray, ticks: int, warmup: int
-) -> dict[str, PeerResult]:
-    """Times mink's ``solve_ik`` (osqp and daqp backends) along our run's joint angles and goals.
+def peer_timers(arm: ArmModel, rate_hz: int, ticks: int, warmup: int) -> dict[str, object]:
+    """mink's ``solve_ik`` (osqp and daqp backends), each ready to be timed a stretch of our run at a time.
 
     Raises:
         iiwa_mj.peer_mink.PeerUnavailableError: If mink is not installed.
     """
-    from iiwa_mj.peer_mink import PEER_SOLVERS, MinkPeer, time_ticks
+    from iiwa_mj.peer_mink import PEER_SOLVERS, MinkPeer, StretchTimer
 
+    return {
+        f"mink_{solver}": StretchTimer(MinkPeer(arm, 1.0 / rate_hz, solver), ticks, warmup) for solver in PEER_SOLVERS
+    }
+
+
+def peer_results(timers: dict[str, object]) -> dict[str, PeerResult]:
+    """What the timers of :func:`peer_timers` measured."""
     out = {}
-    for solver in PEER_SOLVERS:
-        timing = time_ticks(MinkPeer(arm, 1.0 / rate_hz, solver), q_rows, goal_rows, ticks=ticks, warmup=warmup)
-        out[f"mink_{solver}"] = PeerResult(f"mink_{solver}", Percentiles.of(timing.durations_us), timing.failures)
+    for name, timer in timers.items():
+        timing = timer.timing()  # type: ignore[attr-defined]
+        out[name] = PeerResult(name, Percentiles.of(timing.durations_us), timing.failures)
     return out
 
 
@@ -424,14 +443,23 @@ def run_benchmark(
     results: list[BenchResult] = []
     peers: dict[str, PeerResult] = {}
     for i, rate in enumerate(rates):
-        result, q_rows, goal_rows = bench_rate(arm, rate, ticks, warmup, r, fixture, fixture_grid)
-        report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us")
+        timers: dict[str, object] = {}
+        if peer is not None and i == 0:
+            timers = peer_timers(arm, rate, *ticks_for(rate, ticks, warmup))
+
+        def each_stretch(q_rows: np.ndarray, goal_rows: np.ndarray, timers: dict[str, object] = timers) -> None:
+            for timer in timers.values():
+                timer(q_rows, goal_rows)  # type: ignore[operator]
+
+        result, _, _ = bench_rate(
+            arm, rate, ticks, warmup, r, fixture, fixture_grid, after_stretch=each_stretch if timers else None
+        )
+        report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us" + (", mink timed beside it" if timers else ""))
         if tracking:
             result = dataclasses.replace(result, tracking=tracking_at(arm, rate, fixture, fixture_grid))
             report(f"{rate} Hz: scenarios run")
-        if peer is not None and i == 0:
-            peers = peer_results(arm, rate, q_rows, goal_rows, result.ticks, result.warmup)
-            report(f"{rate} Hz: mink timed")
+        if timers:
+            peers = peer_results(timers)
         results.append(result)
 
     first = results[0]

@@ -273,26 +273,73 @@ def time_ticks(
     if ticks < 0 or warmup < 0:
         raise InvalidInputError("ticks", f"ticks and warmup must be >= 0, got {ticks} and {warmup}")
 
-    durations = np.zeros(ticks, dtype=np.int64)
-    failures = 0
-    clock = time.perf_counter_ns
-    with warnings.catch_warnings():
-        # qpsolvers warns on every OSQP call that mink's dense H and G were
-        # converted to sparse, and on every OSQP failure (counted here instead).
-        warnings.filterwarnings("ignore", message="Converted matrix")
-        warnings.filterwarnings("ignore", message="OSQP exited with status")
-        for k in range(warmup):
-            row = k % n
-            try:
-                peer.tick(q_rows[row], goal_rows[row])
-            except SolverError:
-                pass
-        for k in range(ticks):
-            row = (warmup + k) % n
-            start = clock()
-            try:
-                peer.tick(q_rows[row], goal_rows[row])
-            except SolverError:
-                failures += 1
-            durations[k] = clock() - start
-    return PeerTiming(solver=peer.solver, durations_us=durations / 1e3, failures=failures)
+    timer = StretchTimer(peer, ticks, warmup)
+    rows = (warmup + np.arange(ticks)) % n
+    timer(q_rows[rows], goal_rows[rows], warm_rows=(q_rows, goal_rows))
+    return timer.timing()
+
+
+class StretchTimer:
+    """Times a peer along rows handed over a stretch at a time, into one set of durations.
+
+    The benchmark hands it each stretch of our run right after our loop timed
+    it, so that the host's changes of speed meet ours and the peer's alike.
+    The first call also runs ``warmup`` untimed ticks, through its rows.
+
+    Args:
+        peer: The peer to time.
+        ticks: Timed ticks in all.
+        warmup: Untimed ticks before the first timed one.
+    """
+
+    def __init__(self, peer: MinkPeer, ticks: int, warmup: int) -> None:
+        self.peer = peer
+        self._durations = np.zeros(ticks, dtype=np.int64)
+        self._timed = 0
+        self._warmup = warmup
+        self.failures = 0
+
+    def __call__(
+        self,
+        q_rows: np.ndarray,
+        goal_rows: np.ndarray,
+        warm_rows: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """Times one tick per row (at most as many as are left), warming up first on the first call.
+
+        Args:
+            q_rows: Joint angles [rad], (N, 7).
+            goal_rows: Goals [m], (N, 3).
+            warm_rows: Rows for the warm-up, taken in turn; ``(q_rows, goal_rows)`` if None.
+        """
+        clock = time.perf_counter_ns
+        with warnings.catch_warnings():
+            # qpsolvers warns on every OSQP call that mink's dense H and G were
+            # converted to sparse, and on every OSQP failure (counted here instead).
+            warnings.filterwarnings("ignore", message="Converted matrix")
+            warnings.filterwarnings("ignore", message="OSQP exited with status")
+            if self._warmup:
+                warm_q, warm_goals = warm_rows if warm_rows is not None else (q_rows, goal_rows)
+                for k in range(self._warmup):
+                    row = k % len(warm_q)
+                    try:
+                        self.peer.tick(warm_q[row], warm_goals[row])
+                    except SolverError:
+                        pass
+                self._warmup = 0
+            for q, goal in zip(q_rows, goal_rows, strict=True):
+                if self._timed == len(self._durations):
+                    break
+                start = clock()
+                try:
+                    self.peer.tick(q, goal)
+                except SolverError:
+                    self.failures += 1
+                self._durations[self._timed] = clock() - start
+                self._timed += 1
+
+    def timing(self) -> PeerTiming:
+        """The ticks timed so far."""
+        return PeerTiming(
+            solver=self.peer.solver, durations_us=self._durations[: self._timed] / 1e3, failures=self.failures
+        )

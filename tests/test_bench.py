@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from iiwa_mj.bench import (
     DEFAULT_WARMUP_S,
     DEFAULT_WINDOW_S,
+    PEER_STRETCH_TICKS,
     PHASES,
     TICK_PHASES,
     bench_rate,
@@ -134,3 +136,16 @@ def test_compare_flags_a_saved_result_of_another_window(tmp_path, capsys: pytest
     text = format_comparison(new, old)
     assert "timed 30 ticks, the saved result 20" in text
     assert "timed" not in format_comparison(new, new)
+
+
+def test_a_peer_gets_each_stretch_of_timed_ticks_as_it_is_timed(arm: ArmModel) -> None:
+    """after_stretch sees the timed ticks' rows in order, PEER_STRETCH_TICKS at a time, the last stretch short."""
+    seen: list[tuple[np.ndarray, np.ndarray]] = []
+    ticks = 2 * PEER_STRETCH_TICKS + 17
+    result, q_rows, goal_rows = bench_rate(
+        arm, 500, ticks=ticks, warmup=5, fixture="none", after_stretch=lambda q, g: seen.append((q.copy(), g.copy()))
+    )
+    assert [len(q) for q, _ in seen] == [PEER_STRETCH_TICKS, PEER_STRETCH_TICKS, 17]
+    np.testing.assert_array_equal(np.vstack([q for q, _ in seen]), q_rows)
+    np.testing.assert_array_equal(np.vstack([g for _, g in seen]), goal_rows)
+    assert result.ticks == ticks and result.realtime_factor > 0

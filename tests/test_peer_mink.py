@@ -11,7 +11,14 @@ import scipy.optimize
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.model import Q0, ArmModel
-from iiwa_mj.peer_mink import INSTALL_HINT, MATCHED_SOLVER_SETTINGS, PEER_SOLVERS, MinkPeer, PeerUnavailableError
+from iiwa_mj.peer_mink import (
+    INSTALL_HINT,
+    MATCHED_SOLVER_SETTINGS,
+    PEER_SOLVERS,
+    MinkPeer,
+    PeerUnavailableError,
+    StretchTimer,
+)
 from iiwa_mj.problem import ObjectiveWeights
 
 # qpsolvers warns each OSQP call that mink's dense H and G were made sparse.
@@ -142,3 +149,20 @@ def test_bad_peer_input_names_the_field(arm: ArmModel, kwargs: dict[str, object]
     with pytest.raises(InvalidInputError) as info:
         MinkPeer(arm, **args)  # type: ignore[arg-type]
     assert info.value.field == field
+
+
+def test_stretch_timer_times_each_row_once_across_stretches(arm: ArmModel, solver: str) -> None:
+    """Stretches handed over in turn are timed row by row into one set; the warm-up runs once; extra rows are left."""
+    pairs = _ticks(arm, 12, seed=7)
+    q_rows = np.array([q for q, _ in pairs])
+    goals = np.array([g for _, g in pairs])
+    timer = StretchTimer(MinkPeer(arm, DT, solver), ticks=10, warmup=3)
+    calls = []
+    tick = timer.peer.tick
+    timer.peer.tick = lambda q, goal: calls.append(q.copy()) or tick(q, goal)  # type: ignore[method-assign]
+    timer(q_rows[:4], goals[:4])
+    timer(q_rows[4:], goals[4:])
+    timing = timer.timing()
+    assert len(timing.durations_us) == 10 and np.all(timing.durations_us > 0)
+    assert len(calls) == 3 + 10  # the warm-up (rows 0-2) once, then rows 0-9 timed; rows 10-11 left
+    np.testing.assert_array_equal(np.array(calls[3:]), q_rows[:10])
