@@ -90,7 +90,7 @@ class Controller:
         """Builds this tick's QP from the measurement and the current command."""
         # within_a_step: the command moves only through apply(), by at most a step.
         self.problem.build(
-            meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, True
+            meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, within_a_step=True
         )
 
     def apply(self, solution: Solution) -> Solution:

@@ -257,8 +257,6 @@ class IncrementProblem:
         self.servo_lag_s = float(servo_lag_s)
         self.captured = False
         """Whether the fixture has captured the tip (see the module docstring)."""
-        self.faces_on = False
-        """Whether this tick's face rows act (approach or captured); False without a fixture."""
 
         has_slack = fixture is not None
         k = 0 if fixture is None else fixture.rows
@@ -332,22 +330,26 @@ class IncrementProblem:
         self._speed_box_builds = 0  # builds within a step that may keep the box [-1, 1] (_fill_box)
         self._ones = np.ones(n)
         self._minus_ones = -self._ones
-        # The free QP's vectors, as views made once (OSQP reads them every tick).
-        self._free_P_data = self.P_data[: len(self.P_data) - (self.nx - self.free_nx)]
-        self._free_c = self.c[: self.free_nx]
-        self._free_lower = self.lower[: self.free_nx]
-        self._free_upper = self.upper[: self.free_nx]
+        # The free QP's vectors: views, made once (OSQP reads them every tick).
+        self.free_P_data = self.P_data[: len(self.P_data) - (self.nx - self.free_nx)]
+        """``P``'s data without the slack's entry (a view)."""
+        self.free_c = self.c[: self.free_nx]
+        """``c`` without the slack (a view)."""
+        self.free_lower = self.lower[: self.free_nx]
+        """Lower bounds of the joint box and tip-step rows (a view)."""
+        self.free_upper = self.upper[: self.free_nx]
+        """Upper bounds of the joint box and tip-step rows (a view)."""
         self._inv_f = 1.0 / self._f
         if has_slack:
             self.lower[self._face_row0 :] = -INFINITY
             self._fix_upper = self.upper[self._face_row0 :]
             self._dirs = fixture.directions.copy()  # (k, 3)
-            self._dirs_f = self._dirs / self._f  # u / f: face distances of d [m] in units of f
             self._approach_radius_sq = (APPROACH_ZONE * fixture.radius) ** 2
-            # d, where the tip is headed, as floats [m]; the array is scratch
-            # for Jp qdot, and holds d only where a face product needs it.
+            # d / f, where the tip is headed in units of f, as floats; the
+            # array is scratch for Jp qdot, and holds d / f only where a face
+            # product needs it.
             self._ahead = np.zeros(3)
-            self._ahead_m = (0.0, 0.0, 0.0)
+            self._ahead_f = (0.0, 0.0, 0.0)
             self._face_dist_f = np.zeros(k)  # u . d / f
             self._approach_rhs = np.zeros(k)
             self._face_rows_value = np.zeros(k)
@@ -473,9 +475,9 @@ class IncrementProblem:
         vx, vy, vz = np.dot(jac_pos, qdot, out=ahead).tolist()
         tau = self.servo_lag_s
         dx, dy, dz = ex + tau * vx, ey + tau * vy, ez + tau * vz
-        self._ahead_m = (dx, dy, dz)
+        inv_f = self._inv_f
+        self._ahead_f = (dx * inv_f, dy * inv_f, dz * inv_f)
         self._bounds_fresh = False
-        self.faces_on = True
         if self.captured:
             self._face_state = _CAPTURED
             return
@@ -483,10 +485,9 @@ class IncrementProblem:
             # Beyond the approach zone the faces are off: the arm may take any
             # path toward the goal (module docstring).
             self._face_state = _OFF
-            self.faces_on = False
             return
-        ahead[:] = self._ahead_m
-        np.dot(self._dirs_f, ahead, out=self._face_dist_f)
+        ahead[:] = self._ahead_f
+        np.dot(self._dirs, ahead, out=self._face_dist_f)
         if _max(self._face_dist_f) <= self._offset_f:
             self.captured = True
             self._face_state = _CAPTURED
@@ -511,9 +512,8 @@ class IncrementProblem:
         if state == _OFF:
             return -math.inf
         sx, sy, sz = np.dot(self._G_pos, z, out=self._step).tolist()
-        dx, dy, dz = self._ahead_m
-        inv_f = self._inv_f
-        px, py, pz = dx * inv_f + sx, dy * inv_f + sy, dz * inv_f + sz
+        ax, ay, az = self._ahead_f
+        px, py, pz = ax + sx, ay + sy, az + sz
         r_sq = px * px + py * py + pz * pz
         if r_sq <= self._ball_f_sq:
             # Every row's bound is at least b: offset b once captured, max(b, u . d) on approach.
@@ -544,8 +544,8 @@ class IncrementProblem:
             np.subtract(self._approach_rhs, self._face_dist_f, out=upper)
             self.upper[self.slack_index] = 0.0
         else:
-            self._ahead[:] = self._ahead_m
-            np.dot(self._dirs_f, self._ahead, out=self._face_dist_f)
+            self._ahead[:] = self._ahead_f
+            np.dot(self._dirs, self._ahead, out=self._face_dist_f)
             np.subtract(self._offset_f, self._face_dist_f, out=upper)
             self.upper[self.slack_index] = INFINITY  # the slack may take up what the joint limits refuse
         self._bounds_fresh = True
@@ -555,24 +555,9 @@ class IncrementProblem:
         return np.dot(self._G_pos, z, out=out)
 
     @property
-    def free_P_data(self) -> np.ndarray:
-        """``P``'s data without the slack's entry (a view)."""
-        return self._free_P_data
-
-    @property
-    def free_c(self) -> np.ndarray:
-        """``c`` without the slack (a view)."""
-        return self._free_c
-
-    @property
-    def free_lower(self) -> np.ndarray:
-        """Lower bounds of the joint box and tip-step rows (a view)."""
-        return self._free_lower
-
-    @property
-    def free_upper(self) -> np.ndarray:
-        """Upper bounds of the joint box and tip-step rows (a view)."""
-        return self._free_upper
+    def faces_on(self) -> bool:
+        """Whether this tick's face rows act (approach or captured); False without a fixture."""
+        return self.fixture is not None and self._face_state != _OFF
 
     def sync_full(self) -> None:
         """Completes the full QP of this tick: the tip-step entries of A and the face bounds (no-op without fixture)."""
