@@ -33,6 +33,7 @@ import os
 import platform
 import time
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -44,6 +45,9 @@ from iiwa_mj.model import Q0, ArmModel, load_model
 from iiwa_mj.scenarios import CLOSE_GOAL, FAR_GOAL, SCENARIOS
 from iiwa_mj.simulation import RunConfig, holding_command, physics_rate_for, simulate
 from iiwa_mj.solver import FIXTURE_TOLERANCE_M, OSQP_SETTINGS, IncrementSolver, TickStatus
+
+if TYPE_CHECKING:
+    from iiwa_mj.peer_mink import StretchTimer
 
 logger = logging.getLogger(__name__)
 
@@ -202,8 +206,8 @@ def bench_rate(
             (a peer replays them), outside every timing and the loop's wall time.
 
     Returns:
-        The result, and the measured joint angles and goals of the timed ticks
-        (N, 7) and (N, 3), for the peer to replay.
+        The result, and the measured joint angles and goals of the timed ticks,
+        (N, 7) and (N, 3).
 
     Raises:
         InvalidInputError: If an input is out of range.
@@ -359,7 +363,7 @@ def tracking_at(arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[i
     return Tracking(converged, ticks, final, after, limits, capture, slack, holds)
 
 
-def peer_timers(arm: ArmModel, rate_hz: int, ticks: int, warmup: int) -> dict[str, object]:
+def peer_timers(arm: ArmModel, rate_hz: int, ticks: int, warmup: int) -> dict[str, StretchTimer]:
     """mink's ``solve_ik`` (osqp and daqp backends), each ready to be timed a stretch of our run at a time.
 
     Raises:
@@ -372,11 +376,11 @@ def peer_timers(arm: ArmModel, rate_hz: int, ticks: int, warmup: int) -> dict[st
     }
 
 
-def peer_results(timers: dict[str, object]) -> dict[str, PeerResult]:
+def peer_results(timers: dict[str, StretchTimer]) -> dict[str, PeerResult]:
     """What the timers of :func:`peer_timers` measured."""
     out = {}
     for name, timer in timers.items():
-        timing = timer.timing()  # type: ignore[attr-defined]
+        timing = timer.timing()
         out[name] = PeerResult(name, Percentiles.of(timing.durations_us), timing.failures)
     return out
 
@@ -443,13 +447,13 @@ def run_benchmark(
     results: list[BenchResult] = []
     peers: dict[str, PeerResult] = {}
     for i, rate in enumerate(rates):
-        timers: dict[str, object] = {}
+        timers: dict[str, StretchTimer] = {}
         if peer is not None and i == 0:
             timers = peer_timers(arm, rate, *ticks_for(rate, ticks, warmup))
 
-        def each_stretch(q_rows: np.ndarray, goal_rows: np.ndarray, timers: dict[str, object] = timers) -> None:
+        def each_stretch(q_rows: np.ndarray, goal_rows: np.ndarray, timers: dict[str, StretchTimer] = timers) -> None:
             for timer in timers.values():
-                timer(q_rows, goal_rows)  # type: ignore[operator]
+                timer(q_rows, goal_rows)
 
         result, _, _ = bench_rate(
             arm, rate, ticks, warmup, r, fixture, fixture_grid, after_stretch=each_stretch if timers else None

@@ -233,52 +233,6 @@ class PeerTiming:
         return float(np.percentile(self.durations_us, p))
 
 
-def time_ticks(
-    peer: MinkPeer,
-    q_rows: np.ndarray,
-    goals: np.ndarray,
-    ticks: int | None = None,
-    warmup: int = 200,
-) -> PeerTiming:
-    """Times ``peer.tick`` along a recorded sequence of joint angles and goals.
-
-    Rows are taken in order and from the start again as often as needed, so
-    ``ticks`` may exceed the number of rows; the warm-up ticks come first, run
-    through the same rows, and are not timed. Each duration is
-    ``time.perf_counter_ns`` around one ``tick`` call and nothing else.
-
-    Args:
-        peer: The peer to time.
-        q_rows: Joint angles [rad], (N, 7), e.g. ``RunRecord.q``.
-        goals: Tip goal(s) [m], (3,) or (N, 3), e.g. ``RunRecord.goal``.
-        ticks: Timed ticks; N when None.
-        warmup: Untimed ticks before them.
-
-    Returns:
-        The per-tick times and the number of failed ticks.
-
-    Raises:
-        InvalidInputError: If the rows are empty or misshapen, or ``ticks`` or
-            ``warmup`` is negative.
-    """
-    q_rows = np.asarray(q_rows, dtype=float)
-    if q_rows.ndim != 2 or q_rows.shape[0] == 0 or q_rows.shape[1] != peer.arm.nq:
-        raise InvalidInputError("q_rows", f"expected shape (N >= 1, {peer.arm.nq}), got {q_rows.shape}")
-    n = q_rows.shape[0]
-    try:
-        goal_rows = np.broadcast_to(np.asarray(goals, dtype=float), (n, 3))
-    except ValueError as err:
-        raise InvalidInputError("goals", f"expected shape (3,) or ({n}, 3), got {np.shape(goals)}") from err
-    ticks = n if ticks is None else int(ticks)
-    if ticks < 0 or warmup < 0:
-        raise InvalidInputError("ticks", f"ticks and warmup must be >= 0, got {ticks} and {warmup}")
-
-    timer = StretchTimer(peer, ticks, warmup)
-    rows = (warmup + np.arange(ticks)) % n
-    timer(q_rows[rows], goal_rows[rows], warm_rows=(q_rows, goal_rows))
-    return timer.timing()
-
-
 class StretchTimer:
     """Times a peer along rows handed over a stretch at a time, into one set of durations.
 
@@ -299,18 +253,12 @@ class StretchTimer:
         self._warmup = warmup
         self.failures = 0
 
-    def __call__(
-        self,
-        q_rows: np.ndarray,
-        goal_rows: np.ndarray,
-        warm_rows: tuple[np.ndarray, np.ndarray] | None = None,
-    ) -> None:
+    def __call__(self, q_rows: np.ndarray, goal_rows: np.ndarray) -> None:
         """Times one tick per row (at most as many as are left), warming up first on the first call.
 
         Args:
             q_rows: Joint angles [rad], (N, 7).
             goal_rows: Goals [m], (N, 3).
-            warm_rows: Rows for the warm-up, taken in turn; ``(q_rows, goal_rows)`` if None.
         """
         clock = time.perf_counter_ns
         with warnings.catch_warnings():
@@ -319,11 +267,10 @@ class StretchTimer:
             warnings.filterwarnings("ignore", message="Converted matrix")
             warnings.filterwarnings("ignore", message="OSQP exited with status")
             if self._warmup:
-                warm_q, warm_goals = warm_rows if warm_rows is not None else (q_rows, goal_rows)
                 for k in range(self._warmup):
-                    row = k % len(warm_q)
+                    row = k % len(q_rows)
                     try:
-                        self.peer.tick(warm_q[row], warm_goals[row])
+                        self.peer.tick(q_rows[row], goal_rows[row])
                     except SolverError:
                         pass
                 self._warmup = 0
