@@ -136,6 +136,16 @@ def _headed(tick: dict[str, np.ndarray]) -> np.ndarray:
     return tick["tip"] - tick["goal"] + 0.1 * tick["jac_pos"] @ tick["qdot"]
 
 
+def _captured(rng: np.random.Generator) -> tuple[IncrementProblem, dict[str, np.ndarray]]:
+    """A fixture problem built once with the tip 0.1 mm from the goal and at rest: captured."""
+    problem = _fixture_problem()
+    tick = _tick(rng, 1e-4)
+    tick["qdot"][:] = 0.0
+    problem.build(**tick)
+    assert problem.captured
+    return problem, tick
+
+
 def test_zero_increment_is_feasible_wherever_the_tip_is() -> None:
     """On approach, dq = 0 (and no slack) satisfies every row, from 0.1 mm to 1 m away."""
     rng = np.random.default_rng(42)
@@ -188,11 +198,7 @@ def test_faces_are_off_beyond_the_approach_zone() -> None:
 def test_captured_rows_hold_every_face_up_to_the_slack() -> None:
     """Once the tip has been inside, the rows ask every face to hold; only the slack can relax them."""
     rng = np.random.default_rng(44)
-    problem = _fixture_problem()
-    tick = _tick(rng, 1e-4)
-    tick["qdot"][:] = 0.0
-    problem.build(**tick)
-    assert problem.captured
+    problem, tick = _captured(rng)
     tick_out = _tick(rng, 4e-3)  # pushed out: d outside the polytope
     problem.build(**tick_out)
     assert problem.captured
@@ -244,10 +250,7 @@ def test_face_excess_agrees_with_the_qps_face_rows(distance: float) -> None:
 def test_solved_increment_pulls_a_pushed_tip_back_inside() -> None:
     """A captured tip pushed 0.5 mm past a face is brought back inside by the commanded increment."""
     rng = np.random.default_rng(45)
-    problem = _fixture_problem()
-    tick = _tick(rng, 1e-4)
-    tick["qdot"][:] = 0.0
-    problem.build(**tick)
+    problem, tick = _captured(rng)
     solver = IncrementSolver(problem)
     out = dict(tick)
     out["tip"] = np.array([problem.fixture.offset + 5e-4, 0.0, 0.0])
@@ -323,11 +326,7 @@ def test_noisy_runs_are_reproducible(arm: ArmModel, hold_pose: tuple[float, ...]
 def test_an_answer_that_breaks_a_face_is_reported_by_how_much() -> None:
     """A commanded answer that leaves the polytope (here a fault's) reports its own worst face's excess and gives."""
     rng = np.random.default_rng(49)
-    problem = _fixture_problem()
-    tick = _tick(rng, 1e-4)
-    tick["qdot"][:] = 0.0
-    problem.build(**tick)
-    assert problem.captured
+    problem, tick = _captured(rng)
     z_fault = np.zeros(7)
     # Every joint at its speed limit, in the direction that moves the tip along +x: a few mm in one tick.
     z_fault[:] = np.sign(tick["jac_pos"][0])
