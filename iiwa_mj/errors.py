@@ -4,7 +4,17 @@ from __future__ import annotations
 
 
 class IiwaMjError(Exception):
-    """Root of every error this package raises on purpose."""
+    """Root of every error this package raises on purpose.
+
+    Every subclass pickles and unpickles to an equal error (same type, same
+    message), so that errors cross process boundaries (a sweep's workers).
+    """
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and self.args == other.args  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.args))
 
 
 class InvalidInputError(IiwaMjError, ValueError):
@@ -24,6 +34,18 @@ class InvalidInputError(IiwaMjError, ValueError):
         super().__init__(f"{field}: {message}")
         self.field = field
         self.detail = message
+
+    def __reduce__(self) -> tuple[type[InvalidInputError], tuple[str, str]]:
+        # Exception pickles its args (the joined message), which this
+        # __init__ cannot take back: rebuild from the two parts instead, so
+        # that a sweep's worker can send the error to its driver.
+        return (type(self), (self.field, self.detail))
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and (self.field, self.detail) == (other.field, other.detail)  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.field, self.detail))
 
 
 class SolverError(IiwaMjError):
