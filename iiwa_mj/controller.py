@@ -8,18 +8,25 @@ joint 2 at q0); a command rebuilt from the measurement each tick keeps that
 sag, while the integrated command keeps moving until the *measured* tip is at
 the goal, so it carries no steady-state error. With ``g = gain * dt`` well below
 one the loop is slower than the servos, so it does not overshoot.
+
+The other law, ``q_cmd <- q_measured + dq`` (``command_law="measured"``), is
+kept for the comparison in ``scripts/command_laws.py``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import SphereFixture
 from iiwa_mj.measurement import Measurement
 from iiwa_mj.model import ArmModel
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.solver import AnswerFault, IncrementSolver, Solution
 from iiwa_mj.validation import finite_vector, within_limits
+
+COMMAND_LAWS = ("integrated", "measured")
+"""Accepted command laws: ``q_cmd += dq`` (the default) or ``q_cmd = q_measured + dq``."""
 
 try:  # The ufunc under np.clip: np.clip's Python layer costs four times the clip of 7 numbers.
     from numpy._core.umath import clip as _clip
@@ -35,17 +42,20 @@ class Controller:
         dt: Control period [s].
         weights: Objective weights.
         goal: Tip goal in the world [m], (3,).
-        q_cmd0: Initial command [rad], (7,), inside the joint limits.
+        q_cmd0: Initial command [rad], (n,), inside the joint limits.
         first: The measurement at the first tick, used to set the solver up.
         fixture: The 3 mm virtual fixture's polytope, or None.
         solver_settings: Overrides of the OSQP settings.
         solver_fault: For fault-injection tests: a replacement of OSQP's raw
             answer each tick (:data:`iiwa_mj.solver.AnswerFault`); None in use.
+        command_law: 'integrated' (``q_cmd += dq``) or 'measured'
+            (``q_cmd = q_measured + dq``, the QP's position limits then taken
+            from the measured angles).
 
     Raises:
         InvalidInputError: If ``goal`` is not 3 finite numbers (field 'goal'),
-            or ``q_cmd0`` is not 7 finite numbers inside the joint limits
-            (field 'q_cmd0').
+            ``q_cmd0`` is not n finite numbers inside the joint limits
+            (field 'q_cmd0'), or the command law is unknown.
     """
 
     def __init__(
@@ -59,31 +69,42 @@ class Controller:
         fixture: SphereFixture | None = None,
         solver_settings: dict[str, object] | None = None,
         solver_fault: AnswerFault | None = None,
+        command_law: str = "integrated",
     ) -> None:
+        if command_law not in COMMAND_LAWS:
+            raise InvalidInputError("command_law", f"{command_law!r}; accepted: one of {list(COMMAND_LAWS)}")
+        self.integrated = command_law == "integrated"
+        if not self.integrated:  # instance attributes: the default law keeps its plain methods, no branch a tick
+            self.build = self._build_measured  # type: ignore[method-assign]
+            self.apply = self._apply_measured  # type: ignore[method-assign]
         goal = finite_vector(goal, "goal", 3, "m")
         q_cmd0 = finite_vector(q_cmd0, "q_cmd0", arm.nq, "rad")
-        within_limits(q_cmd0, arm.q_lower, arm.q_upper, "q_cmd0")
+        within_limits(q_cmd0, arm.q_lower, arm.q_upper, "q_cmd0", arm.joint_names)
         self.goal = goal
         self._q_cmd = q_cmd0.copy()
         self._q_cmd_view = self._q_cmd.view()
         self._q_cmd_view.setflags(write=False)
         self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s)
         self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
+        self._base = self._q_cmd  # what the increment is added to: the command, or the measured angles
         self.build(first)
         self.solver = IncrementSolver(self.problem, solver_settings, solver_fault)
 
     @property
     def q_cmd(self) -> np.ndarray:
-        """The position commanded now [rad], (7,), read-only view."""
+        """The position commanded now [rad], (n,), read-only view."""
         return self._q_cmd_view
 
     def set_goal(self, goal: np.ndarray) -> None:
-        """Moves the goal; the fixture goes back to its approach rows.
+        """Moves the goal; the fixture goes back to its approach rows unless the goal stayed put.
 
         Raises:
             InvalidInputError: If ``goal`` is not 3 finite numbers; the old goal is kept.
         """
-        self.goal[:] = finite_vector(goal, "goal", 3, "m")
+        new = finite_vector(goal, "goal", 3, "m")
+        if np.array_equal(new, self.goal):
+            return
+        self.goal[:] = new
         self.problem.reset_capture()
 
     def build(self, meas: Measurement) -> None:
@@ -92,6 +113,11 @@ class Controller:
         self.problem.build(
             meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, within_a_step=True
         )
+
+    def _build_measured(self, meas: Measurement) -> None:
+        """:meth:`build` under the measured law: the limits are taken from the measured angles."""
+        self._base = np.clip(meas.q, self._q_lower, self._q_upper)
+        self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._base, meas.qdot)
 
     def apply(self, solution: Solution) -> Solution:
         """Integrates a valid increment into the command; a held answer leaves it.
@@ -104,6 +130,15 @@ class Controller:
             q_cmd += solution.dq
             # The answer was clipped onto the bounds in z; this keeps rounding
             # in s * z from stepping past a limit by an ulp.
+            _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
+        return solution
+
+    def _apply_measured(self, solution: Solution) -> Solution:
+        """:meth:`apply` under the measured law: the command is the measured angles plus the increment."""
+        if solution.ok:
+            q_cmd = self._q_cmd
+            q_cmd[:] = self._base
+            q_cmd += solution.dq
             _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
         return solution
 

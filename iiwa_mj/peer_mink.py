@@ -8,7 +8,7 @@ The peer poses, each tick, mink's version of our Part A problem (position only,
          -qdot_max dt  <=  dq  <=  qdot_max dt            (VelocityLimit)
 
 with ``t`` the tip, ``Jp`` its linear Jacobian and ``x`` the FrameTask target
-of the site "tool_tip" (position cost 1, orientation cost 0). Our step target
+of the arm's tip site (position cost 1, orientation cost 0). Our step target
 is reproduced in the task target rather than in mink's task gain: ``x`` is the
 one-tick sub-goal ``t + g (p - t)`` toward the goal ``p``, shortened to at most
 ``max_tip_speed dt`` from the tip, with ``g = gain_per_s dt``, and the
@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SolverError
-from iiwa_mj.model import JOINT_NAMES, TIP_SITE, ArmModel
+from iiwa_mj.model import ArmModel
 from iiwa_mj.problem import ObjectiveWeights
 
 PEER_SOLVERS: tuple[str, ...] = ("osqp", "daqp")
@@ -153,14 +153,18 @@ class MinkPeer:
         model = arm.model
         self.configuration = mink.Configuration(model)
         self.task = mink.FrameTask(
-            frame_name=TIP_SITE, frame_type="site", position_cost=1.0, orientation_cost=0.0, gain=1.0
+            frame_name=model.site(arm.tip_site_id).name,
+            frame_type="site",
+            position_cost=1.0,
+            orientation_cost=0.0,
+            gain=1.0,
         )
         self.tasks = [self.task]
         self.limits = [
             # gain 1: the whole distance to a limit may be used in one tick, as ours allows.
             mink.ConfigurationLimit(model, gain=1.0),
             mink.VelocityLimit(
-                model, dict(zip(JOINT_NAMES, np.asarray(arm.qdot_max, dtype=float).tolist(), strict=True))
+                model, dict(zip(arm.joint_names, np.asarray(arm.qdot_max, dtype=float).tolist(), strict=True))
             ),
         ]
         self._site = arm.tip_site_id

@@ -8,11 +8,22 @@ import math
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from iiwa_mj.fixture import SphereFixture
-from iiwa_mj.solver import FIXTURE_TOLERANCE_M, OSQP_STATUS_NAMES, UNKNOWN_OSQP_STATUS, TickStatus, hold_reason
+from iiwa_mj.solver import (
+    FIXTURE_TOLERANCE_M,
+    OSQP_STATUS_NAMES,
+    UNKNOWN_OSQP_STATUS,
+    Solution,
+    TickStatus,
+    hold_reason,
+)
+
+if TYPE_CHECKING:
+    from iiwa_mj.loop import ClosedLoop
 
 RUN_STATUSES = ("converged", "unreachable", "stuck", "time_limit")
 """How a run can end (``RunSummary.status``); only 'converged' is converged."""
@@ -205,10 +216,124 @@ class RunSummary:
         return dataclasses.asdict(self)
 
 
+class SummaryAccumulator:
+    """The figures of :class:`RunSummary`, folded in a block of ticks at a time.
+
+    A run that keeps every tick folds its whole record once (:func:`summarize`);
+    one that keeps fewer rows folds each block of ticks as it fills, so that
+    its summary covers every tick while its memory holds only a block.
+
+    Args:
+        step_max: Largest allowed ``|dq|`` per tick [rad], (n,).
+        q_lower: Joint lower limits [rad], (n,).
+        q_upper: Joint upper limits [rad], (n,).
+    """
+
+    def __init__(self, step_max: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray) -> None:
+        self._step_max = step_max
+        self._q_lower = q_lower
+        self._q_upper = q_upper
+        self.ticks = 0
+        self._first_axis: np.ndarray | None = None
+        self._min_cosine = 1.0
+        self._captured = False
+        self._after_capture = -math.inf
+        self._margin = math.inf
+        self._speed_ratio = 0.0
+        self._iterations = 0
+        self._holds: dict[str, int] = {}
+        self._slack_ticks = 0
+
+    def fold(
+        self,
+        error: np.ndarray,
+        tool_axis: np.ndarray,
+        q_cmd: np.ndarray,
+        dq: np.ndarray,
+        status: np.ndarray,
+        osqp_status: np.ndarray,
+        iterations: np.ndarray,
+        fixture_excess_m: np.ndarray,
+    ) -> None:
+        """Adds a block of consecutive ticks (rows of the record's arrays, in order)."""
+        if not len(error):
+            return
+        self.ticks += len(error)
+        self._fold_errors(error)
+        self._fold_axes(tool_axis)
+        self._margin = min(self._margin, float(min((q_cmd - self._q_lower).min(), (self._q_upper - q_cmd).min())))
+        self._speed_ratio = max(self._speed_ratio, float(np.max(np.abs(dq) / self._step_max)))
+        self._iterations += int(iterations.sum(dtype=np.int64))
+        held = np.flatnonzero(status != TickStatus.SOLVED)
+        for code, osqp_code in zip(status[held].tolist(), osqp_status[held].tolist(), strict=True):
+            reason = hold_reason(code, osqp_code)
+            self._holds[reason] = self._holds.get(reason, 0) + 1
+        self._slack_ticks += int(np.count_nonzero(fixture_excess_m > FIXTURE_TOLERANCE_M))
+
+    def _fold_errors(self, errors: np.ndarray) -> None:
+        if self._captured:
+            self._after_capture = max(self._after_capture, float(errors.max()))
+            return
+        inside = np.flatnonzero(errors <= CAPTURE_RADIUS_M)
+        if inside.size:
+            self._captured = True
+            self._after_capture = float(errors[inside[0] :].max())
+
+    def _fold_axes(self, axes: np.ndarray) -> None:
+        if self._first_axis is None:
+            self._first_axis = np.array(axes[0], dtype=float)
+        cosines = axes @ self._first_axis
+        self._min_cosine = min(self._min_cosine, float(cosines.min()))
+
+    def summary(
+        self,
+        status: str,
+        final_t: float,
+        final_error_m: float,
+        final_tool_axis: np.ndarray,
+        goal: np.ndarray,
+        r: float,
+        rate_hz: float,
+        fixture: SphereFixture | None = None,
+    ) -> RunSummary:
+        """The summary of the ticks folded so far and the state after the last.
+
+        Raises:
+            ValueError: If ``status`` is not one of :data:`RUN_STATUSES`.
+        """
+        if status not in RUN_STATUSES:
+            raise ValueError(f"run status {status!r}; accepted: {list(RUN_STATUSES)}")
+        self._fold_errors(np.array([final_error_m]))
+        self._fold_axes(np.asarray(final_tool_axis, dtype=float)[None, :])
+        first = self._first_axis if self._first_axis is not None else np.asarray(final_tool_axis)
+        final_cosine = float(np.clip(np.asarray(final_tool_axis) @ first, -1.0, 1.0))
+        ticks = self.ticks
+        return RunSummary(
+            status=status,
+            converged=status == "converged",
+            ticks=ticks,
+            sim_time_s=float(final_t),
+            final_error_m=float(final_error_m),
+            max_error_after_capture_m=self._after_capture if self._captured else None,
+            tilt_deg=float(np.degrees(np.arccos(final_cosine))),
+            max_tilt_deg=float(np.degrees(np.arccos(np.clip(self._min_cosine, -1.0, 1.0)))),
+            min_limit_margin_rad=self._margin if ticks else math.inf,
+            max_speed_ratio=self._speed_ratio if ticks else 0.0,
+            holds=sum(self._holds.values()),
+            holds_by_reason=dict(sorted(self._holds.items())),
+            fixture=None if fixture is None else fixture.describe(),
+            fixture_slack_ticks=self._slack_ticks,
+            mean_iterations=self._iterations / ticks if ticks else 0.0,
+            goal=tuple(float(x) for x in goal),  # type: ignore[arg-type]
+            r=float(r),
+            rate_hz=float(rate_hz),
+        )
+
+
 def summarize(
     record: RunRecord, status: str, r: float, rate_hz: float, fixture: SphereFixture | None = None
 ) -> RunSummary:
-    """Computes a run's summary from its record.
+    """Computes a run's summary from its record (every tick of it).
 
     Args:
         record: The run's record.
@@ -223,40 +348,190 @@ def summarize(
     Raises:
         ValueError: If ``status`` is not one of :data:`RUN_STATUSES`.
     """
-    if status not in RUN_STATUSES:
-        raise ValueError(f"run status {status!r}; accepted: {list(RUN_STATUSES)}")
-    errors = record.errors_with_final()
-    inside = np.flatnonzero(errors <= CAPTURE_RADIUS_M)
-    after_capture = float(errors[inside[0] :].max()) if inside.size else None
-    axes = np.vstack([record.tool_axis, record.final_tool_axis])
-    cosines = np.clip(axes @ axes[0], -1.0, 1.0)
-    tilts = np.degrees(np.arccos(cosines))
-    if record.ticks:
-        margin = float(min((record.q_cmd - record.q_lower).min(), (record.q_upper - record.q_cmd).min()))
-        speed_ratio = float(np.max(np.abs(record.dq) / record.step_max))
-        mean_iterations = float(record.iterations.mean())
-    else:
-        margin, speed_ratio, mean_iterations = math.inf, 0.0, 0.0
-    return RunSummary(
-        status=status,
-        converged=status == "converged",
-        ticks=record.ticks,
-        sim_time_s=float(record.final_t),
-        final_error_m=record.final_error,
-        max_error_after_capture_m=after_capture,
-        tilt_deg=float(tilts[-1]),
-        max_tilt_deg=float(tilts.max()),
-        min_limit_margin_rad=margin,
-        max_speed_ratio=speed_ratio,
-        holds=int(np.count_nonzero(record.status != TickStatus.SOLVED)),
-        holds_by_reason=record.holds_by_reason(),
-        fixture=None if fixture is None else fixture.describe(),
-        fixture_slack_ticks=int(np.count_nonzero(record.fixture_excess_m > FIXTURE_TOLERANCE_M)),
-        mean_iterations=mean_iterations,
-        goal=tuple(float(x) for x in record.goal),  # type: ignore[arg-type]
-        r=float(r),
-        rate_hz=float(rate_hz),
+    acc = SummaryAccumulator(record.step_max, record.q_lower, record.q_upper)
+    acc.fold(
+        record.error,
+        record.tool_axis,
+        record.q_cmd,
+        record.dq,
+        record.status,
+        record.osqp_status,
+        record.iterations,
+        record.fixture_excess_m,
     )
+    return acc.summary(
+        status, record.final_t, record.final_error, record.final_tool_axis, record.goal, r, rate_hz, fixture
+    )
+
+
+RECORD_ROWS: tuple[str, ...] = (
+    "t",
+    "q",
+    "qdot",
+    "q_cmd",
+    "dq",
+    "tip",
+    "tip_measured",
+    "error",
+    "tool_axis",
+    "jac_pos",
+    "jac_rot",
+    "status",
+    "osqp_status",
+    "iterations",
+    "solve_time_s",
+    "fixture_excess_m",
+)
+"""The per-tick fields of :class:`RunRecord`, in its order."""
+
+BLOCK_TICKS = 1024
+"""Rows a run that keeps fewer than every tick buffers before folding them into its summary."""
+
+SUMMARY_ONLY = 0
+"""``record_every`` of a run that keeps no rows, only its summary."""
+
+
+class Recorder:
+    """Writes each tick's row, keeps the rows its policy asks for, and sums every tick up.
+
+    The policy is ``every``: 1 keeps every tick (the run's whole record, as
+    :class:`RunRecord`); k > 1 keeps ticks 0, k, 2k, ...; 0 keeps none, only
+    the summary. The rows go into a preallocated block: with every tick kept,
+    the block is the whole run; otherwise it is :data:`BLOCK_TICKS` rows, folded
+    into the summary as it fills, so memory is bounded by the policy (the rows
+    kept) and not by the run's time limit.
+
+    Args:
+        every: The policy (above).
+        max_ticks: The run's most ticks.
+        n: Arm joints.
+        step_max: Largest allowed ``|dq|`` per tick [rad], (n,).
+        q_lower: Joint lower limits [rad], (n,).
+        q_upper: Joint upper limits [rad], (n,).
+        block_ticks: Block size when not every tick is kept.
+    """
+
+    def __init__(
+        self,
+        every: int,
+        max_ticks: int,
+        n: int,
+        step_max: np.ndarray,
+        q_lower: np.ndarray,
+        q_upper: np.ndarray,
+        block_ticks: int = BLOCK_TICKS,
+    ) -> None:
+        self.every = every
+        self._size = max_ticks if every == 1 else max(1, min(max_ticks, block_ticks))
+        size = self._size
+        shapes: dict[str, tuple[tuple[int, ...], type]] = {
+            "t": ((size,), float),
+            "q": ((size, n), float),
+            "qdot": ((size, n), float),
+            "q_cmd": ((size, n), float),
+            "dq": ((size, n), float),
+            "tip": ((size, 3), float),
+            "tip_measured": ((size, 3), float),
+            "error": ((size,), float),
+            "tool_axis": ((size, 3), float),
+            "jac_pos": ((size, 3, n), float),
+            "jac_rot": ((size, 3, n), float),
+            "status": ((size,), np.int8),
+            "osqp_status": ((size,), np.int8),
+            "iterations": ((size,), np.int32),
+            "solve_time_s": ((size,), float),
+            "fixture_excess_m": ((size,), float),
+        }
+        self.rows = {name: np.zeros(shape, dtype=dtype) for name, (shape, dtype) in shapes.items()}
+        (
+            self._t,
+            self._q,
+            self._qdot,
+            self._q_cmd,
+            self._dq,
+            self._tip,
+            self._tip_measured,
+            self._error,
+            self._tool_axis,
+            self._jac_pos,
+            self._jac_rot,
+            self._status,
+            self._osqp_status,
+            self._iterations,
+            self._solve_time,
+            self._excess,
+        ) = (self.rows[name] for name in RECORD_ROWS)
+        self._i = 0  # next row of the block
+        self._block_start = 0  # tick index of the block's first row
+        self._kept: dict[str, list[np.ndarray]] = {name: [] for name in RECORD_ROWS}
+        self.summary = SummaryAccumulator(step_max, q_lower, q_upper)
+
+    def start(self, loop: object) -> None:
+        """Nothing to do before the first tick (the loop's observer protocol)."""
+
+    def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
+        """Writes tick ``k``'s row: the measurement it read and what it commanded."""
+        meas = loop.meas
+        i = self._i
+        self._t[i] = loop.data.time
+        self._q[i] = meas.q
+        self._qdot[i] = meas.qdot
+        self._q_cmd[i] = loop.controller.q_cmd
+        self._dq[i] = solution.dq
+        self._tip[i] = loop.true_tip
+        self._tip_measured[i] = meas.tip
+        self._error[i] = loop.error
+        self._tool_axis[i] = meas.tool_axis
+        self._jac_pos[i] = meas.jac_pos
+        self._jac_rot[i] = meas.jac_rot
+        self._status[i] = solution.status
+        self._osqp_status[i] = solution.osqp_code
+        self._iterations[i] = solution.iterations
+        self._solve_time[i] = solution.solve_time_s
+        self._excess[i] = solution.fixture_excess_m
+        i += 1
+        if i == self._size and self.every != 1:
+            self._flush(i)
+            i = 0
+        self._i = i
+
+    def finish(self, loop: object) -> None:
+        """Nothing to do at the end: :meth:`record` is called by the run's owner."""
+
+    def _flush(self, m: int) -> None:
+        """Folds the block's first ``m`` rows into the summary and keeps the policy's rows of them."""
+        rows = self.rows
+        self.summary.fold(*(rows[name][:m] for name in _SUMMARY_ROWS))
+        if self.every > 1:
+            first = (-self._block_start) % self.every
+            for name in RECORD_ROWS:
+                self._kept[name].append(rows[name][first : m : self.every].copy())
+        self._block_start += m
+
+    def record(self, **state: object) -> RunRecord | None:
+        """The rows kept, with the state after the last tick (``RunRecord``'s other fields); None when none are.
+
+        Folds what is left of the block into the summary: call once, at the end.
+        """
+        m = self._i
+        if self.every == 1:
+            rows = {name: self.rows[name][:m].copy() for name in RECORD_ROWS}
+            self.summary.fold(*(rows[name] for name in _SUMMARY_ROWS))
+            self._i = 0
+            return RunRecord(**rows, **state)  # type: ignore[arg-type]
+        self._flush(m)
+        self._i = 0
+        if self.every == SUMMARY_ONLY:
+            return None
+        kept = {
+            name: np.concatenate(self._kept[name]) if self._kept[name] else self.rows[name][:0].copy()
+            for name in RECORD_ROWS
+        }
+        return RunRecord(**kept, **state)  # type: ignore[arg-type]
+
+
+_SUMMARY_ROWS = ("error", "tool_axis", "q_cmd", "dq", "status", "osqp_status", "iterations", "fixture_excess_m")
+"""The rows :meth:`SummaryAccumulator.fold` takes, in its order."""
 
 
 def save_run(out_dir: Path, record: RunRecord, summary: RunSummary, config: dict[str, object]) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 
-from iiwa_mj.model import DEFAULT_TIP_OFFSET, Q0
 from iiwa_mj.simulation import RunConfig
 
 CLOSE_GOAL = (-0.5, 0.0, 0.1)
@@ -28,8 +27,13 @@ class Scenario:
     description: str
 
     def config(self, **overrides: object) -> RunConfig:
-        """The run config of this scenario (q0 and tip of the report), with overrides."""
-        base: dict[str, object] = {"goal": self.goal, "r": self.r, "q0": tuple(Q0), "tip_offset": DEFAULT_TIP_OFFSET}
+        """The run config of this scenario, with overrides.
+
+        The start and the tip are the arm's: for the built-in iiwa 14 the
+        report's q0 and 0.1 m along the flange axis (``arm=`` drives another arm
+        to the report's goals from its own start pose).
+        """
+        base: dict[str, object] = {"goal": self.goal, "r": self.r}
         base.update(overrides)
         return RunConfig(**base)  # type: ignore[arg-type]
 

@@ -165,7 +165,9 @@ def joint_limits(lower: object, upper: object, size: int, field: str = "q_lower"
     return lo, hi
 
 
-def within_limits(q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, field: str = "q0") -> None:
+def within_limits(
+    q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, field: str = "q0", names: tuple[str, ...] | None = None
+) -> None:
     """Refuses joint angles outside the joint limits, naming the first joint outside.
 
     Args:
@@ -173,6 +175,7 @@ def within_limits(q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, field
         q_lower: Lower limits [rad], (n,).
         q_upper: Upper limits [rad], (n,).
         field: The input's name, for the error.
+        names: The joints' names, for the error; joint1.. by default.
 
     Raises:
         InvalidInputError: Naming ``field``, the joint and its accepted range.
@@ -180,8 +183,8 @@ def within_limits(q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, field
     outside = np.flatnonzero((q < q_lower) | (q > q_upper))
     if outside.size:
         i = int(outside[0])
+        name = f"joint{i + 1}" if names is None else names[i]
         raise InvalidInputError(
             field,
-            f"joint{i + 1} = {q[i]:.6g} rad is outside the joint limits; "
-            f"accepted: [{q_lower[i]:.6g}, {q_upper[i]:.6g}] rad",
+            f"{name} = {q[i]:.6g} rad is outside the joint limits; accepted: [{q_lower[i]:.6g}, {q_upper[i]:.6g}] rad",
         )

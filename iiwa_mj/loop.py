@@ -1,0 +1,521 @@
+"""The closed loop, once: measure, solve, command, step the physics; observers plugged in.
+
+Every caller runs this loop: :func:`iiwa_mj.simulation.simulate` (with a
+:class:`~iiwa_mj.record.Recorder` and the stop rules), the benchmark (with a
+phase timer), the soak and the command-law comparison (with their own
+observers). A tick, after ``mj_step1`` has made the position-dependent
+quantities current:
+
+1. read the measurement (joint state, tip, tool axis, Jacobians), adding any
+   noise to the tip the controller sees;
+2. move the goal if its source says so (the fixture goes back to its
+   approach rows only when the goal moved);
+3. check the physics (MuJoCo's warnings, a non-finite tip) and the stop rules
+   (converged: within tolerance and at rest; stalled);
+4. build and solve the increment QP, integrate a valid answer into the
+   command and write it to the arm's actuators, and only theirs;
+5. hand the tick to the observers;
+6. ``mj_step2``, then the remaining physics steps to the next tick.
+
+The loop owns its ``MjData``. It never changes the model it was handed: a
+run at another physics step gets the arm's copy at that step
+(:meth:`~iiwa_mj.model.ArmModel.with_timestep`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import logging
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Protocol
+
+import mujoco
+import numpy as np
+
+from iiwa_mj.controller import Controller
+from iiwa_mj.errors import SimulationError
+from iiwa_mj.measurement import Measurement, Sensor
+from iiwa_mj.model import ArmModel
+from iiwa_mj.progress import REST_JOINT_SPEED_RAD_S, StallWatch, stall_status
+from iiwa_mj.solver import AnswerFault, Solution
+from iiwa_mj.validation import finite_vector, within_limits
+
+if TYPE_CHECKING:
+    from iiwa_mj.simulation import RunConfig
+
+logger = logging.getLogger(__name__)
+
+PHYSICS_RATE_HZ = 1000
+"""Physics rate for control rates up to 1 kHz [Hz]; faster control steps physics at its own rate."""
+
+REST_TIP_SPEED_M_S = 1e-3
+"""The tip counts as at rest below this speed [m/s], and every joint below
+``REST_JOINT_SPEED_RAD_S`` (:mod:`iiwa_mj.progress`)."""
+
+
+def physics_rate_for(rate_hz: int) -> int:
+    """The physics rate [Hz] used under control at ``rate_hz``."""
+    return max(PHYSICS_RATE_HZ, rate_hz)
+
+
+class GoalSource:
+    """Where the tip should be: read by the loop every tick.
+
+    ``position`` and ``velocity`` are the goal [m] and its velocity [m/s] now,
+    (3,) each. A source whose ``static`` is True never moves and is not asked
+    again after the first tick; otherwise :meth:`update` is called every tick.
+
+    This base class is a fixed goal.
+
+    Args:
+        position: The goal [m], 3 finite numbers.
+
+    Raises:
+        InvalidInputError: If ``position`` is not 3 finite numbers (field 'goal').
+    """
+
+    static = True
+
+    def __init__(self, position: object) -> None:
+        self.position = finite_vector(position, "goal", 3, "m")
+        self.velocity = np.zeros(3)
+
+    def update(self, tick: int, t: float) -> bool:
+        """Moves the goal to tick ``tick`` at time ``t`` [s]; returns True when it moved."""
+        return False
+
+
+FixedGoal = GoalSource
+"""A goal that stays put (velocity zero)."""
+
+
+class SteppedGoal(GoalSource):
+    """A goal that jumps to a new point every ``period_ticks`` ticks (at rest in between).
+
+    Args:
+        first: The first goal [m].
+        next_goal: Returns the next goal [m] each period.
+        period_ticks: Ticks between jumps, >= 1.
+    """
+
+    static = False
+
+    def __init__(self, first: object, next_goal: Callable[[], object], period_ticks: int) -> None:
+        super().__init__(first)
+        self._next = next_goal
+        self._period = max(1, int(period_ticks))
+        self.jumps = 0
+        """Jumps so far."""
+
+    def update(self, tick: int, t: float) -> bool:
+        if tick and tick % self._period == 0:
+            self.position = finite_vector(self._next(), "goal", 3, "m")
+            self.jumps += 1
+            return True
+        return False
+
+
+class Observer(Protocol):
+    """What the loop tells an observer: the start, each tick after its command is written, the end."""
+
+    def start(self, loop: ClosedLoop) -> None:
+        """Called once the controller is set up, before the first tick."""
+
+    def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
+        """Called after tick ``k`` wrote its command, before the physics steps on."""
+
+    def finish(self, loop: ClosedLoop) -> None:
+        """Called after the last tick and the final measurement."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopEnd:
+    """How a loop ended.
+
+    Attributes:
+        status: 'converged', 'unreachable', 'stuck' or 'time_limit'.
+        ticks: Control ticks run.
+    """
+
+    status: str
+    ticks: int
+
+
+class PhaseClock:
+    """Times the phases of every tick (for the benchmark): the loop's measure and control steps, timed.
+
+    ``stamps`` holds, for the last tick, ``perf_counter_ns`` before the state
+    read (0), after it (1), after the Jacobians (2), after the build (3), after
+    OSQP's update (4), after its run (5), after the command was written (6),
+    and before the build (7: the loop's own checks between 2 and 7 are not
+    part of the controller's tick).
+    """
+
+    def __init__(self) -> None:
+        self.stamps = np.zeros(8, dtype=np.int64)
+
+
+class ClosedLoop:
+    """One run of the closed loop (module docstring).
+
+    Args:
+        config: The run's inputs (rate, weights, fixture, noise, push, start,
+            time limit, tolerance).
+        arm: The arm, with the config's tip offset and software limits
+            applied; run on its copy at the physics step the rate needs.
+        goal: Where the tip should be; a fixed ``config.goal`` if None.
+        observers: Told of every tick (a recorder, a timer, checks).
+        stop: Whether the run ends when converged or stalled. A run with noise
+            or a push never stops early: it records its recovery to the limit.
+        ticks: Ticks to run at most; ``config.max_time_s`` of control if None.
+        solver_fault: For fault-injection tests (:data:`iiwa_mj.solver.AnswerFault`).
+        phase_clock: Times each phase of every tick (the benchmark's loop).
+
+    Raises:
+        InvalidInputError: If the start pose is outside the arm's joint limits.
+    """
+
+    def __init__(
+        self,
+        config: RunConfig,
+        arm: ArmModel,
+        goal: GoalSource | None = None,
+        observers: Sequence[Observer] = (),
+        *,
+        stop: bool = True,
+        ticks: int | None = None,
+        solver_fault: AnswerFault | None = None,
+        phase_clock: PhaseClock | None = None,
+    ) -> None:
+        self.config = config
+        self.arm = arm = arm.with_timestep(1.0 / physics_rate_for(config.rate_hz))
+        self.model = arm.model
+        self.dt = config.dt
+        self.substeps = physics_rate_for(config.rate_hz) // config.rate_hz
+        self.goal = GoalSource(config.goal) if goal is None else goal
+        self.observers = tuple(observers)
+        self.stop = stop and not config.disturbed
+        self.max_ticks = int(round(config.max_time_s * config.rate_hz)) if ticks is None else int(ticks)
+        self.q0 = np.asarray(config.q0, dtype=float)
+        within_limits(self.q0, arm.q_lower, arm.q_upper, names=arm.joint_names)
+        self._solver_fault = solver_fault
+        self.phase_clock = phase_clock
+        self.data = mujoco.MjData(self.model)
+        self.sensor = Sensor(arm)
+        self.true_tip = np.zeros(3)
+        """The true tip this tick [m] (the record's; the controller may see it with noise)."""
+        self.error = math.inf
+        """The true tip's distance to the goal this tick [m]."""
+        self.meas: Measurement | None = None
+        self.controller: Controller | None = None
+        self.q_cmd0: np.ndarray | None = None
+        self.stall: StallWatch | None = None
+        self.end: LoopEnd | None = None
+        # The arm's actuators in ctrl: a view when they are contiguous (one copy a tick), else indices.
+        self._ctrl_slice = _as_slice(arm.ctrl_adr)
+
+    # --- set-up -----------------------------------------------------------------------------------
+
+    def _start_state(self) -> None:
+        """Puts the model at rest at the start pose, its servos holding it against gravity."""
+        arm, data = self.arm, self.data
+        if arm.keyframe is not None:
+            mujoco.mj_resetDataKeyframe(self.model, data, arm.keyframe)
+        data.ctrl[arm.ctrl_adr] = holding_command(arm, data, self.q0)
+        if arm.goal_mocap_id >= 0:
+            data.mocap_pos[arm.goal_mocap_id] = self.goal.position
+
+    # --- the loop ---------------------------------------------------------------------------------
+
+    def run(self) -> LoopEnd:
+        """Runs the loop to its end (converged, stalled or the tick limit) and returns how it ended.
+
+        Raises:
+            SimulationError: If MuJoCo warned or the state was not finite.
+        """
+        config, arm, data, model = self.config, self.arm, self.data, self.model
+        self._start_state()
+        sensor, goal_source = self.sensor, self.goal
+        goal = goal_source.position
+        noise = config.noise_m
+        rng = np.random.default_rng(config.seed)
+        true_tip = self.true_tip
+        push = config.push
+        push_body = arm.push_body_id
+        push_wrench = np.zeros(6)
+        if push is not None:
+            push_wrench[:3] = push.force
+        clock = self.phase_clock
+
+        def measure() -> Measurement:
+            # The controller sees the tip through the noise; the record keeps the truth.
+            meas = sensor.read(data)
+            true_tip[:] = meas.tip
+            if noise > 0.0:
+                meas.tip[:] += rng.normal(scale=noise, size=3)
+            return meas
+
+        def physics_step(step: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> None:
+            if push is not None:
+                data.xfrc_applied[push_body] = push_wrench if push.active(data.time) else 0.0
+            step(model, data)
+
+        max_ticks, substeps = self.max_ticks, self.substeps
+        observers = self.observers
+        status = "time_limit"
+        ticks = 0
+        tip_vel = np.zeros(3)
+        with capture_mujoco_warnings() as warning_texts:
+            physics = PhysicsWatch(data, self.dt, warning_texts)
+            mujoco.mj_step1(model, data)
+            meas = measure()
+            physics.check(_distance(true_tip, goal), 0)
+            # The controller starts from the command the servos hold, as a real arm reports it.
+            self.q_cmd0 = data.ctrl[arm.ctrl_adr].copy()
+            controller = Controller(
+                arm,
+                self.dt,
+                config.weights(),
+                goal,
+                self.q_cmd0,
+                meas,
+                config.fixture_polytope(),
+                solver_fault=self._solver_fault,
+                command_law=config.command_law,
+            )
+            self.controller, self.meas = controller, meas
+            goal = controller.goal  # the controller's copy: moved in place with the source
+            # The arm's actuators in ctrl: a view when contiguous, else indices; views made once.
+            ctrl_all, q_cmd = data.ctrl, controller.q_cmd
+            ctrl_view = ctrl_all[self._ctrl_slice] if self._ctrl_slice is not None else None
+            ctrl_adr = arm.ctrl_adr
+            step = controller.step
+            if clock is not None:  # the benchmark: the same calls, each phase timed
+                measure, step = self._timed_phases(rng, ctrl_all, ctrl_view)
+            stall = self.stall = StallWatch(
+                config.rate_hz, config.tolerance_m, config.gain_per_s, config.max_tip_speed, _distance(true_tip, goal)
+            )
+            stop = self.stop
+            moving = not goal_source.static
+            tolerance = config.tolerance_m
+            for obs in observers:
+                obs.start(self)
+            for k in range(max_ticks):
+                if k:
+                    physics_step(mujoco.mj_step1)
+                    meas = measure()
+                    self.meas = meas
+                if moving and goal_source.update(k, data.time):
+                    controller.set_goal(goal_source.position)
+                    if arm.goal_mocap_id >= 0:
+                        data.mocap_pos[arm.goal_mocap_id] = goal
+                error = _distance(true_tip, goal)
+                self.error = error
+                physics.check(error, k)
+                if stop:
+                    np.matmul(meas.jac_pos, meas.qdot, out=tip_vel)
+                    if (
+                        error <= tolerance
+                        and np.linalg.norm(tip_vel) <= REST_TIP_SPEED_M_S
+                        and np.max(np.abs(meas.qdot)) <= REST_JOINT_SPEED_RAD_S
+                    ):
+                        status = "converged"
+                        break
+                    if k == stall.next_check and stall.stalled(error):
+                        status = stall_status(arm, goal)
+                        break
+                solution = step(meas)
+                if ctrl_view is not None:
+                    ctrl_view[:] = q_cmd
+                else:
+                    ctrl_all[ctrl_adr] = q_cmd
+                for obs in observers:
+                    obs.tick(self, k, solution)
+                ticks = k + 1
+                mujoco.mj_step2(model, data)
+                for _ in range(substeps - 1):
+                    physics_step(mujoco.mj_step)
+            else:
+                physics_step(mujoco.mj_step1)
+                meas = measure()
+                self.meas = meas
+                self.error = _distance(true_tip, goal)
+                physics.check(self.error, max_ticks)
+        self.end = LoopEnd(status, ticks)
+        for obs in observers:
+            obs.finish(self)
+        return self.end
+
+    def _timed_phases(
+        self, rng: np.random.Generator, ctrl_all: np.ndarray, ctrl_view: np.ndarray | None
+    ) -> tuple[Callable[[], Measurement], Callable[[Measurement], Solution]]:
+        """The loop's measure and control steps with each phase timed into the phase clock.
+
+        The same calls as the plain steps (:meth:`Sensor.read`, :meth:`Controller.step`),
+        split at the phase boundaries; stamps go into a Python list and are
+        copied to the clock's array after the command is written.
+        """
+        sensor, data, true_tip, noise = self.sensor, self.data, self.true_tip, self.config.noise_m
+        controller = self.controller
+        assert controller is not None
+        solver = controller.solver
+        build, apply, update, run, check = controller.build, controller.apply, solver.update, solver.run, solver.check
+        q_cmd, ctrl_adr = controller.q_cmd, self.arm.ctrl_adr
+        out = self.phase_clock.stamps  # type: ignore[union-attr]
+        stamps = [0] * len(out)
+        clock = time.perf_counter_ns
+
+        def measure() -> Measurement:
+            t0 = clock()
+            meas = sensor.read_state(data)
+            t1 = clock()
+            sensor.read_jacobians(data)
+            t2 = clock()
+            stamps[0], stamps[1], stamps[2] = t0, t1, t2
+            true_tip[:] = meas.tip
+            if noise > 0.0:
+                meas.tip[:] += rng.normal(scale=noise, size=3)
+            return meas
+
+        def step(meas: Measurement) -> Solution:
+            t7 = clock()
+            build(meas)
+            t3 = clock()
+            update()
+            t4 = clock()
+            run()
+            t5 = clock()
+            solution = apply(check())
+            if ctrl_view is not None:
+                ctrl_view[:] = q_cmd
+            else:
+                ctrl_all[ctrl_adr] = q_cmd
+            t6 = clock()
+            stamps[3:] = t3, t4, t5, t6, t7
+            out[:] = stamps
+            return solution
+
+        return measure, step
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(a - b))
+
+
+def _as_slice(index: np.ndarray) -> slice | None:
+    lo = int(index[0])
+    if np.array_equal(index, np.arange(lo, lo + len(index))):
+        return slice(lo, lo + len(index))
+    return None
+
+
+def holding_command(arm: ArmModel, data: mujoco.MjData, q: np.ndarray) -> np.ndarray:
+    """The servo command that holds the arm at rest at ``q`` under gravity.
+
+    The arm is at rest at ``q0`` when a run starts, as a real arm holding its
+    pose is: its position servos then command ``q + tau_g / kp``, ahead of the
+    pose by the static sag. Sets ``data``'s arm joints to ``q`` at rest (every
+    joint of the model at rest).
+
+    Args:
+        arm: The loaded model.
+        data: Data to compute the gravity torques in.
+        q: The pose [rad], (n,).
+
+    Returns:
+        The command [rad], (n,), clipped to the joint limits: one entry per
+        arm actuator (``arm.ctrl_adr``).
+    """
+    data.qpos[arm.qpos_adr] = q
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(arm.model, data)
+    gravity = data.qfrc_bias[arm.dof_adr]  # at rest: gravity only
+    return np.clip(q + gravity / arm.kp, arm.q_lower, arm.q_upper)
+
+
+_RESETTING_WARNINGS = frozenset(
+    {mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC}
+)
+"""The warnings after which MuJoCo resets the state to the model's defaults (unless auto-reset is disabled)."""
+
+MAX_WARNING_TEXTS = 16
+"""MuJoCo warning texts kept per run (the first ones: the cause)."""
+
+
+@contextlib.contextmanager
+def capture_mujoco_warnings() -> Iterator[list[str]]:
+    """Routes MuJoCo's warning texts into a list (and the log) instead of its own print to stderr.
+
+    MuJoCo's handler is process-wide: the previous one is put back on exit.
+
+    Yields:
+        The list the texts are appended to (at most ``MAX_WARNING_TEXTS``).
+    """
+    texts: list[str] = []
+
+    def handler(text: str) -> None:
+        if len(texts) < MAX_WARNING_TEXTS:
+            texts.append(text.strip())
+        logger.debug("MuJoCo: %s", text.strip())
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(handler)
+    try:
+        yield texts
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+class PhysicsWatch:
+    """Turns a MuJoCo warning or a non-finite tip into :class:`SimulationError`, checked once a tick.
+
+    MuJoCo answers a NaN, infinite or huge position, speed or acceleration
+    (``mjWARN_BADQPOS``, ``mjWARN_BADQVEL``, ``mjWARN_BADQACC``: "the simulation
+    is unstable") by resetting the whole state to the model's defaults and
+    carrying on, silently to a caller that only reads the state. It does count
+    each warning in ``data.warning``, reset or not; this watch reads those
+    counters (a live view: one ``any()`` a tick) so that no warning, and no
+    reset, goes unnoticed. Every MuJoCo warning voids a run here (bad control,
+    full constraint or contact buffers, singular inertia as well).
+
+    Args:
+        data: The run's data.
+        dt: Control period [s], to say when it happened.
+        texts: MuJoCo's warning texts, from :func:`capture_mujoco_warnings`.
+    """
+
+    def __init__(self, data: mujoco.MjData, dt: float, texts: list[str] | None = None) -> None:
+        self._counts = data.warning.number  # a live view of MuJoCo's counters, (mjNWARNING,)
+        self._dt = dt
+        self._texts = texts if texts is not None else []
+
+    def check(self, error_m: float, tick: int) -> None:
+        """Raises if MuJoCo has warned or the tip error is not finite.
+
+        Args:
+            error_m: This tick's tip error [m] (NaN when the state is).
+            tick: The tick index, to say when it happened.
+
+        Raises:
+            SimulationError: Naming the warning (or the non-finite state) and the time.
+        """
+        if self._counts.any() or not math.isfinite(error_m):
+            self._fail(error_m, tick)
+
+    def _fail(self, error_m: float, tick: int) -> None:
+        t = tick * self._dt
+        warned = [mujoco.mjtWarning(int(i)) for i in np.flatnonzero(self._counts)]
+        if not warned:
+            raise SimulationError(
+                f"non-finite state at t = {t:.4f} s (tip error {error_m}): the physics diverged; the run is void"
+            )
+        names = ", ".join(w.name for w in warned)
+        reset = " and MuJoCo reset the state" if any(w in _RESETTING_WARNINGS for w in warned) else ""
+        said = f" ('{self._texts[0]}')" if self._texts else ""
+        raise SimulationError(
+            f"MuJoCo warning {names}{said} by t = {t:.4f} s: the physics diverged{reset}; the run is void "
+            "(a smaller force, or a smaller physics step, may keep it stable)"
+        )
