@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import gc
 import importlib.metadata
+import itertools
 import logging
 import os
 import platform
@@ -38,13 +39,13 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from iiwa_mj.controller import Controller
 from iiwa_mj.errors import InvalidInputError
-from iiwa_mj.measurement import Sensor
-from iiwa_mj.model import Q0, ArmModel, load_model
+from iiwa_mj.loop import ClosedLoop, PhaseClock, SteppedGoal
+from iiwa_mj.model import BUILTIN_ARM, ArmModel, ArmSpec, load_arm
+from iiwa_mj.record import Recorder
 from iiwa_mj.scenarios import CLOSE_GOAL, FAR_GOAL, SCENARIOS
-from iiwa_mj.simulation import RunConfig, holding_command, physics_rate_for, simulate
-from iiwa_mj.solver import FIXTURE_TOLERANCE_M, OSQP_SETTINGS, IncrementSolver, TickStatus
+from iiwa_mj.simulation import RunConfig, simulate
+from iiwa_mj.solver import FIXTURE_TOLERANCE_M, OSQP_SETTINGS, Solution, TickStatus
 
 if TYPE_CHECKING:
     from iiwa_mj.peer_mink import StretchTimer
@@ -94,8 +95,8 @@ class Tracking:
     """How well the controller did at a rate, over the four scenarios.
 
     Attributes:
-        converged: Scenarios that converged (of 4).
-        ticks_to_converge: Ticks each scenario took, by name.
+        converged: Runs that converged (of 4: :func:`tracking_runs`).
+        ticks_to_converge: Ticks each run took, by name.
         max_final_error_m: Worst final tip error [m].
         max_error_after_capture_m: Worst error after first entering 3 mm [m].
         limit_violations: Ticks whose command left the joint limits or whose
@@ -179,6 +180,113 @@ def ticks_for(rate_hz: int, ticks: int | None, warmup: int | None) -> tuple[int,
     return timed, untimed
 
 
+def bench_goals(arm: ArmModel) -> tuple[tuple[float, float, float], ...]:
+    """The goals a benchmark alternates between: the report's close and far goals on the built-in iiwa.
+
+    Any other arm gets two goals it can reach: the tip positions of two
+    seeded random configurations in the middle half of its joint ranges, at
+    least 0.1 m above the floor.
+    """
+    if arm.spec.builtin:
+        return GOALS
+    rng = np.random.default_rng(0)
+    data = mujoco.MjData(arm.model)
+    mid, half = (arm.q_lower + arm.q_upper) / 2, (arm.q_upper - arm.q_lower) / 4
+    goals: list[tuple[float, float, float]] = []
+    for _ in range(1000):
+        if arm.keyframe is not None:
+            mujoco.mj_resetDataKeyframe(arm.model, data, arm.keyframe)
+        data.qpos[arm.qpos_adr] = mid + half * rng.uniform(-1.0, 1.0, arm.nq)
+        mujoco.mj_kinematics(arm.model, data)
+        tip = data.site_xpos[arm.tip_site_id]
+        if tip[2] >= 0.1:
+            goals.append((float(tip[0]), float(tip[1]), float(tip[2])))
+            if len(goals) == 2:
+                return tuple(goals)
+    raise InvalidInputError("arm", f"found no two benchmark goals 0.1 m above the floor for {arm.name!r}")
+
+
+class _TickTimer:
+    """The benchmark's observer: reads the loop's phase stamps each tick and times the floor beside them."""
+
+    def __init__(
+        self,
+        stamps: np.ndarray,
+        warmup: int,
+        ticks: int,
+        n: int,
+        after_stretch: Callable[[np.ndarray, np.ndarray], None] | None,
+    ) -> None:
+        self._stamps = stamps
+        self._warmup = warmup
+        self.ticks = ticks
+        self.times = np.zeros((len(PHASES), ticks), dtype=np.int64)
+        self.jac_alone = np.zeros(ticks, dtype=np.int64)
+        self.osqp_calls = np.zeros(ticks, dtype=np.int64)
+        self.fk_alone = np.zeros(ticks, dtype=np.int64)
+        self.osqp_internal = np.zeros(ticks)
+        self.iterations = np.zeros(ticks)
+        self.q_rows = np.zeros((ticks, n))
+        self.goal_rows = np.zeros((ticks, 3))
+        self.holds = 0
+        self.outside_ns = 0  # time spent in after_stretch
+        self.wall_start = 0
+        self.wall_end = 0
+        self._after = after_stretch
+        self._last_end = 0
+
+    def start(self, loop: ClosedLoop) -> None:
+        self._loop = loop
+        self._model = loop.model
+        self._data = loop.data
+        self._site = loop.arm.tip_site_id
+        self._jacp = np.zeros((3, loop.model.nv))
+        self._jacr = np.zeros((3, loop.model.nv))
+        self._fk_data = mujoco.MjData(loop.model)
+        self._solver = loop.controller.solver  # type: ignore[union-attr]
+        self._goal = loop.controller.goal  # type: ignore[union-attr]
+        gc.collect()
+
+    def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
+        clock = time.perf_counter_ns
+        t_record = clock()
+        s = self._stamps
+        warmup = self._warmup
+        if k == warmup:
+            self.wall_start = int(s[0])
+        elif k > warmup:  # the physics between the last tick's end and this tick's measurement
+            self.times[5, k - warmup - 1] = s[0] - self._last_end
+        if k >= warmup:
+            i = k - warmup
+            self.times[:5, i] = (s[1] - s[0], s[2] - s[1], s[3] - s[7], s[5] - s[3], s[6] - s[5])
+            self.times[6, i] = t_record - s[6]  # the other observers: the record
+            j0 = clock()
+            mujoco.mj_jacSite(self._model, self._data, self._jacp, self._jacr, self._site)
+            self.jac_alone[i] = clock() - j0
+            self.osqp_calls[i] = (s[4] - s[3]) + self._solver.solve_calls_ns
+            self._fk_data.qpos[:] = self._data.qpos
+            f0 = clock()
+            mujoco.mj_kinematics(self._model, self._fk_data)
+            mujoco.mj_comPos(self._model, self._fk_data)
+            self.fk_alone[i] = clock() - f0
+            self.osqp_internal[i] = self._solver.osqp_time_s * 1e6
+            self.iterations[i] = solution.iterations
+            self.q_rows[i] = loop.meas.q  # type: ignore[union-attr]
+            self.goal_rows[i] = self._goal
+            if self._after is not None and ((i + 1) % PEER_STRETCH_TICKS == 0 or i + 1 == self.ticks):
+                h0 = clock()
+                first = i - i % PEER_STRETCH_TICKS
+                self._after(self.q_rows[first : i + 1], self.goal_rows[first : i + 1])
+                self.outside_ns += clock() - h0
+            self.holds += solution.status != TickStatus.SOLVED
+        self._last_end = clock()
+
+    def finish(self, loop: ClosedLoop) -> None:
+        self.wall_end = time.perf_counter_ns()
+        if self.ticks:  # the last tick's physics: its steps and the final measurement's mj_step1
+            self.times[5, self.ticks - 1] = self.wall_end - self._last_end
+
+
 def bench_rate(
     arm: ArmModel,
     rate_hz: int,
@@ -192,137 +300,62 @@ def bench_rate(
 ) -> tuple[BenchResult, np.ndarray, np.ndarray]:
     """Times ``ticks`` control ticks at ``rate_hz`` after ``warmup`` untimed ones.
 
+    The loop is :class:`iiwa_mj.loop.ClosedLoop`, the one every run uses, with
+    a :class:`~iiwa_mj.record.Recorder` keeping every tick (the work a run
+    does) and the phases of each tick timed; it does not stop at convergence.
+
     Args:
-        arm: The loaded model (default tip).
+        arm: The loaded arm (its default tip).
         rate_hz: Control rate [Hz].
         ticks: Timed ticks; None: :data:`DEFAULT_WINDOW_S` of control.
         warmup: Untimed ticks first; None: :data:`DEFAULT_WARMUP_S` of control.
         r: Axis weight.
         fixture: 'sphere' or 'none'.
         fixture_grid: The fixture's grid.
-        goal_period_s: The goal alternates between the close and far goals this often [s].
+        goal_period_s: The goal alternates between :func:`bench_goals` this often [s].
         after_stretch: Called with the measured joint angles and goals of each
             :data:`PEER_STRETCH_TICKS` timed ticks as soon as they are timed
             (a peer replays them), outside every timing and the loop's wall time.
 
     Returns:
         The result, and the measured joint angles and goals of the timed ticks,
-        (N, 7) and (N, 3).
+        (N, n) and (N, 3).
 
     Raises:
         InvalidInputError: If an input is out of range.
     """
+    goals = bench_goals(arm)
     # The rate first: the default window is counted in its ticks.
-    config = RunConfig(goal=GOALS[0], r=r, rate_hz=rate_hz, fixture=fixture, fixture_grid=fixture_grid)
+    config = RunConfig(
+        goal=goals[0],
+        r=r,
+        rate_hz=rate_hz,
+        fixture=fixture,
+        fixture_grid=fixture_grid,
+        arm=arm.spec,
+        tip_offset=tuple(arm.tip_offset.tolist()),
+    )
     ticks, warmup = ticks_for(rate_hz, ticks, warmup)
     if ticks < 1:
         raise InvalidInputError("ticks", f"{ticks} timed ticks; accepted: a whole number >= 1")
     if warmup < 0:
         raise InvalidInputError("warmup", f"{warmup} warm-up ticks; accepted: a whole number >= 0")
-    model = arm.model
-    physics_hz = physics_rate_for(rate_hz)
-    model.opt.timestep = 1.0 / physics_hz
-    substeps = physics_hz // rate_hz
-    period_ticks = max(1, int(round(goal_period_s * rate_hz)))
-
-    data = mujoco.MjData(model)
-    data.ctrl[:] = holding_command(arm, data, Q0)
-    data.mocap_pos[arm.goal_mocap_id] = GOALS[0]
-    sensor = Sensor(arm)
-    mujoco.mj_step1(model, data)
-    meas = sensor.read(data)
-    controller = Controller(
-        arm, config.dt, config.weights(), np.array(GOALS[0]), data.ctrl.copy(), meas, config.fixture_polytope()
-    )
-    solver: IncrementSolver = controller.solver
-    jacp_scratch = np.zeros((3, model.nv))
-    jacr_scratch = np.zeros((3, model.nv))
-    fk_data = mujoco.MjData(model)
-    ctrl, q_cmd = data.ctrl, controller.q_cmd
-
     total = warmup + ticks
-    times = np.zeros((len(PHASES), ticks), dtype=np.int64)
-    jac_alone = np.zeros(ticks, dtype=np.int64)
-    osqp_calls = np.zeros(ticks, dtype=np.int64)
-    fk_alone = np.zeros(ticks, dtype=np.int64)
-    osqp_internal = np.zeros(ticks)
-    iterations = np.zeros(ticks)
-    q_rows = np.zeros((ticks, arm.nq))
-    goal_rows = np.zeros((ticks, 3))
+    period_ticks = max(1, int(round(goal_period_s * rate_hz)))
+    cycle = itertools.cycle(goals[1:] + goals[:1])
+    goal = SteppedGoal(goals[0], lambda: next(cycle), period_ticks)
+    clock = PhaseClock()
+    timer = _TickTimer(clock.stamps, warmup, ticks, arm.nq, after_stretch)
     # The record a simulate() run keeps, so that the loop does the same work.
-    rec_q = np.zeros((total, arm.nq))
-    rec_q_cmd = np.zeros((total, arm.nq))
-    rec_dq = np.zeros((total, arm.nq))
-    rec_tip = np.zeros((total, 3))
-    rec_jac = np.zeros((total, 3, arm.nq))
-    rec_status = np.zeros(total, dtype=np.int8)
-    holds = 0
-    clock = time.perf_counter_ns
-    goal_index = 0
-    outside_ns = 0  # time spent in after_stretch
-    gc.collect()
-    wall_start = 0
-    for k in range(total):
-        if k == warmup:
-            wall_start = clock()
-        if k and k % period_ticks == 0:
-            goal_index = (goal_index + 1) % len(GOALS)
-            controller.set_goal(np.array(GOALS[goal_index]))
-            data.mocap_pos[arm.goal_mocap_id] = GOALS[goal_index]
-        t0 = clock()
-        sensor.read_state(data)
-        t1 = clock()
-        sensor.read_jacobians(data)
-        t2 = clock()
-        controller.build(meas)
-        t3 = clock()
-        solver.update()
-        t3b = clock()
-        solver.run()
-        t4 = clock()
-        solution = controller.apply(solver.check())
-        ctrl[:] = q_cmd
-        t5 = clock()
-        mujoco.mj_jacSite(model, data, jacp_scratch, jacr_scratch, arm.tip_site_id)
-        t6 = clock()
-        rec_q[k] = meas.q
-        rec_q_cmd[k] = controller.q_cmd
-        rec_dq[k] = solution.dq
-        rec_tip[k] = meas.tip
-        rec_jac[k] = meas.jac_pos
-        rec_status[k] = solution.status
-        t7 = clock()
-        mujoco.mj_step2(model, data)
-        for _ in range(substeps - 1):
-            mujoco.mj_step(model, data)
-        mujoco.mj_step1(model, data)
-        t8 = clock()
-        if k >= warmup:
-            i = k - warmup
-            times[:, i] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t8 - t7, t7 - t6)
-            jac_alone[i] = t6 - t5
-            osqp_calls[i] = (t3b - t3) + solver.solve_calls_ns
-            fk_data.qpos[:] = data.qpos
-            f0 = clock()
-            mujoco.mj_kinematics(model, fk_data)
-            mujoco.mj_comPos(model, fk_data)
-            fk_alone[i] = clock() - f0
-            osqp_internal[i] = solver.osqp_time_s * 1e6
-            iterations[i] = solution.iterations
-            q_rows[i] = meas.q
-            goal_rows[i] = controller.goal
-            if after_stretch is not None and ((i + 1) % PEER_STRETCH_TICKS == 0 or i + 1 == ticks):
-                h0 = clock()
-                first = i - i % PEER_STRETCH_TICKS
-                after_stretch(q_rows[first : i + 1], goal_rows[first : i + 1])
-                outside_ns += clock() - h0
-            holds += solution.status != TickStatus.SOLVED
-    wall_s = (clock() - wall_start - fk_alone.sum() - jac_alone.sum() - outside_ns) / 1e9
+    recorder = Recorder(1, total, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
+    loop = ClosedLoop(config, arm, goal, (recorder, timer), stop=False, ticks=total, phase_clock=clock)
+    loop.run()
+    wall_s = (timer.wall_end - timer.wall_start - timer.fk_alone.sum() - timer.jac_alone.sum() - timer.outside_ns) / 1e9
 
-    us = times / 1e3
+    us = timer.times / 1e3
     tick = us[: len(TICK_PHASES)].sum(axis=0)
-    jac_us = jac_alone / 1e3
-    floor = jac_us + osqp_calls / 1e3
+    jac_us = timer.jac_alone / 1e3
+    floor = jac_us + timer.osqp_calls / 1e3
     result = BenchResult(
         rate_hz=rate_hz,
         ticks=ticks,
@@ -331,24 +364,48 @@ def bench_rate(
         floor_us=Percentiles.of(floor),
         phases_us={name: Percentiles.of(us[i]) for i, name in enumerate(PHASES)},
         jacobian_alone_us=Percentiles.of(jac_us),
-        forward_kinematics_us=Percentiles.of(fk_alone / 1e3),
-        osqp_internal_us=Percentiles.of(osqp_internal),
-        osqp_iterations=Percentiles.of(iterations),
+        forward_kinematics_us=Percentiles.of(timer.fk_alone / 1e3),
+        osqp_internal_us=Percentiles.of(timer.osqp_internal),
+        osqp_iterations=Percentiles.of(timer.iterations),
         ticks_per_s=float(1e6 / tick.mean()),
         realtime_factor=float((ticks / rate_hz) / wall_s),
-        holds=int(holds),
-        osqp_direct=solver.direct,
+        holds=int(timer.holds),
+        osqp_direct=loop.controller.solver.direct,  # type: ignore[union-attr]
     )
-    return result, q_rows, goal_rows
+    return result, timer.q_rows, timer.goal_rows
+
+
+def tracking_runs(arm: ArmModel) -> tuple[tuple[str, tuple[float, float, float], float], ...]:
+    """The runs a benchmark's tracking check makes: ``(name, goal, r)``.
+
+    The report's four scenarios on the built-in iiwa; on another arm, its two
+    :func:`bench_goals` at r = 0 and r = 1.
+    """
+    if arm.spec.builtin:
+        return tuple((s.name, s.goal, s.r) for s in SCENARIOS)
+    goals = bench_goals(arm)
+    return tuple(
+        (f"{part}-goal{i + 1}", goal, r) for part, r in (("A", 0.0), ("B", 1.0)) for i, goal in enumerate(goals)
+    )
 
 
 def tracking_at(arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[int, int]) -> Tracking:
-    """Runs the four scenarios at ``rate_hz`` and sums up how they went."""
+    """Runs :func:`tracking_runs` at ``rate_hz`` and sums up how they went."""
     ticks, final, after, limits, capture, slack, holds, converged = {}, 0.0, 0.0, 0, 0, 0, 0, 0
-    for s in SCENARIOS:
-        result = simulate(s.config(rate_hz=rate_hz, fixture=fixture, fixture_grid=fixture_grid), arm)
+    for name, goal, r in tracking_runs(arm):
+        config = RunConfig(
+            goal=goal,
+            r=r,
+            rate_hz=rate_hz,
+            fixture=fixture,
+            fixture_grid=fixture_grid,
+            arm=arm.spec,
+            tip_offset=tuple(arm.tip_offset.tolist()),
+        )
+        result = simulate(config, arm)
         rec, summary = result.record, result.summary
-        ticks[s.name] = summary.ticks
+        assert rec is not None  # every tick kept
+        ticks[name] = summary.ticks
         converged += summary.converged
         final = max(final, summary.final_error_m)
         errors = rec.errors_with_final()
@@ -415,6 +472,7 @@ def run_benchmark(
     peer: str | None = None,
     tracking: bool = True,
     progress: ProgressFn | None = None,
+    arm: ArmSpec = BUILTIN_ARM,
 ) -> dict[str, object]:
     """The whole benchmark as one JSON-ready object.
 
@@ -430,8 +488,9 @@ def run_benchmark(
         fixture: 'sphere' or 'none'.
         fixture_grid: The fixture's grid.
         peer: 'mink' to time mink's solve_ik on the same task, or None.
-        tracking: Also run the four scenarios at each rate.
+        tracking: Also run the four scenarios (:func:`tracking_runs`) at each rate.
         progress: Called with a line of text as each part finishes.
+        arm: The arm; the built-in iiwa 14 by default.
 
     Returns:
         The benchmark record.
@@ -442,25 +501,25 @@ def run_benchmark(
         raise InvalidInputError("peer", f"{peer!r}; accepted: ['mink']")
     if peer is not None and r != 0.0:
         raise InvalidInputError("r", f"the mink peer is position only; accepted with --peer: 0, got {r}")
-    arm = load_model()
+    arm_model = load_arm(arm)
     report = progress or (lambda line: None)
     results: list[BenchResult] = []
     peers: dict[str, PeerResult] = {}
     for i, rate in enumerate(rates):
         timers: dict[str, StretchTimer] = {}
         if peer is not None and i == 0:
-            timers = peer_timers(arm, rate, *ticks_for(rate, ticks, warmup))
+            timers = peer_timers(arm_model, rate, *ticks_for(rate, ticks, warmup))
 
         def each_stretch(q_rows: np.ndarray, goal_rows: np.ndarray, timers: dict[str, StretchTimer] = timers) -> None:
             for timer in timers.values():
                 timer(q_rows, goal_rows)
 
         result, _, _ = bench_rate(
-            arm, rate, ticks, warmup, r, fixture, fixture_grid, after_stretch=each_stretch if timers else None
+            arm_model, rate, ticks, warmup, r, fixture, fixture_grid, after_stretch=each_stretch if timers else None
         )
         report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us" + (", mink timed beside it" if timers else ""))
         if tracking:
-            result = dataclasses.replace(result, tracking=tracking_at(arm, rate, fixture, fixture_grid))
+            result = dataclasses.replace(result, tracking=tracking_at(arm_model, rate, fixture, fixture_grid))
             report(f"{rate} Hz: scenarios run")
         if timers:
             peers = peer_results(timers)
@@ -474,6 +533,7 @@ def run_benchmark(
         "ticks_per_s": first.ticks_per_s,
         "realtime_factor": first.realtime_factor,
         "settings": {
+            "arm": arm_model.name,
             "rates_hz": list(rates),
             "ticks": ticks,
             "warmup": warmup,
@@ -483,7 +543,7 @@ def run_benchmark(
             "fixture": fixture,
             "fixture_grid": list(fixture_grid) if fixture != "none" else None,
             "goal_period_s": DEFAULT_GOAL_PERIOD_S,
-            "goals": [list(g) for g in GOALS],
+            "goals": [list(g) for g in bench_goals(arm_model)],
             "osqp": {**OSQP_SETTINGS, "direct_calls": first.osqp_direct},
         },
         **environment(),
@@ -523,7 +583,7 @@ def format_report(result: dict[str, object]) -> str:
     """The benchmark as text: per rate, phases and tick against floor; then the sweep and the peers."""
     settings = result["settings"]  # type: ignore[index]
     lines = [
-        f"iiwa-mj bench: {window_text(settings)}, "  # type: ignore[arg-type]
+        f"iiwa-mj bench: {settings.get('arm', 'iiwa14')}, {window_text(settings)}, "  # type: ignore[union-attr, arg-type]
         f"r = {settings['r']}, fixture {settings['fixture']}"  # type: ignore[index]
         + (f" {settings['fixture_grid'][0]}x{settings['fixture_grid'][1]}" if settings["fixture_grid"] else ""),  # type: ignore[index]
         f"cpu: {result['cpu']} ({result['cores']} cores); "
@@ -549,8 +609,10 @@ def format_report(result: dict[str, object]) -> str:
             f"held {rate['holds']}"
         )
     lines.append("")
+    tracked = next((rate["tracking"] for rate in result["rates"] if rate["tracking"]), None)  # type: ignore[union-attr]
+    names = " ".join(tracked["ticks_to_converge"]) if tracked else "A-close A-far B-close B-far"
     lines.append(
-        "rate   tick p50  p99  floor p50  converged  ticks (A-close A-far B-close B-far)  final [mm]  "
+        f"rate   tick p50  p99  floor p50  converged  ticks ({names})  final [mm]  "
         "worst<3mm [mm]  limit viol.  3mm viol.  fixture gave"
     )
     for rate in result["rates"]:  # type: ignore[union-attr]

@@ -1,10 +1,11 @@
 """Soak: a million control ticks with the goal moving every few seconds; limits, fixture, holds, memory, worst tick.
 
-Drives the arm as :func:`iiwa_mj.simulation.simulate` does (the same sensor,
-controller, physics steps and physics watch) but keeps no per-tick record, so
-that memory stays flat however long it runs. Every ``--goal-period`` seconds
-the goal jumps to a new random reachable point (fixed seed) through
-``Controller.set_goal``, which puts the 3 mm fixture back on its approach rows.
+Runs the package's closed loop (:class:`iiwa_mj.loop.ClosedLoop`, the loop
+:func:`iiwa_mj.simulation.simulate` runs) with an observer of its own instead
+of a record, so that memory stays flat however long it runs. Every ``--goal-period`` seconds
+the goal jumps to a new random reachable point (fixed seed): a goal source
+(:class:`iiwa_mj.loop.SteppedGoal`) the loop reads every tick, which puts the
+3 mm fixture back on its approach rows.
 
 Each tick is checked as it happens:
 
@@ -36,21 +37,13 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
-from iiwa_mj.controller import Controller
-from iiwa_mj.measurement import Sensor
-from iiwa_mj.model import Q0, load_model
+from iiwa_mj.loop import ClosedLoop, PhaseClock, SteppedGoal
+from iiwa_mj.model import load_model
 from iiwa_mj.record import CAPTURE_RADIUS_M
-from iiwa_mj.simulation import (
-    PhysicsWatch,
-    RunConfig,
-    capture_mujoco_warnings,
-    holding_command,
-    physics_rate_for,
-)
-from iiwa_mj.solver import TickStatus, hold_reason
+from iiwa_mj.simulation import RunConfig
+from iiwa_mj.solver import Solution, TickStatus, hold_reason
 
 DEFAULT_TICKS = 1_000_000
 DEFAULT_RATE_HZ = 1000
@@ -178,6 +171,78 @@ def _percentile_us(histogram: np.ndarray, fraction: float) -> float:
     return float(np.searchsorted(cumulative, fraction * cumulative[-1]))
 
 
+class _SoakChecks:
+    """The soak's observer: checks every tick as it happens (module docstring)."""
+
+    def __init__(self, period_ticks: int, stamps: np.ndarray) -> None:
+        self._period = period_ticks
+        self._stamps = stamps
+        self.histogram = np.zeros(HISTOGRAM_US + 1, dtype=np.int64)
+        self.limit_violations = self.fixture_ticks = self.holds = 0
+        self.goals, self.goals_captured = 1, 0
+        self.violated_goals: set[int] = set()
+        self.uncaptured: list[float] = []
+        self.holds_by_reason: dict[str, int] = {}
+        self.captured = False
+        self.worst_after = 0.0
+        self.worst_ns, self.worst_tick = 0, -1
+        self.rss_start = self.objects_start = -1
+        self._error = math.inf
+        self.wall_s = 0.0
+
+    def start(self, loop: ClosedLoop) -> None:
+        arm = loop.arm
+        self._lower, self._upper = arm.q_lower, arm.q_upper
+        self._step_limit = arm.qdot_max * loop.dt + STEP_TOLERANCE_RAD
+        self._q_cmd = loop.controller.q_cmd  # type: ignore[union-attr]
+        gc.collect()
+        self._wall_start = time.perf_counter()
+
+    def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
+        if k and k % self._period == 0:  # the goal moved this tick
+            if k == self._period:  # the first goal's allocations are done: the baseline
+                gc.collect()
+                self.rss_start, self.objects_start = resident_kib(), len(gc.get_objects())
+            if not self.captured:
+                self.uncaptured.append(self._error)
+            self.goals += 1
+            self.captured = False
+        s = self._stamps
+        # The controller's tick: the sensor read and the QP build, solve and command.
+        elapsed = int((s[2] - s[0]) + (s[6] - s[7]))
+        self.histogram[min(elapsed // 1000, HISTOGRAM_US)] += 1
+        if elapsed > self.worst_ns:
+            self.worst_ns, self.worst_tick = elapsed, k
+        q_cmd = self._q_cmd
+        if (
+            not np.all(np.isfinite(q_cmd))
+            or (q_cmd < self._lower).any()
+            or (q_cmd > self._upper).any()
+            or (np.abs(solution.dq) > self._step_limit).any()
+        ):
+            self.limit_violations += 1
+        if solution.status != TickStatus.SOLVED:
+            self.holds += 1
+            reason = hold_reason(solution.status, solution.osqp_code)
+            self.holds_by_reason[reason] = self.holds_by_reason.get(reason, 0) + 1
+        # The error measured this tick is the one the step just answered.
+        error = self._error = loop.error
+        if self.captured:
+            self.worst_after = max(self.worst_after, error)
+            if error > CAPTURE_RADIUS_M:
+                self.fixture_ticks += 1
+                self.violated_goals.add(self.goals)
+        elif error <= CAPTURE_RADIUS_M:
+            self.captured = True
+            self.goals_captured += 1
+            self.worst_after = max(self.worst_after, error)
+
+    def finish(self, loop: ClosedLoop) -> None:
+        self.wall_s = time.perf_counter() - self._wall_start
+        if not self.captured:
+            self.uncaptured.append(self._error)
+
+
 def soak(
     ticks: int = DEFAULT_TICKS,
     rate_hz: int = DEFAULT_RATE_HZ,
@@ -186,7 +251,7 @@ def soak(
     r: float = 0.0,
     fixture: str = "sphere",
 ) -> SoakReport:
-    """Runs the soak (module docstring) and returns what it found.
+    """Runs the soak (module docstring) on the package's closed loop and returns what it found.
 
     Args:
         ticks: Control ticks to run (>= 1).
@@ -207,124 +272,43 @@ def soak(
     if ticks < 1 or not math.isfinite(goal_period_s) or goal_period_s <= 0.0:
         raise ValueError(f"need ticks >= 1 and goal_period_s > 0, got {ticks} and {goal_period_s}")
     arm = load_model()
-    model = arm.model
-    physics_hz = physics_rate_for(config.rate_hz)
-    model.opt.timestep = 1.0 / physics_hz
-    substeps = physics_hz // config.rate_hz
-    dt = config.dt
     period_ticks = max(1, int(round(goal_period_s * config.rate_hz)))
     rng = np.random.default_rng(seed)
-
-    data = mujoco.MjData(model)
-    data.ctrl[:] = holding_command(arm, data, Q0)
-    goal = random_goal(rng, arm.shoulder)
-    data.mocap_pos[arm.goal_mocap_id] = goal
-    sensor = Sensor(arm)
-    lower, upper = arm.q_lower, arm.q_upper
-    step_limit = arm.qdot_max * dt + STEP_TOLERANCE_RAD
-    histogram = np.zeros(HISTOGRAM_US + 1, dtype=np.int64)
-    clock = time.perf_counter_ns
-
-    limit_violations = fixture_ticks = holds = 0
-    goals, goals_captured = 1, 0
-    violated_goals: set[int] = set()
-    uncaptured: list[float] = []
-    holds_by_reason: dict[str, int] = {}
-    captured = False
-    worst_after = 0.0
-    worst_ns, worst_tick = 0, -1
-    rss_start = objects_start = -1
-    tip = np.zeros(3)
-    error = math.inf
-    with capture_mujoco_warnings() as texts:
-        physics = PhysicsWatch(data, dt, texts)
-        mujoco.mj_step1(model, data)
-        meas = sensor.read(data)
-        controller = Controller(arm, dt, config.weights(), goal, data.ctrl.copy(), meas, config.fixture_polytope())
-        ctrl, q_cmd = data.ctrl, controller.q_cmd
-        gc.collect()
-        wall_start = time.perf_counter()
-        for k in range(ticks):
-            if k:
-                mujoco.mj_step1(model, data)
-            if k and k % period_ticks == 0:
-                if k == period_ticks:  # the first goal's allocations are done: the baseline
-                    gc.collect()
-                    rss_start, objects_start = resident_kib(), len(gc.get_objects())
-                if not captured:
-                    uncaptured.append(error)
-                goal = random_goal(rng, arm.shoulder)
-                controller.set_goal(goal)
-                data.mocap_pos[arm.goal_mocap_id] = goal
-                goals += 1
-                captured = False
-            t0 = clock()
-            meas = sensor.read(data)
-            solution = controller.step(meas)
-            np.copyto(ctrl, q_cmd)
-            elapsed = clock() - t0
-
-            np.subtract(meas.tip, goal, out=tip)
-            error = math.sqrt(tip.dot(tip))
-            physics.check(error, k)
-            histogram[min(elapsed // 1000, HISTOGRAM_US)] += 1
-            if elapsed > worst_ns:
-                worst_ns, worst_tick = elapsed, k
-            if (
-                not np.all(np.isfinite(q_cmd))
-                or (q_cmd < lower).any()
-                or (q_cmd > upper).any()
-                or (np.abs(solution.dq) > step_limit).any()
-            ):
-                limit_violations += 1
-            if solution.status != TickStatus.SOLVED:
-                holds += 1
-                reason = hold_reason(solution.status, solution.osqp_code)
-                holds_by_reason[reason] = holds_by_reason.get(reason, 0) + 1
-            # The error measured this tick is the one the step just answered.
-            if captured:
-                worst_after = max(worst_after, error)
-                if error > CAPTURE_RADIUS_M:
-                    fixture_ticks += 1
-                    violated_goals.add(goals)
-            elif error <= CAPTURE_RADIUS_M:
-                captured = True
-                goals_captured += 1
-                worst_after = max(worst_after, error)
-            mujoco.mj_step2(model, data)
-            for _ in range(substeps - 1):
-                mujoco.mj_step(model, data)
-        wall_s = time.perf_counter() - wall_start
-    if not captured:
-        uncaptured.append(error)
+    goal = SteppedGoal(random_goal(rng, arm.shoulder), lambda: random_goal(rng, arm.shoulder), period_ticks)
+    clock = PhaseClock()
+    checks = _SoakChecks(period_ticks, clock.stamps)
+    loop = ClosedLoop(config, arm, goal, (checks,), stop=False, ticks=ticks, phase_clock=clock)
+    loop.run()
     gc.collect()
     rss_end, objects_end = resident_kib(), len(gc.get_objects())
+    rss_start, objects_start = checks.rss_start, checks.objects_start
     if rss_start < 0:  # shorter than one goal period: the baseline is the end
         rss_start, objects_start = rss_end, objects_end
+    uncaptured = checks.uncaptured
     return SoakReport(
         ticks=ticks,
         rate_hz=config.rate_hz,
-        sim_time_s=float(data.time),
-        goals=goals,
-        goals_captured=goals_captured,
+        sim_time_s=float(loop.data.time),
+        goals=checks.goals,
+        goals_captured=checks.goals_captured,
         uncaptured_error_median_m=float(np.median(uncaptured)) if uncaptured else 0.0,
         uncaptured_error_max_m=max(uncaptured, default=0.0),
-        limit_violations=limit_violations,
-        fixture_violation_ticks=fixture_ticks,
-        fixture_violation_goals=len(violated_goals),
-        worst_error_after_capture_m=worst_after,
-        holds=holds,
-        holds_by_reason=dict(sorted(holds_by_reason.items())),
+        limit_violations=checks.limit_violations,
+        fixture_violation_ticks=checks.fixture_ticks,
+        fixture_violation_goals=len(checks.violated_goals),
+        worst_error_after_capture_m=checks.worst_after,
+        holds=checks.holds,
+        holds_by_reason=dict(sorted(checks.holds_by_reason.items())),
         rss_start_kib=rss_start,
         rss_end_kib=rss_end,
         rss_growth_kib=rss_end - rss_start,
         objects_start=objects_start,
         objects_end=objects_end,
-        tick_p50_us=_percentile_us(histogram, 0.5),
-        tick_p999_us=_percentile_us(histogram, 0.999),
-        tick_worst_us=worst_ns / 1e3,
-        worst_tick=worst_tick,
-        wall_s=wall_s,
+        tick_p50_us=_percentile_us(checks.histogram, 0.5),
+        tick_p999_us=_percentile_us(checks.histogram, 0.999),
+        tick_worst_us=checks.worst_ns / 1e3,
+        worst_tick=checks.worst_tick,
+        wall_s=checks.wall_s,
     )
 
 
