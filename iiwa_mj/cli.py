@@ -16,8 +16,9 @@ from iiwa_mj.bench import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S, format_comparison,
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError
 from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
 from iiwa_mj.media import MediaOptions, write_demo, write_run_media
-from iiwa_mj.model import load_model
+from iiwa_mj.model import BUILTIN_ARM, ArmSpec, load_model
 from iiwa_mj.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED
+from iiwa_mj.profile import load_profile
 from iiwa_mj.record import RunSummary, save_run
 from iiwa_mj.scenarios import SCENARIOS
 from iiwa_mj.simulation import (
@@ -66,6 +67,11 @@ FIELD_FLAGS: dict[str, str] = {
     "warmup": "--warmup",
     "compare": "--compare",
     "peer": "--peer",
+    "arm": "--arm",
+    "model": "--model",
+    "site": "--site",
+    "qdot_max": "--qdot-max",
+    "joints": "--joints",
 }
 """The library's field names (``InvalidInputError.field``) as the flags a user typed."""
 
@@ -86,6 +92,68 @@ def _add_fixture_grid(parser: argparse.ArgumentParser) -> None:
         metavar=("N", "M"),
         help=f"fixture directions: N rings of M (default {DEFAULT_GRID[0]} {DEFAULT_GRID[1]})",
     )
+
+
+def _add_arm_options(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group(
+        "arm", "the built-in KUKA iiwa 14 unless one of these is given (see README, 'Your own arm')"
+    )
+    group.add_argument(
+        "--arm", type=Path, default=None, metavar="PROFILE", help="an arm profile (TOML): model, site, speed limits..."
+    )
+    group.add_argument("--model", type=Path, default=None, metavar="PATH", help="an MJCF model file of the arm")
+    group.add_argument("--site", default=None, metavar="NAME", help="with --model: the control site (the tip's frame)")
+    group.add_argument(
+        "--qdot-max",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="V",
+        help="with --model: joint speed limits [rad/s], one per arm joint (MJCF has none)",
+    )
+    group.add_argument(
+        "--joints",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="with --model: the arm joints (default: the hinge and slide joints from the world to the site)",
+    )
+
+
+def _arm_spec(args: argparse.Namespace) -> ArmSpec:
+    """The arm the flags name (the built-in iiwa 14 when none do); checks them before any work.
+
+    With ``--model``, ``--q-lower`` and ``--q-upper`` are the arm's software
+    limits (a joint the model leaves unlimited needs them); they are taken out
+    of ``args`` so that the run does not apply them twice.
+    """
+    model_flags = [f for f, v in (("--site", args.site), ("--qdot-max", args.qdot_max), ("--joints", args.joints)) if v]
+    if args.arm is not None and args.model is not None:
+        raise InvalidInputError(
+            "arm", "--arm and --model both given; accepted: one of them (a profile, or a model file)"
+        )
+    if args.model is None and model_flags:
+        raise InvalidInputError(
+            "model", f"{model_flags[0]} needs --model; accepted: --model PATH --site NAME --qdot-max V1..Vn"
+        )
+    if args.arm is not None:
+        return load_profile(args.arm)
+    if args.model is None:
+        return BUILTIN_ARM
+    if args.site is None:
+        raise InvalidInputError("site", "required with --model; accepted: the name of a site of the model")
+    spec = ArmSpec(
+        model=str(args.model),
+        site=args.site,
+        joints=None if args.joints is None else tuple(args.joints),
+        qdot_max=None if args.qdot_max is None else tuple(args.qdot_max),
+        q_lower=None if getattr(args, "q_lower", None) is None else tuple(args.q_lower),
+        q_upper=None if getattr(args, "q_upper", None) is None else tuple(args.q_upper),
+        name=Path(args.model).stem,
+    )
+    if hasattr(args, "q_lower"):
+        args.q_lower = args.q_upper = None
+    return spec
 
 
 def _add_controller_options(parser: argparse.ArgumentParser) -> None:
@@ -147,7 +215,8 @@ def _add_controller_options(parser: argparse.ArgumentParser) -> None:
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="iiwa-mj",
-        description="Drive a simulated KUKA LBR iiwa 14's tool tip to a goal with a per-tick OSQP increment.",
+        description="Drive a simulated arm's tool tip to a goal with a per-tick OSQP increment: the KUKA LBR "
+        "iiwa 14 built in, or any MuJoCo arm (--arm PROFILE, or --model PATH --site NAME --qdot-max V..).",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="log progress to stderr (-vv: debug)")
@@ -160,28 +229,35 @@ def _parser() -> argparse.ArgumentParser:
         "--tip",
         type=float,
         nargs=3,
-        default=(0.0, 0.0, 0.1),
+        default=None,
         metavar=("X", "Y", "Z"),
-        help="tool tip in the flange frame [m] (default 0 0 0.1)",
+        help="tool tip in the control site's frame [m] (default: the iiwa's 0 0 0.1 along its flange axis; "
+        "a profile's tip; the site itself for --model)",
     )
     run.add_argument(
-        "--q0", type=float, nargs=7, metavar="Q", default=None, help="start pose [rad] (default the report's q0)"
+        "--q0",
+        type=float,
+        nargs="+",
+        metavar="Q",
+        default=None,
+        help="start pose [rad], one per arm joint (default: the report's q0 on the iiwa; a profile's q0; "
+        "else the model's first keyframe, else its qpos0)",
     )
     run.add_argument(
         "--q-lower",
         type=float,
-        nargs=7,
+        nargs="+",
         metavar="Q",
         default=None,
-        help="software joint lower limits [rad], inside the model's (default the model's, Table 1)",
+        help="software joint lower limits [rad], one per arm joint, inside the model's (default the model's)",
     )
     run.add_argument(
         "--q-upper",
         type=float,
-        nargs=7,
+        nargs="+",
         metavar="Q",
         default=None,
-        help="software joint upper limits [rad], inside the model's (default the model's, Table 1)",
+        help="software joint upper limits [rad], one per arm joint, inside the model's (default the model's)",
     )
     run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
     run.add_argument(
@@ -201,6 +277,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
     _add_controller_options(run)
+    _add_arm_options(run)
 
     scen = sub.add_parser(
         "scenarios",
@@ -223,6 +300,7 @@ def _parser() -> argparse.ArgumentParser:
         "--rate", type=int, default=DEFAULT_RATE_HZ, metavar="HZ", help=f"control rate [Hz] (default {DEFAULT_RATE_HZ})"
     )
     _add_media_options(demo)
+    _add_arm_options(demo)
 
     render = sub.add_parser(
         "render",
@@ -272,6 +350,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
     bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
+    _add_arm_options(bench)
     return parser
 
 
@@ -408,7 +487,10 @@ def _check_out_dir(out: Path | None) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    fields: dict[str, object] = {"goal": tuple(args.goal), "r": args.r, "tip_offset": tuple(args.tip)}
+    arm = _arm_spec(args)
+    fields: dict[str, object] = {"goal": tuple(args.goal), "r": args.r, "arm": arm}
+    if args.tip is not None:
+        fields["tip_offset"] = tuple(args.tip)
     if args.q0 is not None:
         fields["q0"] = tuple(args.q0)
     if args.push is not None:
@@ -459,8 +541,9 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     options = _media_options(args)
-    RunConfig(goal=(0.0, 0.0, 0.5), rate_hz=args.rate)  # checks the rate before any work
-    results = write_demo(args.out, rate_hz=args.rate, options=options, progress=_ProgressBar())
+    arm = _arm_spec(args)
+    RunConfig(goal=(0.0, 0.0, 0.5), rate_hz=args.rate, arm=arm)  # checks the rate and the arm before any work
+    results = write_demo(args.out, rate_hz=args.rate, options=options, progress=_ProgressBar(), arm=arm)
     for result in results:
         sizes = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.2f} MB" for p in result.files if p.suffix == ".gif")
         print(
@@ -484,8 +567,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             baseline = json.loads(Path(args.compare).read_text())
         except (OSError, json.JSONDecodeError) as err:
             raise InvalidInputError("compare", f"cannot read a benchmark JSON from {args.compare}: {err}") from err
+    arm = _arm_spec(args)
     result = run_benchmark(
         args.rate,
+        arm=arm,
         ticks=args.ticks,
         warmup=args.warmup,
         r=args.r,

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import os
 import sys
 import tempfile
 from collections.abc import Callable
@@ -27,8 +28,9 @@ from iiwa_mj.controller import Controller
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import sphere_fixture
 from iiwa_mj.measurement import Sensor
-from iiwa_mj.model import Q0, QDOT_MAX, load_model
+from iiwa_mj.model import Q0, QDOT_MAX, ArmSpec, load_arm, load_model
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.profile import load_profile
 from iiwa_mj.simulation import Push, RunConfig, simulate
 
 FILE = "{file}"
@@ -36,6 +38,22 @@ FILE = "{file}"
 
 GOAL = (0.3, 0.5, 0.7)
 RUN = ["run", "--goal", "0.3", "0.5", "0.7"]
+MODELS = os.path.relpath(Path(__file__).resolve().parent.parent / "tests" / "models")
+"""Small models and profiles made for these cases (shown from the working folder: run from the repository root)."""
+TWO_LINK = f"{MODELS}/two_link.xml"
+MODEL_RUN = ["run", "--goal", "0.3", "0.2", "0.5"]
+
+
+def _model_run(model: str, *extra: str, site: str = "tip", qdot_max: tuple[str, ...] = ("1", "1")) -> list[str]:
+    return [*MODEL_RUN, "--model", model, "--site", site, "--qdot-max", *qdot_max, *extra]
+
+
+def _load(
+    model: str, site: str = "tip", qdot_max: tuple[float, ...] = (1.0, 1.0), **kwargs: object
+) -> Callable[[], object]:
+    return lambda: load_arm(ArmSpec(model=model, site=site, qdot_max=qdot_max, **kwargs))  # type: ignore[arg-type]
+
+
 Q_UPPER = np.deg2rad([170, 120, 170, 120, 170, 120, 175])
 
 
@@ -133,7 +151,7 @@ CASES: tuple[BadInput, ...] = (
         [*RUN, "--tip", "0", "0", "2"],
         "--tip",
     ),
-    BadInput("start of 6 numbers", _config(q0=(0.0,) * 6), "q0", [*RUN, "--q0", *["0"] * 6], "argument --q0"),
+    BadInput("start of 6 numbers", _config(q0=(0.0,) * 6), "q0", [*RUN, "--q0", *["0"] * 6], "--q0"),
     BadInput(
         "start with a NaN",
         _config(q0=_q0_with(0, float("nan"))),
@@ -290,6 +308,115 @@ CASES: tuple[BadInput, ...] = (
         "arm",
     ),
     BadInput("scenarios at a bad rate", None, None, ["scenarios", "--rate", "7"], "--rate"),
+    BadInput(
+        "model file missing",
+        lambda: ArmSpec(model=f"{MODELS}/missing.xml", site="tip", qdot_max=(1.0, 1.0)),
+        "model",
+        _model_run(f"{MODELS}/missing.xml"),
+        "--model",
+    ),
+    BadInput(
+        "model MuJoCo refuses",
+        _load(f"{MODELS}/not_mjcf.xml"),
+        "model",
+        _model_run(f"{MODELS}/not_mjcf.xml"),
+        "--model",
+    ),
+    BadInput(
+        "site not in the model", _load(TWO_LINK, site="nope"), "site", _model_run(TWO_LINK, site="nope"), "--site"
+    ),
+    BadInput(
+        "chain joint without a position servo",
+        _load(f"{MODELS}/two_link_motor.xml"),
+        "model",
+        _model_run(f"{MODELS}/two_link_motor.xml"),
+        "--model",
+    ),
+    BadInput(
+        "unlimited joint without software limits",
+        _load(f"{MODELS}/two_link_unlimited.xml"),
+        "q_lower",
+        _model_run(f"{MODELS}/two_link_unlimited.xml"),
+        "--q-lower",
+    ),
+    BadInput(
+        "joint not on the site's chain",
+        _load(TWO_LINK, joints=("j1", "jx")),
+        "joints",
+        _model_run(TWO_LINK, "--joints", "j1", "jx"),
+        "--joints",
+    ),
+    BadInput(
+        "speed limits of the wrong count",
+        _load(TWO_LINK, qdot_max=(1.0, 1.0, 1.0)),
+        "qdot_max",
+        _model_run(TWO_LINK, qdot_max=("1", "1", "1")),
+        "--qdot-max",
+    ),
+    BadInput(
+        "speed limit zero",
+        _load(TWO_LINK, qdot_max=(0.0, 1.0)),
+        "qdot_max",
+        _model_run(TWO_LINK, qdot_max=("0", "1")),
+        "--qdot-max",
+    ),
+    BadInput(
+        "speed limit negative",
+        _load(TWO_LINK, qdot_max=(1.0, -1.0)),
+        "qdot_max",
+        _model_run(TWO_LINK, qdot_max=("1", "-1")),
+        "--qdot-max",
+    ),
+    BadInput(
+        "speed limit NaN",
+        _load(TWO_LINK, qdot_max=(float("nan"), 1.0)),
+        "qdot_max",
+        _model_run(TWO_LINK, qdot_max=("nan", "1")),
+        "--qdot-max",
+    ),
+    BadInput(
+        "model without speed limits",
+        lambda: ArmSpec(model=TWO_LINK, site="tip"),
+        "qdot_max",
+        [*MODEL_RUN, "--model", TWO_LINK, "--site", "tip"],
+        "--qdot-max",
+    ),
+    BadInput("--site without --model", None, None, [*MODEL_RUN, "--site", "tip"], "--model"),
+    BadInput(
+        "--arm and --model together",
+        None,
+        None,
+        [*_model_run(TWO_LINK), "--arm", f"{MODELS}/two_link.toml"],
+        "--arm",
+    ),
+    BadInput(
+        "start of the wrong count for the arm",
+        lambda: RunConfig(goal=GOAL, arm=load_profile(f"{MODELS}/two_link.toml"), q0=(0.0, 0.0, 0.0)),
+        "q0",
+        [*MODEL_RUN, "--arm", f"{MODELS}/two_link.toml", "--q0", "0", "0", "0"],
+        "--q0",
+    ),
+    BadInput(
+        "profile with an unknown key",
+        lambda: load_profile(f"{MODELS}/unknown_key.toml"),
+        "arm",
+        [*MODEL_RUN, "--arm", f"{MODELS}/unknown_key.toml"],
+        "--arm",
+    ),
+    BadInput(
+        "profile without a required key",
+        lambda: load_profile(f"{MODELS}/missing_site.toml"),
+        "arm",
+        [*MODEL_RUN, "--arm", f"{MODELS}/missing_site.toml"],
+        "--arm",
+    ),
+    BadInput(
+        "profile file missing",
+        lambda: load_profile(f"{MODELS}/nothere.toml"),
+        "arm",
+        [*MODEL_RUN, "--arm", f"{MODELS}/nothere.toml"],
+        "--arm",
+    ),
     BadInput("--out inside a file", None, None, [*RUN, "--max-time", "0.1", "--out", f"{FILE}/run"], "--out"),
 )
 """Every bad input tried (the README's table)."""
