@@ -10,6 +10,7 @@ import time
 import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import imageio.v3 as iio
 import numpy as np
@@ -17,10 +18,9 @@ from PIL import Image
 
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.metrics import RunMetrics, run_metrics
-from iiwa_mj.model import DEFAULT_TIP_OFFSET, ArmModel, load_model
+from iiwa_mj.model import BUILTIN_ARM, ArmModel, ArmSpec, load_arm, load_model
 from iiwa_mj.record import RECORD_FILE, SUMMARY_FILE, RunRecord, save_run
 from iiwa_mj.renderer import (
-    DEFAULT_CAMERA,
     DEFAULT_HEIGHT,
     DEFAULT_WIDTH,
     ELLIPSOID_SCALE_RAD,
@@ -30,7 +30,7 @@ from iiwa_mj.renderer import (
     start_gl_probe,
 )
 from iiwa_mj.scenarios import SCENARIOS
-from iiwa_mj.simulation import DEFAULT_RATE_HZ, simulate
+from iiwa_mj.simulation import DEFAULT_RATE_HZ, RunConfig, simulate
 
 logger = logging.getLogger(__name__)
 
@@ -268,8 +268,10 @@ def write_media(
 ) -> MediaResult:
     """Writes :data:`MEDIA_FILES` for one recorded run into ``out_dir``.
 
-    ``motion.gif``: the arm from the scene's ``workspace`` camera, with the
-    goal (red) and the tip's trail (green). ``ellipsoid.gif``: the same
+    ``motion.gif``: the arm from its workspace camera
+    (:func:`iiwa_mj.renderer.workspace_camera`: the iiwa scene's
+    ``workspace`` camera, the model's own, or a free camera framing the run),
+    with the goal (red) and the tip's trail (green). ``ellipsoid.gif``: the same
     frames from a camera closer to the tip's path, with the linear
     manipulability ellipsoid drawn at the tip (see-through blue, the tip
     displacements of joint steps of norm ``options.ellipsoid_scale_rad``).
@@ -281,8 +283,8 @@ def write_media(
     Args:
         out_dir: Folder to write into; created if missing.
         record: The run.
-        arm: A model loaded with the run's tip offset; loaded here (with
-            ``tip_offset``) if None.
+        arm: The run's arm, loaded with its tip offset; the built-in iiwa
+            14 is loaded here (with ``tip_offset``) if None.
         tip_offset: The run's tool tip in the flange frame [m], when ``arm``
             is None (the default tip if both are None).
         options: Sizes, frame rate and speed; defaults if None.
@@ -302,8 +304,8 @@ def write_media(
         GLBackendError: If no off-screen OpenGL backend works.
         InvalidInputError: If ``tip_offset`` is malformed.
         ValueError: If ``renderer`` is of another size than the options'
-            or of a model with another tip offset than ``arm``'s (nothing
-            is written).
+            or of another arm or tip offset than ``arm``'s (nothing is
+            written).
     """
     # matplotlib is imported here, not with this module: it costs 0.4 s that
     # every other command (run, scenarios, bench) would pay for nothing.
@@ -317,6 +319,8 @@ def write_media(
             )
         if arm is None:
             arm = renderer.arm
+        elif renderer.arm.spec != arm.spec:
+            raise ValueError(f"renderer draws arm {renderer.arm.name!r}, arm is {arm.name!r}")
         elif not np.array_equal(renderer.arm.tip_offset, arm.tip_offset):
             raise ValueError(
                 f"renderer has tip offset {renderer.arm.tip_offset.tolist()}, arm {arm.tip_offset.tolist()}"
@@ -355,12 +359,13 @@ def write_media(
         own = contextlib.nullcontext(renderer)
     with own as renderer:
         close_up = close_up_camera(record, metrics, options.ellipsoid_scale_rad)
-        frames = _write_gif(renderer, paths["motion.gif"], states, options, {"camera": DEFAULT_CAMERA}, report)
+        workspace = renderer.camera  # workspace_camera(arm, record) at the frame's aspect
+        frames = _write_gif(renderer, paths["motion.gif"], states, options, {"camera": workspace}, report)
         frames_ellipsoid = _write_gif(
             renderer, paths["ellipsoid.gif"], states, options, {"camera": close_up, "ellipsoid": True}, report
         )
         for name, state in (("initial.png", 0), ("final.png", record.ticks)):
-            renderer.update_scene(state, camera=DEFAULT_CAMERA)
+            renderer.update_scene(state, camera=workspace)
             iio.imwrite(paths[name], renderer.render())
             report(name)
         final_linear, final_angular = renderer.state_metrics(record.ticks)
@@ -382,18 +387,36 @@ def write_media(
     )
 
 
-def load_run(run_dir: Path) -> tuple[RunRecord, tuple[float, ...], str]:
+class SavedRun(NamedTuple):
+    """A run read back by :func:`load_run`.
+
+    Attributes:
+        record: Its record.
+        config: Its inputs (the arm and tip offset to draw it with among them).
+        title: A title for its figures (the folder's name).
+    """
+
+    record: RunRecord
+    config: RunConfig
+    title: str
+
+
+def load_run(run_dir: Path) -> SavedRun:
     """Reads a run saved by :func:`iiwa_mj.record.save_run` (``iiwa-mj run --out DIR``).
+
+    A summary written before runs named their arm (no ``config["arm"]``) is a
+    run of the built-in iiwa 14; one with no config at all, a run of it with
+    the default tip to the record's goal.
 
     Args:
         run_dir: The folder holding ``record.npz`` and ``summary.json``.
 
     Returns:
-        The record, the run's tool tip offset [m] (the default tip if the
-        summary has none) and a title (the folder's name).
+        The record, the config and a title.
 
     Raises:
-        InvalidInputError: If a file is missing or unreadable.
+        InvalidInputError: If a file is missing or unreadable, or the config
+            does not make a run (say, its arm's model file is gone).
     """
     run_dir = Path(run_dir)
     record_path, summary_path = run_dir / RECORD_FILE, run_dir / SUMMARY_FILE
@@ -404,11 +427,14 @@ def load_run(run_dir: Path) -> tuple[RunRecord, tuple[float, ...], str]:
             )
     try:
         record = RunRecord.load_npz(record_path)
-        config = json.loads(summary_path.read_text()).get("config", {})
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+        values = json.loads(summary_path.read_text()).get("config") or {}
+    except (OSError, ValueError, KeyError, AttributeError, zipfile.BadZipFile) as err:
         raise InvalidInputError("run_dir", f"cannot read the run in {run_dir}: {err}") from err
-    tip_offset = tuple(float(x) for x in config.get("tip_offset", DEFAULT_TIP_OFFSET))
-    return record, tip_offset, run_dir.resolve().name
+    try:
+        config = RunConfig.from_dict({"goal": record.goal.tolist(), **values})
+    except InvalidInputError as err:
+        raise InvalidInputError("run_dir", f"{summary_path}: its config does not make a run: {err}") from err
+    return SavedRun(record, config, run_dir.resolve().name)
 
 
 def write_run_media(
@@ -430,11 +456,12 @@ def write_run_media(
         What was written.
 
     Raises:
-        InvalidInputError: If the run cannot be read or its tip offset is invalid.
+        InvalidInputError: If the run cannot be read, or its arm cannot be
+            loaded with its tip offset.
         GLBackendError: If no off-screen OpenGL backend works.
     """
-    record, tip_offset, title = load_run(run_dir)
-    arm = load_model(tip_offset)
+    record, config, title = load_run(run_dir)
+    arm = load_arm(config.arm, config.tip_offset)
     start_gl_probe()  # on another core, while write_media imports matplotlib
     return write_media(
         out_dir if out_dir is not None else run_dir, record, arm, options=options, title=title, progress=progress
@@ -447,8 +474,9 @@ def write_demo(
     rate_hz: int = DEFAULT_RATE_HZ,
     options: MediaOptions | None = None,
     progress: ProgressCallback | None = None,
+    arm: ArmSpec = BUILTIN_ARM,
 ) -> tuple[MediaResult, ...]:
-    """Runs the report's four scenarios and writes each one's run and media to ``out_dir/<name>/``.
+    """Runs the report's four scenarios on ``arm`` and writes each one's run and media to ``out_dir/<name>/``.
 
     Each folder gets ``record.npz`` and ``summary.json`` (so ``iiwa-mj render``
     can redraw it) and :data:`MEDIA_FILES`.
@@ -459,6 +487,9 @@ def write_demo(
         options: Sizes, frame rate and speed; defaults if None.
         progress: Called as in :func:`write_media`, per scenario (``done``
             restarts at 1 for each), with ``what`` as ``"<name>: <file>"``.
+        arm: The arm driven from its own start pose, with its own tip, to
+            the report's goals; the built-in iiwa 14 by default. The
+            figures of another arm are titled with its name.
 
     Returns:
         One result per scenario, in the report's order.
@@ -466,16 +497,17 @@ def write_demo(
     Raises:
         GLBackendError: If no off-screen OpenGL backend works (raised before
             any simulation runs).
+        InvalidInputError: If ``arm`` does not load.
     """
     gl_backend()
     options = options or MediaOptions()
     out_dir = Path(out_dir)
-    arm = load_model(DEFAULT_TIP_OFFSET)
+    loaded = load_arm(arm)
     results: list[MediaResult] = []
     renderer: RunRenderer | None = None
     try:
         for s in SCENARIOS:
-            result = simulate(s.config(rate_hz=rate_hz), arm)
+            result = simulate(s.config(rate_hz=rate_hz, arm=arm), loaded)
             folder = out_dir / s.name
             save_run(folder, result.record, result.summary, result.config.to_dict())
 
@@ -486,7 +518,7 @@ def write_demo(
             metrics = run_metrics(result.record)  # once, for the renderer and the figures
             if renderer is None:  # one GL context for the four runs
                 renderer = RunRenderer(
-                    arm,
+                    loaded,
                     result.record,
                     width=options.width,
                     height=options.height,
@@ -497,9 +529,9 @@ def write_demo(
                 write_media(
                     folder,
                     result.record,
-                    arm,
+                    loaded,
                     options=options,
-                    title=s.name,
+                    title=s.name if arm.builtin else f"{arm.name} {s.name}",
                     progress=named,
                     renderer=renderer,
                     metrics=metrics,

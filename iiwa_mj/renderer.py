@@ -20,7 +20,7 @@ from PIL import Image, ImageDraw, ImageFont
 from iiwa_mj.errors import IiwaMjError
 from iiwa_mj.measurement import Sensor
 from iiwa_mj.metrics import Manipulability, RunMetrics, manipulability, run_metrics
-from iiwa_mj.model import GOAL_BODY, ArmModel
+from iiwa_mj.model import WORKSPACE_CAMERA, ArmModel
 from iiwa_mj.record import RunRecord
 
 logger = logging.getLogger(__name__)
@@ -34,8 +34,19 @@ GL_PACKAGES = {"egl": "libegl1 libgl1-mesa-dri libopengl0", "osmesa": "libosmesa
 DEFAULT_WIDTH, DEFAULT_HEIGHT = 480, 360
 """Default frame size [px]."""
 
-DEFAULT_CAMERA = "workspace"
-"""The scene's fixed camera framing the arm's workspace."""
+DEFAULT_CAMERA = WORKSPACE_CAMERA
+"""The built-in iiwa scene's fixed camera framing the arm's workspace (any arm's: :func:`workspace_camera`)."""
+
+WORKSPACE_AZIMUTH_DEG = 137.6
+WORKSPACE_ELEVATION_DEG = -16.4
+"""Heading and pitch of the iiwa scene's ``workspace`` camera's view [deg]: an
+arm whose model has no camera is seen from the same direction."""
+
+WORKSPACE_FILL = 0.85
+"""The framed points reach at most this fraction of the frame's half-width and half-height."""
+
+WORKSPACE_STATES = 5
+"""Arm poses, spread over the run, whose geoms a free workspace camera frames."""
 
 ELLIPSOID_SCALE_RAD = 0.25
 """Drawn linear ellipsoid: ``{Jp dq : |dq| <= 0.25 rad}``, the tip displacements [m] of joint steps of norm 0.25 rad."""
@@ -310,12 +321,106 @@ def close_up_camera(
     return camera
 
 
+def start_data(arm: ArmModel, data: mujoco.MjData) -> None:
+    """Puts ``data`` in the state a run of ``arm`` starts the whole model from: its keyframe, else qpos0.
+
+    The bodies a run does not drive (a free object, gripper fingers) are then
+    where the run had them at its start; the arm joints are set per state.
+    """
+    if arm.keyframe is None:
+        mujoco.mj_resetData(arm.model, data)
+    else:
+        mujoco.mj_resetDataKeyframe(arm.model, data, arm.keyframe)
+
+
+def workspace_camera(
+    arm: ArmModel, record: RunRecord, *, aspect: float = DEFAULT_WIDTH / DEFAULT_HEIGHT
+) -> str | mujoco.MjvCamera:
+    """The camera of the motion view and the stills: the model's own, else a free one that frames the run.
+
+    With no camera in the model (``arm.camera`` None), a free camera looks
+    from the iiwa workspace view's direction (:data:`WORKSPACE_AZIMUTH_DEG`,
+    :data:`WORKSPACE_ELEVATION_DEG`) at the centre of a box around the arm's
+    visible geoms (every body under the arm's root, gripper included) at a
+    few poses of the run, the tip's path and the goal; and from the nearest
+    distance at which all of them lie within :data:`WORKSPACE_FILL` of the
+    frame's edges.
+
+    Args:
+        arm: The run's arm.
+        record: The run.
+        aspect: Frame width over height.
+
+    Returns:
+        The model camera's name, or the free camera, for :meth:`RunRenderer.update_scene`.
+    """
+    if arm.camera is not None:
+        return arm.camera
+    points = np.vstack([_arm_geom_corners(arm, record), record.tip, record.final_tip, record.goal])
+    return _framing_camera(points, float(arm.model.vis.global_.fovy), aspect)
+
+
+def _arm_geom_corners(arm: ArmModel, record: RunRecord) -> np.ndarray:
+    """World corners of the bounding boxes of the arm's visible geoms at a few of the run's poses, (k, 3)."""
+    model = arm.model
+    root = int(model.body_rootid[model.site_bodyid[arm.flange_site_id]])
+    visible = np.flatnonzero(mujoco.MjvOption().geomgroup)
+    arm_body = model.body_rootid == root if root > 0 else np.ones(model.nbody, bool)
+    geoms = np.flatnonzero(arm_body[model.geom_bodyid] & np.isin(model.geom_group, visible))
+    geoms = geoms[model.geom_type[geoms] != mujoco.mjtGeom.mjGEOM_PLANE]  # a floor has no extent to frame
+    if geoms.size == 0:
+        return np.zeros((0, 3))
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    aabb = model.geom_aabb[geoms]  # (g, 6): centre and half-sizes in the geom's frame
+    local = aabb[:, np.newaxis, :3] + signs * aabb[:, np.newaxis, 3:]  # (g, 8, 3)
+    data = mujoco.MjData(model)
+    start_data(arm, data)
+    poses = [record.q[k] for k in np.linspace(0, record.ticks - 1, min(WORKSPACE_STATES, record.ticks)).astype(int)]
+    corners = []
+    for q in [*poses, record.final_q]:
+        data.qpos[arm.qpos_adr] = q
+        mujoco.mj_kinematics(model, data)
+        xmat = data.geom_xmat[geoms].reshape(-1, 3, 3)
+        corners.append(data.geom_xpos[geoms, np.newaxis] + np.einsum("gij,gkj->gki", xmat, local))
+    return np.concatenate(corners).reshape(-1, 3)
+
+
+def _framing_camera(points: np.ndarray, fovy_deg: float, aspect: float) -> mujoco.MjvCamera:
+    """A free camera from the workspace direction at the centre of ``points``' box, near enough to still see them all.
+
+    A point at ``(right, up, ahead)`` from the look-at point, in the camera's
+    axes, is in view from distance ``d`` when ``|up| <= fill tan(fovy / 2) (d + ahead)``
+    and likewise across with the width's half-angle; ``d`` is the least that
+    meets every point's bounds.
+    """
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    center = 0.5 * (lo + hi)
+    azimuth, elevation = np.radians(WORKSPACE_AZIMUTH_DEG), np.radians(WORKSPACE_ELEVATION_DEG)
+    # MjvCamera's azimuth and elevation are those of its viewing direction.
+    forward = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    right = np.array([np.sin(azimuth), -np.cos(azimuth), 0.0])
+    up = np.cross(right, forward)
+    rel = points - center
+    tan_up = WORKSPACE_FILL * np.tan(np.radians(fovy_deg) / 2)
+    tan_across = tan_up * aspect
+    needed = np.maximum(np.abs(rel @ up) / tan_up, np.abs(rel @ right) / tan_across) - rel @ forward
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.lookat[:] = center
+    camera.distance = max(0.3, float(needed.max()))
+    camera.azimuth = WORKSPACE_AZIMUTH_DEG
+    camera.elevation = WORKSPACE_ELEVATION_DEG
+    return camera
+
+
 class RunRenderer:
     """Renders the states of a recorded run off-screen, one frame buffer reused.
 
     State ``k`` in ``0 .. record.ticks - 1`` is what tick ``k`` measured; state
-    ``record.ticks`` is the final one. Use as a context manager or call
-    :meth:`close`; then, per frame, :meth:`update_scene` and :meth:`render`.
+    ``record.ticks`` is the final one: the arm joints (at ``arm.qpos_adr``)
+    from the record, every other body where the run started it (the arm's
+    keyframe, else qpos0). Use as a context manager or call :meth:`close`;
+    then, per frame, :meth:`update_scene` and :meth:`render`.
 
     Args:
         arm: A model loaded with the run's tip offset.
@@ -360,7 +465,7 @@ class RunRenderer:
         # The off-screen buffer sized to the frame: software GL clears all of it every frame.
         model.vis.global_.offwidth = width
         model.vis.global_.offheight = height
-        goal_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, GOAL_BODY)
+        goal_body = arm.goal_body_id
         goal_geoms = np.flatnonzero(model.geom_bodyid == goal_body) if goal_body >= 0 else np.zeros(0, int)
         model.geom_group[goal_geoms] = GOAL_GEOM_GROUP
         self._arm = dataclasses.replace(arm, model=model)
@@ -397,7 +502,9 @@ class RunRenderer:
             record: A run of a model with this renderer's tip offset.
             metrics: Its metrics (computed here if None).
         """
+        start_data(self._arm, self._data)
         self._record = record
+        self._camera = workspace_camera(self._arm, record, aspect=self.width / self.height)
         self._metrics = metrics if metrics is not None else run_metrics(record)
         self._final = self._final_metrics()
         stride = max(1, int(np.ceil(record.ticks / MAX_TRAIL_SEGMENTS)))
@@ -407,6 +514,16 @@ class RunRenderer:
     def states(self) -> int:
         """Number of renderable states: every tick plus the final state."""
         return self._record.ticks + 1
+
+    @property
+    def camera(self) -> str | mujoco.MjvCamera:
+        """The loaded run's :func:`workspace_camera`: what :meth:`update_scene` draws from by default."""
+        return self._camera
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The model state of the last :meth:`update_scene` (the renderer's own: read it, do not change it)."""
+        return self._data
 
     @property
     def arm(self) -> ArmModel:
@@ -458,7 +575,7 @@ class RunRenderer:
         self,
         state: int,
         *,
-        camera: str | mujoco.MjvCamera = DEFAULT_CAMERA,
+        camera: str | mujoco.MjvCamera | None = None,
         goal: bool = True,
         trail: bool = True,
         ellipsoid: bool = False,
@@ -469,8 +586,8 @@ class RunRenderer:
 
         Args:
             state: Tick index, or ``record.ticks`` for the final state.
-            camera: The model camera's name, or a free camera
-                (:func:`close_up_camera`).
+            camera: The model camera's name, a free camera
+                (:func:`close_up_camera`), or None for :attr:`camera`.
             goal: Draw the goal marker and its 3 mm sphere.
             trail: Draw the tip's path up to this state.
             ellipsoid: Draw the linear manipulability ellipsoid at the tip
@@ -493,7 +610,7 @@ class RunRenderer:
         tip = record.final_tip if final else record.tip[state]
         self._set_state_q(q)
         self._option.geomgroup[GOAL_GEOM_GROUP] = int(goal)
-        renderer.update_scene(self._data, camera=camera, scene_option=self._option)
+        renderer.update_scene(self._data, camera=self._camera if camera is None else camera, scene_option=self._option)
         scene = renderer.scene
         for flag, value in self._flags.items():
             scene.flags[flag] = value

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import ctypes.util
+import dataclasses
 import json
 import os
 import subprocess
@@ -11,6 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import imageio.v3 as iio
+import mujoco
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -31,14 +34,24 @@ from iiwa_mj.media import (
     write_run_media,
 )
 from iiwa_mj.metrics import run_metrics
-from iiwa_mj.model import ArmModel, load_model
+from iiwa_mj.model import BUILTIN_ARM, ArmModel, load_arm, load_model
 from iiwa_mj.plots import metrics_figure, minor_log_label
+from iiwa_mj.profile import load_profile
 from iiwa_mj.record import RunRecord, save_run
-from iiwa_mj.renderer import GLBackendError, RunRenderer, gl_backend
-from iiwa_mj.scenarios import SCENARIOS, scenario
-from iiwa_mj.simulation import RunResult, simulate
+from iiwa_mj.renderer import (
+    WORKSPACE_AZIMUTH_DEG,
+    WORKSPACE_ELEVATION_DEG,
+    GLBackendError,
+    RunRenderer,
+    gl_backend,
+    start_data,
+    workspace_camera,
+)
+from iiwa_mj.scenarios import SCENARIOS, Scenario, scenario
+from iiwa_mj.simulation import RunConfig, RunResult, simulate
 
 WIDTH, HEIGHT = 240, 180
+ARMS_DIR = Path(__file__).resolve().parent.parent / "models" / "arms"
 
 NO_GL_LIBRARY = ctypes.util.find_library("EGL") is None and ctypes.util.find_library("OSMesa") is None
 needs_gl = pytest.mark.skipif(
@@ -243,10 +256,10 @@ def test_gif_frames_on_one_palette_stay_true_to_the_render(run_renderer: RunRend
 
 @needs_gl
 def test_write_run_media_redraws_a_saved_run(short_run: RunResult, tmp_path: Path) -> None:
-    """A run saved with save_run is read back with its tip offset and its media written beside it."""
+    """A run saved with save_run is read back with its config and its media written beside it."""
     save_run(tmp_path, short_run.record, short_run.summary, short_run.config.to_dict())
-    record, tip_offset, _ = load_run(tmp_path)
-    assert tip_offset == short_run.config.tip_offset
+    record, config, _ = load_run(tmp_path)
+    assert config == short_run.config
     np.testing.assert_array_equal(record.q, short_run.record.q)
     result = write_run_media(tmp_path, options=MediaOptions(width=96, height=72, max_frames=2))
     assert result.frames == 2
@@ -404,3 +417,173 @@ print(len(renderer._started_probes), child.returncode is not None)
 def test_a_probe_made_needless_by_mujoco_gl_is_ended() -> None:
     """MUJOCO_GL set after a probe started: gl_backend uses it and ends (and reaps) the probe at once."""
     assert _run_unset(_LATE_SCRIPT).split() == ["0", "True"]
+
+
+def _start_tip(arm: ArmModel) -> np.ndarray:
+    """Where the arm's tip is at the start of a run [m], (3,)."""
+    data = mujoco.MjData(arm.model)
+    start_data(arm, data)
+    data.qpos[arm.qpos_adr] = arm.q_start
+    mujoco.mj_kinematics(arm.model, data)
+    return data.site_xpos[arm.tip_site_id].copy()
+
+
+def _profile_run(name: str, max_time_s: float = 0.3) -> tuple[ArmModel, RunResult]:
+    """The arm of ``models/arms/<name>.toml`` on its way to a goal 0.2 m from its start tip (reachable)."""
+    spec = load_profile(ARMS_DIR / f"{name}.toml")
+    arm = load_arm(spec)
+    goal = _start_tip(arm) + np.array([0.1, 0.15, -0.1])
+    return arm, simulate(RunConfig(goal=tuple(goal), arm=spec, max_time_s=max_time_s), arm)
+
+
+class _Spy(RunRenderer):
+    """A renderer that keeps what each update_scene posed: the state, the qpos, and the tip's world position."""
+
+    made: list[_Spy] = []
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.posed: list[tuple[int, np.ndarray, np.ndarray]] = []
+        _Spy.made.append(self)
+
+    def update_scene(self, state: int, **kwargs: object) -> None:  # type: ignore[override]
+        super().update_scene(state, **kwargs)  # type: ignore[arg-type]
+        self.posed.append((state, self.data.qpos.copy(), self.data.site_xpos[self.arm.tip_site_id].copy()))
+
+
+@pytest.fixture
+def spy(monkeypatch: pytest.MonkeyPatch) -> type[_Spy]:
+    """media's RunRenderer replaced by :class:`_Spy`, its list of renderers made emptied."""
+    monkeypatch.setattr(media_module, "RunRenderer", _Spy)
+    monkeypatch.setattr(_Spy, "made", [])
+    return _Spy
+
+
+def test_workspace_direction_is_the_iiwa_cameras(arm: ArmModel) -> None:
+    """The free workspace camera's azimuth and elevation are those of the iiwa scene's workspace camera's view."""
+    data = mujoco.MjData(arm.model)
+    mujoco.mj_forward(arm.model, data)
+    forward = -data.cam_xmat[arm.model.camera(arm.camera).id].reshape(3, 3)[:, 2]  # cameras look along -z
+    assert np.degrees(np.arctan2(forward[1], forward[0])) == pytest.approx(WORKSPACE_AZIMUTH_DEG, abs=0.1)
+    assert np.degrees(np.arcsin(forward[2])) == pytest.approx(WORKSPACE_ELEVATION_DEG, abs=0.1)
+
+
+@needs_gl
+def test_the_iiwa_keeps_its_named_workspace_camera(run_renderer: RunRenderer, short_record: RunRecord) -> None:
+    """The iiwa is drawn from the scene's 'workspace' camera: the default frame is that camera's."""
+    assert workspace_camera(run_renderer.arm, short_record) == "workspace"
+    assert run_renderer.camera == "workspace"
+    np.testing.assert_array_equal(_frame(run_renderer, 0), _frame(run_renderer, 0, camera="workspace"))
+
+
+@needs_gl
+def test_an_arm_without_a_camera_is_framed_in_the_middle_of_the_frame() -> None:
+    """A UR5e-like arm (no camera in its model) fills a fair share of the frame around its middle; tip and goal in view.
+
+    The arm's geoms are painted magenta in a copy of the model, so that its
+    pixels can be told from the floor, the sky and the markers.
+    """
+    arm, run = _profile_run("ur5e_like")
+    record = run.record
+    assert arm.camera is None
+    model = copy.deepcopy(arm.model)
+    root = model.body_rootid[model.site_bodyid[arm.flange_site_id]]
+    links = np.flatnonzero((model.body_rootid[model.geom_bodyid] == root) & (model.geom_group <= 2))
+    model.geom_rgba[links] = (1.0, 0.0, 1.0, 1.0)
+    painted = dataclasses.replace(arm, model=model)
+    with RunRenderer(painted, record, width=WIDTH, height=HEIGHT) as renderer:
+        assert isinstance(renderer.camera, mujoco.MjvCamera)
+        frame = _frame(renderer, record.ticks, caption=False, trail=False).astype(int)
+        tip = renderer.project(record.final_tip)
+        goal = renderer.project(record.goal)
+        bodies = [renderer.project(p) for p in renderer.data.xpos[model.body_rootid == root]]
+    r, g, b = frame[..., 0], frame[..., 1], frame[..., 2]
+    rows, cols = np.nonzero((r > 80) & (b > 80) & (g < 0.6 * np.minimum(r, b)))
+    assert rows.size > 0.08 * WIDTH * HEIGHT
+    assert abs(rows.mean() - HEIGHT / 2) < HEIGHT / 5 and abs(cols.mean() - WIDTH / 2) < WIDTH / 5
+    # Near, not lost in the distance: the arm spans most of the frame's height.
+    assert rows.max() - rows.min() > 0.6 * HEIGHT
+    for col, row in [tip, goal, *bodies]:
+        assert 0 <= col < WIDTH and 0 <= row < HEIGHT
+
+
+@needs_gl
+def test_render_of_a_saved_run_behind_a_box_draws_the_arm_where_the_record_says(
+    tmp_path: Path, spy: type[_Spy]
+) -> None:
+    """write_run_media of a run whose arm is at qpos 7..12 poses it as the record has it, the free box as the keyframe.
+
+    Every posed state's arm joints are the record's row, its tip is the
+    recorded tip, and the box's free joint (qpos 0..6) is the keyframe's.
+    """
+    arm, run = _profile_run("ur5e_behind_box", max_time_s=0.2)
+    np.testing.assert_array_equal(arm.qpos_adr, np.arange(7, 13))
+    record = run.record
+    save_run(tmp_path, record, run.summary, run.config.to_dict())
+    result = write_run_media(tmp_path, options=MediaOptions(width=64, height=48, max_frames=2, hold_s=0.0))
+    assert result.frames == 2
+    (renderer,) = spy.made
+    assert renderer.arm.name == "ur5e-behind-box"
+    key_qpos = arm.model.key_qpos[arm.keyframe]
+    posed_states = {state for state, _, _ in renderer.posed}
+    assert {0, record.ticks} <= posed_states
+    for state, qpos, tip in renderer.posed:
+        final = state == record.ticks
+        np.testing.assert_array_equal(qpos[arm.qpos_adr], record.final_q if final else record.q[state])
+        np.testing.assert_allclose(tip, record.final_tip if final else record.tip[state], atol=1e-9)
+        np.testing.assert_array_equal(qpos[:7], key_qpos[:7])
+
+
+@needs_gl
+def test_gripper_fingers_are_drawn_as_the_keyframe_opens_them() -> None:
+    """The gripper's finger joints, which the run never drives, are drawn at the keyframe's opening, not at qpos0."""
+    arm, run = _profile_run("panda_gripper", max_time_s=0.05)
+    fingers = np.setdiff1d(np.arange(arm.model.nq), arm.qpos_adr)
+    key_fingers = arm.model.key_qpos[arm.keyframe][fingers]
+    assert np.all(key_fingers != arm.model.qpos0[fingers])  # else this test could not tell them apart
+    with RunRenderer(arm, run.record, width=64, height=48) as renderer:
+        for state in (0, run.record.ticks):
+            renderer.update_scene(state)
+            np.testing.assert_array_equal(renderer.data.qpos[fingers], key_fingers)
+
+
+@needs_gl
+def test_an_old_saved_run_without_an_arm_renders_as_the_iiwa(
+    short_run: RunResult, tmp_path: Path, spy: type[_Spy]
+) -> None:
+    """A summary.json written before runs named their arm (no config["arm"]) is read and drawn as the built-in iiwa."""
+    save_run(tmp_path, short_run.record, short_run.summary, short_run.config.to_dict())
+    summary_path = tmp_path / "summary.json"
+    saved = json.loads(summary_path.read_text())
+    del saved["config"]["arm"]
+    summary_path.write_text(json.dumps(saved))
+    _, config, _ = load_run(tmp_path)
+    assert config.arm == BUILTIN_ARM
+    assert config == short_run.config
+    result = write_run_media(tmp_path, options=MediaOptions(width=64, height=48, max_frames=2, hold_s=0.0))
+    assert result.frames == 2
+    (renderer,) = spy.made
+    assert renderer.arm.spec == BUILTIN_ARM and renderer.camera == "workspace"
+
+
+def test_load_run_of_an_arm_whose_model_is_gone_says_so(short_run: RunResult, tmp_path: Path) -> None:
+    """A saved run naming a model file that no longer exists is refused, naming the summary and the file."""
+    config = short_run.config.to_dict()
+    config["arm"] = dict(config["arm"], model=str(tmp_path / "gone.xml"), qdot_max=[1.0] * 7)  # type: ignore[call-overload]
+    save_run(tmp_path, short_run.record, short_run.summary, config)
+    with pytest.raises(IiwaMjError, match=r"summary\.json.*gone\.xml is not a file"):
+        load_run(tmp_path)
+
+
+@needs_gl
+def test_demo_drives_the_arm_it_is_given(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, spy: type[_Spy]) -> None:
+    """write_demo(arm=...) runs the scenarios on that arm and saves runs that name it and redraw as it."""
+    spec = load_profile(ARMS_DIR / "ur5e_like.toml")
+    goal = tuple(_start_tip(load_arm(spec)) + np.array([0.05, 0.05, -0.05]))
+    monkeypatch.setattr(media_module, "SCENARIOS", (Scenario("near", goal, 0.0, "a reachable goal"),))
+    (result,) = write_demo(tmp_path, options=MediaOptions(width=64, height=48, max_frames=2, hold_s=0.0), arm=spec)
+    (renderer,) = spy.made
+    assert renderer.arm.spec == spec
+    _, config, _ = load_run(result.out_dir)
+    assert config.arm == spec
+    assert json.loads((result.out_dir / "summary.json").read_text())["summary"]["status"] == "converged"
