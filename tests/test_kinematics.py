@@ -8,13 +8,15 @@ import pytest
 import scipy.linalg
 
 from iiwa_mj import kinematics as kin
-from iiwa_mj.model import ArmModel, load_model, screw_chain
+from iiwa_mj.model import ArmModel, load_arm, load_model, screw_chain
+from iiwa_mj.profile import load_profile
+from tests.arms import ARM_PROFILES
 
 N_CONFIGS = 40
 
 
 def _configs(arm: ArmModel, seed: int) -> np.ndarray:
-    return np.random.default_rng(seed).uniform(arm.q_lower, arm.q_upper, size=(N_CONFIGS, 7))
+    return np.random.default_rng(seed).uniform(arm.q_lower, arm.q_upper, size=(N_CONFIGS, arm.nq))
 
 
 def _mujoco_site(arm: ArmModel, q: np.ndarray, site: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -32,9 +34,16 @@ def _mujoco_site(arm: ArmModel, q: np.ndarray, site: int) -> tuple[np.ndarray, n
     return T, jacp[:, arm.dof_adr], jacr[:, arm.dof_adr]
 
 
-@pytest.fixture(scope="module", params=[(0.0, 0.0, 0.1), (0.04, -0.03, 0.17)], ids=["default-tip", "offset-tip"])
+@pytest.fixture(
+    scope="module",
+    params=[(0.0, 0.0, 0.1), (0.04, -0.03, 0.17), *ARM_PROFILES],
+    ids=["default-tip", "offset-tip", *(p.stem for p in ARM_PROFILES)],
+)
 def arm_tip(request: pytest.FixtureRequest) -> ArmModel:
-    return load_model(tip_offset=request.param)
+    """The iiwa with two tips, and every test arm (its tip offset in its site's frame) read from its MJCF."""
+    if isinstance(request.param, tuple):
+        return load_model(tip_offset=request.param)
+    return load_arm(load_profile(request.param), (0.03, -0.02, 0.12))
 
 
 def test_poe_pose_equals_mujoco_site_pose(arm_tip: ArmModel) -> None:
@@ -87,10 +96,11 @@ def test_jacobians_agree_with_finite_differences(arm_tip: ArmModel) -> None:
     h = 1e-6
     for q in _configs(arm_tip, 4)[:15]:
         _, jacp, jacr = _mujoco_site(arm_tip, q, arm_tip.tip_site_id)
-        fd_p = np.zeros((3, 7))
-        fd_w = np.zeros((3, 7))
-        for i in range(7):
-            dq = np.zeros(7)
+        n = arm_tip.nq
+        fd_p = np.zeros((3, n))
+        fd_w = np.zeros((3, n))
+        for i in range(n):
+            dq = np.zeros(n)
             dq[i] = h
             T_plus, T_minus = kin.fk_space(chain, q + dq), kin.fk_space(chain, q - dq)
             fd_p[:, i] = (T_plus[:3, 3] - T_minus[:3, 3]) / (2 * h)
