@@ -36,7 +36,7 @@ import mujoco
 import numpy as np
 
 from iiwa_mj.controller import Controller
-from iiwa_mj.errors import SimulationError
+from iiwa_mj.errors import InvalidInputError, SimulationError
 from iiwa_mj.measurement import Measurement, Sensor
 from iiwa_mj.model import ArmModel
 from iiwa_mj.progress import REST_JOINT_SPEED_RAD_S, StallWatch, stall_status
@@ -61,6 +61,20 @@ def physics_rate_for(rate_hz: int) -> int:
     return max(PHYSICS_RATE_HZ, rate_hz)
 
 
+MAX_GOAL_COORDINATE_M = 1e6
+"""Largest goal coordinate a goal source takes [m]: far past any arm, and far from overflowing a distance."""
+
+
+def _goal(value: object) -> np.ndarray:
+    goal = finite_vector(value, "goal", 3, "m")
+    if np.max(np.abs(goal)) > MAX_GOAL_COORDINATE_M:
+        raise InvalidInputError(
+            "goal",
+            f"{goal.tolist()} is not a point an arm can mean; accepted: coordinates within {MAX_GOAL_COORDINATE_M:g} m",
+        )
+    return goal
+
+
 class GoalSource:
     """Where the tip should be: read by the loop every tick.
 
@@ -74,13 +88,14 @@ class GoalSource:
         position: The goal [m], 3 finite numbers.
 
     Raises:
-        InvalidInputError: If ``position`` is not 3 finite numbers (field 'goal').
+        InvalidInputError: If ``position`` is not 3 finite numbers within
+            ``MAX_GOAL_COORDINATE_M`` (field 'goal').
     """
 
     static = True
 
     def __init__(self, position: object) -> None:
-        self.position = finite_vector(position, "goal", 3, "m")
+        self.position = _goal(position)
         self.velocity = np.zeros(3)
 
     def update(self, tick: int, t: float) -> bool:
@@ -112,7 +127,7 @@ class SteppedGoal(GoalSource):
 
     def update(self, tick: int, t: float) -> bool:
         if tick and tick % self._period == 0:
-            self.position = finite_vector(self._next(), "goal", 3, "m")
+            self.position = _goal(self._next())
             self.jumps += 1
             return True
         return False
@@ -488,6 +503,7 @@ class PhysicsWatch:
     """
 
     def __init__(self, data: mujoco.MjData, dt: float, texts: list[str] | None = None) -> None:
+        self._data = data
         self._counts = data.warning.number  # a live view of MuJoCo's counters, (mjNWARNING,)
         self._dt = dt
         self._texts = texts if texts is not None else []
@@ -501,6 +517,9 @@ class PhysicsWatch:
 
         Raises:
             SimulationError: Naming the warning (or the non-finite state) and the time.
+            InvalidInputError: If the error is not finite while the state is:
+                then the goal is not a point the arm can mean (field 'goal'),
+                and the physics is not to blame.
         """
         if self._counts.any() or not math.isfinite(error_m):
             self._fail(error_m, tick)
@@ -508,6 +527,13 @@ class PhysicsWatch:
     def _fail(self, error_m: float, tick: int) -> None:
         t = tick * self._dt
         warned = [mujoco.mjtWarning(int(i)) for i in np.flatnonzero(self._counts)]
+        data = self._data
+        if not warned and np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all():
+            raise InvalidInputError(
+                "goal",
+                f"the tip's distance to the goal is {error_m} at t = {t:.4f} s while the arm's state is finite; "
+                "accepted: finite goals within 10 times the arm's reach of its shoulder",
+            )
         if not warned:
             raise SimulationError(
                 f"non-finite state at t = {t:.4f} s (tip error {error_m}): the physics diverged; the run is void"

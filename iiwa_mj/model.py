@@ -19,6 +19,7 @@ import copy
 import dataclasses
 import functools
 import logging
+import math
 from pathlib import Path
 
 import mujoco
@@ -48,6 +49,11 @@ DEFAULT_TIP_OFFSET: tuple[float, float, float] = (0.0, 0.0, 0.1)
 
 SITE_TIP_OFFSET: tuple[float, float, float] = (0.0, 0.0, 0.0)
 """The tip offset of a model given by file: the control site itself."""
+
+MIN_JOINT_SPEED = 1e-4
+"""Smallest accepted joint speed limit [rad/s, or m/s for a slide]: 0.006 deg/s; below it a step rounds away."""
+MAX_JOINT_SPEED = 100.0
+"""Largest accepted joint speed limit [rad/s, or m/s for a slide]: fifteen turns a second, far past any arm's."""
 
 MAX_TIP_OFFSET_M = 0.5
 """Largest accepted tool length [m]: beyond this the 'tool' outweighs the arm."""
@@ -157,7 +163,7 @@ class ArmSpec:
             if value is not None:
                 put(field, _number_tuple(value, field, unit))
         if self.qdot_max is not None:
-            positive_vector(self.qdot_max, "qdot_max", len(self.qdot_max), "rad/s")
+            positive_vector(self.qdot_max, "qdot_max", len(self.qdot_max), "rad/s", MAX_JOINT_SPEED, MIN_JOINT_SPEED)
         if self.tip_offset is not None:
             put("tip_offset", tuple(float(x) for x in check_tip_offset(self.tip_offset)))
 
@@ -274,7 +280,7 @@ class ArmModel:
     def __post_init__(self) -> None:
         n = len(self.qpos_adr)
         joint_limits(self.q_lower, self.q_upper, n)
-        positive_vector(self.qdot_max, "qdot_max", n, "rad/s")
+        positive_vector(self.qdot_max, "qdot_max", n, "rad/s", MAX_JOINT_SPEED, MIN_JOINT_SPEED)
         for field in ("dof_adr", "joint_ids", "ctrl_adr", "kp", "kv", "q_start"):
             if len(getattr(self, field)) != n:
                 raise InvalidInputError(field, f"{len(getattr(self, field))} entries for {n} joints")
@@ -419,7 +425,9 @@ def _customised_builtin(arm: ArmModel, spec: ArmSpec) -> ArmModel:
         )
     changes: dict[str, object] = {"spec": spec, "_variants": {}}
     if spec.qdot_max is not None:
-        changes["qdot_max"] = _readonly(positive_vector(spec.qdot_max, "qdot_max", arm.nq, "rad/s"))
+        changes["qdot_max"] = _readonly(
+            positive_vector(spec.qdot_max, "qdot_max", arm.nq, "rad/s", MAX_JOINT_SPEED, MIN_JOINT_SPEED)
+        )
     if spec.q0 is not None:
         changes["q_start"] = _readonly(finite_vector(spec.q0, "q0", arm.nq, "rad"))
     arm = dataclasses.replace(arm, **changes)  # type: ignore[arg-type]
@@ -738,12 +746,33 @@ def model_joint_ranges() -> tuple[np.ndarray, np.ndarray]:
 
 @dataclasses.dataclass(frozen=True)
 class ArmLimits:
-    """What a run's inputs are checked against before any work: an arm's joints, limits and start pose."""
+    """What a run's inputs are checked against before any work: an arm's joints, limits, start and reach.
+
+    Attributes:
+        joint_names: The arm joints.
+        q_lower: Lower limits [rad].
+        q_upper: Upper limits [rad].
+        q_start: Start pose [rad].
+        shoulder: The arm's fixed shoulder point [m] (``ArmModel.shoulder``).
+        reach_m: The reach of the control site itself [m] (no tool): a tool
+            of length L reaches at most L farther.
+    """
 
     joint_names: tuple[str, ...]
     q_lower: tuple[float, ...]
     q_upper: tuple[float, ...]
     q_start: tuple[float, ...]
+    shoulder: tuple[float, ...]
+    reach_m: float
+
+    def farthest_goal_m(self, tip_offset: object) -> float:
+        """How far from the shoulder a goal may lie [m] with this tool: ``GOAL_REACH_FACTOR`` times the reach."""
+        return GOAL_REACH_FACTOR * (self.reach_m + math.hypot(*np.asarray(tip_offset, dtype=float)))
+
+
+GOAL_REACH_FACTOR = 10.0
+"""A goal farther from the shoulder than this many times the arm's reach is bad input, not an unreachable goal:
+no arm can mean it (and past ~1e154 m its distance squared is not even a finite number)."""
 
 
 @functools.lru_cache(maxsize=32)
@@ -753,12 +782,14 @@ def arm_limits(spec: ArmSpec) -> ArmLimits:
     Raises:
         InvalidInputError: As :func:`load_arm`.
     """
-    if spec == BUILTIN_ARM:
-        lower, upper = _model_ranges()
-        return ArmLimits(JOINT_NAMES, lower, upper, tuple(Q0.tolist()))
-    arm = load_arm(spec, SITE_TIP_OFFSET if not spec.builtin else DEFAULT_TIP_OFFSET)
+    arm = load_model(SITE_TIP_OFFSET, scene=False) if spec == BUILTIN_ARM else load_arm(spec, SITE_TIP_OFFSET)
     return ArmLimits(
-        arm.joint_names, tuple(arm.q_lower.tolist()), tuple(arm.q_upper.tolist()), tuple(arm.q_start.tolist())
+        arm.joint_names,
+        tuple(arm.q_lower.tolist()),
+        tuple(arm.q_upper.tolist()),
+        tuple(arm.q_start.tolist()),
+        tuple(arm.shoulder.tolist()),
+        arm.reach_m,
     )
 
 
@@ -813,7 +844,7 @@ def check_tip_offset(tip_offset: object) -> np.ndarray:
         InvalidInputError: Naming 'tip_offset' and the accepted length.
     """
     offset = finite_vector(tip_offset, "tip_offset", 3, "m")
-    length = float(np.linalg.norm(offset))
+    length = math.hypot(*offset)  # scaled: no overflow warning for a huge offset
     if length > MAX_TIP_OFFSET_M:
         raise InvalidInputError(
             "tip_offset",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import logging
+import math
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from iiwa_mj.loop import (  # noqa: F401  (re-exported: the loop's parts were he
 )
 from iiwa_mj.model import (
     BUILTIN_ARM,
+    GOAL_REACH_FACTOR,
     ArmModel,
     ArmSpec,
     arm_limits,
@@ -141,7 +143,8 @@ class RunConfig:
     naming the field and its accepted values:
 
     ===============  ==========================================================
-    goal             3 finite numbers [m]
+    goal             3 finite numbers [m] within 10 times the arm's reach of
+                     its shoulder (``model.GOAL_REACH_FACTOR``)
     r                [0, 100] m^2/rad^2 (``problem.MAX_R``)
     rate_hz          one of :func:`accepted_rates` (100 ... 2000 Hz, dividing
                      the physics rate)
@@ -200,6 +203,15 @@ class RunConfig:
         n = len(limits.joint_names)
         tip = self.arm.default_tip_offset() if self.tip_offset is None else self.tip_offset
         put("tip_offset", tuple(float(x) for x in check_tip_offset(tip)))
+        farthest = limits.farthest_goal_m(self.tip_offset)
+        distance = math.dist(self.goal, limits.shoulder)  # scaled: no overflow for huge goals
+        if not distance <= farthest:  # also catches a distance that overflows to inf
+            raise InvalidInputError(
+                "goal",
+                f"{list(self.goal)} is {distance:.3g} m from the arm's shoulder, over {GOAL_REACH_FACTOR:g} times its "
+                f"reach; accepted: 3 finite numbers [m] within {farthest:.4g} m of the shoulder "
+                f"{[round(x, 4) for x in limits.shoulder]} (a goal merely out of reach runs and ends 'unreachable')",
+            )
         put("q0", finite_tuple(limits.q_start if self.q0 is None else self.q0, "q0", n, "rad"))
         rate = check_rate(self.rate_hz)
         put("rate_hz", rate)

@@ -8,7 +8,8 @@ import osqp
 import pytest
 
 from iiwa_mj.controller import Controller
-from iiwa_mj.errors import SimulationError
+from iiwa_mj.errors import InvalidInputError, SimulationError
+from iiwa_mj.loop import SteppedGoal
 from iiwa_mj.measurement import Sensor
 from iiwa_mj.model import Q0, QDOT_MAX, ArmModel
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
@@ -210,11 +211,30 @@ def test_physics_watch_notices_the_auto_reset(arm: ArmModel) -> None:
     assert texts and "QPOS" in texts[0]
 
 
-def test_physics_watch_refuses_a_non_finite_error(arm: ArmModel) -> None:
-    """A NaN tip error raises even when MuJoCo has not warned."""
-    watch = PhysicsWatch(mujoco.MjData(arm.model), 1 / 500)
+def test_physics_watch_refuses_a_non_finite_state(arm: ArmModel) -> None:
+    """A NaN tip error from a NaN state raises a physics fault even when MuJoCo has not warned."""
+    data = mujoco.MjData(arm.model)
+    watch = PhysicsWatch(data, 1 / 500)
+    data.qvel[2] = np.nan
     with pytest.raises(SimulationError, match="non-finite"):
         watch.check(float("nan"), 3)
+
+
+def test_physics_watch_blames_the_goal_not_the_physics_when_the_state_is_finite(arm: ArmModel) -> None:
+    """An infinite tip error while the state is finite comes from an input: InvalidInputError on 'goal'."""
+    watch = PhysicsWatch(mujoco.MjData(arm.model), 1 / 500)
+    with pytest.raises(InvalidInputError, match="state is finite") as info:
+        watch.check(float("inf"), 3)
+    assert info.value.field == "goal"
+
+
+def test_a_goal_source_moving_to_an_absurd_goal_is_bad_input_not_a_physics_fault(arm: ArmModel) -> None:
+    """A goal source that jumps to 1e308 m ends the run with InvalidInputError naming 'goal'."""
+    config = scenario("A-close").config(max_time_s=0.5)
+    source = SteppedGoal(config.goal, lambda: (1e308, 1e308, 0.0), period_ticks=10)
+    with pytest.raises(InvalidInputError) as info:
+        simulate(config, arm, goal=source)
+    assert info.value.field == "goal"
 
 
 def test_mujoco_warning_handler_is_put_back(arm: ArmModel) -> None:
