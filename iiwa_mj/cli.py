@@ -6,6 +6,8 @@ import argparse
 import json
 import logging
 import math
+import os
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -15,11 +17,11 @@ from iiwa_mj import __version__
 from iiwa_mj.bench import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S, format_comparison, format_report, run_benchmark
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError
 from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
-from iiwa_mj.media import MediaOptions, write_demo, write_run_media
+from iiwa_mj.media import MEDIA_FILES, MediaOptions, write_demo, write_run_media
 from iiwa_mj.model import BUILTIN_ARM, ArmSpec, load_model
 from iiwa_mj.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED
 from iiwa_mj.profile import load_profile
-from iiwa_mj.record import RunSummary, save_run
+from iiwa_mj.record import RECORD_FILE, SUMMARY_FILE, RunSummary, save_run
 from iiwa_mj.scenarios import SCENARIOS
 from iiwa_mj.simulation import (
     DEFAULT_FIXTURE,
@@ -33,6 +35,9 @@ from iiwa_mj.simulation import (
     accepted_rates,
     simulate,
 )
+
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+"""What argparse is to read as a negative number (a value) rather than an option."""
 
 EXIT_BAD_INPUT = 2
 """Exit status for bad input, as argparse uses for malformed arguments."""
@@ -63,10 +68,15 @@ FIELD_FLAGS: dict[str, str] = {
     "push.duration_s": "--push DURATION",
     "seed": "--seed",
     "out": "--out",
+    "run_dir": "RUN_DIR",
     "ticks": "--ticks",
     "warmup": "--warmup",
     "compare": "--compare",
     "peer": "--peer",
+    "width": "--width",
+    "height": "--height",
+    "fps": "--fps",
+    "speedup": "--speedup",
     "arm": "--arm",
     "model": "--model",
     "site": "--site",
@@ -77,7 +87,16 @@ FIELD_FLAGS: dict[str, str] = {
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with its error on one line (no usage block), exit status 2 as usual."""
+    """argparse with its error on one line (no usage block), exit status 2 as usual.
+
+    It also reads every negative number as a value, not an option: argparse's
+    own pattern takes ``-1e-05``, ``-inf`` and ``-nan`` for unknown flags
+    (``--q0 0 -1e-05 ...`` would fail as an unrecognised argument).
+    """
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -260,6 +279,7 @@ def _parser() -> argparse.ArgumentParser:
         help="software joint upper limits [rad], one per arm joint, inside the model's (default the model's)",
     )
     run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
+    _add_overwrite(run, "a run")
     run.add_argument(
         "--noise",
         type=float,
@@ -287,6 +307,7 @@ def _parser() -> argparse.ArgumentParser:
     scen.add_argument(
         "--out", type=Path, default=None, metavar="DIR", help="save each run under DIR/<name>/ (record + summary)"
     )
+    _add_overwrite(scen, "runs")
     _add_controller_options(scen)
 
     demo = sub.add_parser(
@@ -296,6 +317,7 @@ def _parser() -> argparse.ArgumentParser:
         "under DIR/<name>/ (off-screen: EGL, else OSMesa).",
     )
     demo.add_argument("--out", type=Path, default=Path("media"), metavar="DIR", help="output folder (default media)")
+    _add_overwrite(demo, "runs and media")
     demo.add_argument(
         "--rate", type=int, default=DEFAULT_RATE_HZ, metavar="HZ", help=f"control rate [Hz] (default {DEFAULT_RATE_HZ})"
     )
@@ -309,6 +331,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     render.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="folder written by 'iiwa-mj run --out'")
     render.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default RUN_DIR)")
+    _add_overwrite(render, "media")
     _add_media_options(render)
 
     bench = sub.add_parser(
@@ -352,6 +375,14 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
     _add_arm_options(bench)
     return parser
+
+
+def _add_overwrite(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help=f"replace {what} already in --out (only once the new output is complete; refused without it)",
+    )
 
 
 def _add_media_options(parser: argparse.ArgumentParser) -> None:
@@ -474,8 +505,28 @@ def _json_ready(obj: object) -> object:
     return obj
 
 
-def _check_out_dir(out: Path | None) -> None:
-    """Refuses an ``--out`` that cannot become a folder, before any work (nothing is created here)."""
+RUN_FILES = (RECORD_FILE, SUMMARY_FILE)
+
+
+def _check_out_dir(
+    out: Path | None,
+    overwrite: bool = False,
+    holds: Sequence[str] = RUN_FILES,
+    subfolders: Sequence[str] = ("",),
+    what: str = "a run",
+) -> None:
+    """Refuses an ``--out`` that cannot become a folder, or that holds earlier output, before any work.
+
+    Args:
+        out: The folder, or None (nothing to check).
+        overwrite: ``--overwrite``: earlier output may be replaced (once the new output is complete).
+        holds: The files that make earlier output.
+        subfolders: Where under ``out`` to look for them (the scenarios' folders, say).
+        what: What they are, for the message.
+
+    Raises:
+        InvalidInputError: Naming 'out', the folder and the way out. Nothing is created here.
+    """
     if out is None:
         return
     out = Path(out)
@@ -484,6 +535,17 @@ def _check_out_dir(out: Path | None) -> None:
             if not path.is_dir():
                 raise InvalidInputError("out", f"{path} is a file; accepted: a folder path (new or existing)")
             break
+    if overwrite:
+        return
+    for sub in subfolders:
+        folder = out / sub if sub else out
+        found = [name for name in holds if (folder / name).exists()]
+        if found:
+            raise InvalidInputError(
+                "out",
+                f"{folder} already holds {what} ({', '.join(found)}); accepted: another folder, or --overwrite "
+                "to replace it once the new one is complete",
+            )
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -503,7 +565,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     fields["noise_m"] = args.noise
     fields["seed"] = args.seed
     config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
-    _check_out_dir(args.out)
+    _check_out_dir(args.out, args.overwrite)
     result = simulate(config)
     if args.out is not None:
         save_run(args.out, result.record, result.summary, config.to_dict())
@@ -519,7 +581,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     overrides = _controller_overrides(args)
     configs = [(s.name, s.config(**overrides)) for s in SCENARIOS]  # validate every input before any run
-    _check_out_dir(args.out)
+    _check_out_dir(args.out, args.overwrite, subfolders=[name for name, _ in configs])
     arm = load_model()
     results: list[tuple[str, RunResult]] = []
     if not args.json:
@@ -543,6 +605,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     options = _media_options(args)
     arm = _arm_spec(args)
     RunConfig(goal=(0.0, 0.0, 0.5), rate_hz=args.rate, arm=arm)  # checks the rate and the arm before any work
+    _check_out_dir(
+        args.out, args.overwrite, (*RUN_FILES, *MEDIA_FILES), [s.name for s in SCENARIOS], "a run or its media"
+    )
     results = write_demo(args.out, rate_hz=args.rate, options=options, progress=_ProgressBar(), arm=arm)
     for result in results:
         sizes = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.2f} MB" for p in result.files if p.suffix == ".gif")
@@ -554,6 +619,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
+    _check_out_dir(args.out if args.out is not None else args.run_dir, args.overwrite, MEDIA_FILES, what="media")
     result = write_run_media(args.run_dir, args.out, options=_media_options(args), progress=_ProgressBar())
     for path in result.files:
         print(path)
@@ -626,6 +692,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     try:
         return commands[args.command](args)
+    except BrokenPipeError:
+        # The reader went away (`iiwa-mj run | head -3`): no traceback, and none at exit when Python
+        # flushes stdout into the closed pipe (the recipe of Python's signal docs).
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_FAILED
     except IiwaMjError as err:
         print(error_line(err), file=sys.stderr)
         return EXIT_FAILED if isinstance(err, SimulationError | SolverError) else EXIT_BAD_INPUT

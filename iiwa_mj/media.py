@@ -6,6 +6,7 @@ import contextlib
 import dataclasses
 import json
 import logging
+import os
 import time
 import zipfile
 from collections.abc import Callable, Sequence
@@ -78,13 +79,15 @@ class MediaOptions:
         for name, lo, hi in (("width", 16, 1280), ("height", 16, 960), ("max_frames", 2, 2000)):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-                raise InvalidInputError(name, f"must be a whole number in [{lo}, {hi}], got {value!r}")
+                raise InvalidInputError(name, f"{value!r} is out of range; accepted: a whole number in [{lo}, {hi}]")
         for name, lo, hi in (("fps", 1.0, 50.0), ("speedup", 0.01, 100.0), ("hold_s", 0.0, 10.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and lo <= value <= hi):
-                raise InvalidInputError(name, f"must be a number in [{lo}, {hi}], got {value!r}")
+                raise InvalidInputError(name, f"{value!r} is out of range; accepted: a number in [{lo:g}, {hi:g}]")
         if not (np.isfinite(self.ellipsoid_scale_rad) and self.ellipsoid_scale_rad > 0):
-            raise InvalidInputError("ellipsoid_scale_rad", f"must be a number > 0, got {self.ellipsoid_scale_rad!r}")
+            raise InvalidInputError(
+                "ellipsoid_scale_rad", f"{self.ellipsoid_scale_rad!r} is out of range; accepted: a number > 0 [rad]"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,7 +252,7 @@ def _write_gif(
         for i, state in enumerate(states):
             renderer.update_scene(int(state), **scene_kwargs)  # type: ignore[arg-type]
             gif.append(renderer.render(), hold_s=options.hold_s if i == len(states) - 1 else 0.0)
-            report(path.name)
+            report(path.name.removeprefix(".partial-"))
     logger.info("wrote %s: %d frames, %.2f MB", path, gif.frames_written, path.stat().st_size / 1e6)
     return gif.frames_written
 
@@ -307,10 +310,6 @@ def write_media(
             or of another arm or tip offset than ``arm``'s (nothing is
             written).
     """
-    # matplotlib is imported here, not with this module: it costs 0.4 s that
-    # every other command (run, scenarios, bench) would pay for nothing.
-    from iiwa_mj.plots import save_ellipsoids_png, save_metrics_png
-
     options = options or MediaOptions()
     if renderer is not None:
         if (renderer.width, renderer.height) != (options.width, options.height):
@@ -342,7 +341,45 @@ def write_media(
         if progress is not None:
             progress(done, total, what)
 
-    paths = {name: out_dir / name for name in MEDIA_FILES}
+    # Each file is written under a temporary name and all are renamed once every one is written: a
+    # failure leaves earlier media in out_dir as they were, and no half-written set.
+    paths = {name: out_dir / f".partial-{name}" for name in MEDIA_FILES}
+    try:
+        render_s, plot_s, frames, frames_ellipsoid = _write_files(
+            paths, record, arm, options, title, report, renderer, metrics, states
+        )
+        for name in MEDIA_FILES:
+            os.replace(paths[name], out_dir / name)
+    finally:
+        for path in paths.values():
+            path.unlink(missing_ok=True)
+    logger.info("media of %d frames in %s: render %.2f s, plots %.2f s", len(states), out_dir, render_s, plot_s)
+    return MediaResult(
+        out_dir=out_dir,
+        files=tuple(out_dir / name for name in MEDIA_FILES),
+        frames=min(frames, frames_ellipsoid),
+        speedup=speedup,
+        render_s=render_s,
+        plot_s=plot_s,
+    )
+
+
+def _write_files(
+    paths: dict[str, Path],
+    record: RunRecord,
+    arm: ArmModel,
+    options: MediaOptions,
+    title: str,
+    report: Callable[[str], None],
+    renderer: RunRenderer | None,
+    metrics: RunMetrics,
+    states: np.ndarray,
+) -> tuple[float, float, int, int]:
+    """Draws and writes every media file to ``paths``; returns render and plot time [s] and the GIFs' frames."""
+    # matplotlib is imported here, not with this module: it costs 0.4 s that
+    # every other command (run, scenarios, bench) would pay for nothing.
+    from iiwa_mj.plots import save_ellipsoids_png, save_metrics_png
+
     started = time.perf_counter()
     if renderer is None:
         own = RunRenderer(
@@ -376,15 +413,7 @@ def write_media(
     save_metrics_png(paths["metrics.png"], record, metrics, title)
     report("metrics.png")
     plot_s = time.perf_counter() - started
-    logger.info("media of %d frames in %s: render %.2f s, plots %.2f s", len(states), out_dir, render_s, plot_s)
-    return MediaResult(
-        out_dir=out_dir,
-        files=tuple(paths[name] for name in MEDIA_FILES),
-        frames=min(frames, frames_ellipsoid),
-        speedup=speedup,
-        render_s=render_s,
-        plot_s=plot_s,
-    )
+    return render_s, plot_s, frames, frames_ellipsoid
 
 
 class SavedRun(NamedTuple):

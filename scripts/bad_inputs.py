@@ -31,10 +31,15 @@ from iiwa_mj.measurement import Sensor
 from iiwa_mj.model import Q0, QDOT_MAX, ArmSpec, load_arm, load_model
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.profile import load_profile
+from iiwa_mj.record import RECORD_FILE, SUMMARY_FILE
 from iiwa_mj.simulation import Push, RunConfig, simulate
 
 FILE = "{file}"
 """Stands for a file that exists, in CLI arguments (:func:`cli_result` makes one)."""
+RUNS = "{runs}"
+"""Stands for a folder of earlier output, in CLI arguments: ``RUNS/A-close`` holds a run (``record.npz``,
+``summary.json``), ``RUNS/media-run`` a run and its media (``motion.gif``)."""
+RUN_HOLDER = f"{RUNS}/A-close"
 
 GOAL = (0.3, 0.5, 0.7)
 RUN = ["run", "--goal", "0.3", "0.5", "0.7"]
@@ -418,8 +423,63 @@ CASES: tuple[BadInput, ...] = (
         "--arm",
     ),
     BadInput("--out inside a file", None, None, [*RUN, "--max-time", "0.1", "--out", f"{FILE}/run"], "--out"),
+    BadInput("--out holding an earlier run", None, None, [*RUN, "--max-time", "0.1", "--out", RUN_HOLDER], "--out"),
+    BadInput(
+        "scenarios --out holding earlier runs",
+        None,
+        None,
+        ["scenarios", "--max-time", "0.1", "--out", RUNS],
+        "--out",
+    ),
+    BadInput(
+        "render into a folder holding media",
+        None,
+        None,
+        ["render", f"{RUNS}/media-run", "--out", f"{RUNS}/media-run"],
+        "--out",
+    ),
+    BadInput(
+        "goal 1e308 m away",
+        _config(goal=(1e308, 0.0, 0.0)),
+        "goal",
+        ["run", "--goal", "1e308", "0", "0"],
+        "--goal",
+    ),
+    BadInput(
+        "goal beyond ten times the reach",
+        _config(goal=(12.0, 0.0, 0.0)),
+        "goal",
+        ["run", "--goal", "12", "0", "0"],
+        "--goal",
+    ),
 )
 """Every bad input tried (the README's table)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Accepted:
+    """An input that once failed on its own and now runs: the CLI must exit 0.
+
+    Attributes:
+        what: The input, for the table.
+        cli: The ``iiwa-mj`` arguments.
+    """
+
+    what: str
+    cli: list[str]
+
+
+ACCEPTED: tuple[Accepted, ...] = (
+    Accepted("tool tip at the flange (--tip 0 0 0)", [*RUN, "--tip", "0", "0", "0", "--max-time", "6"]),
+    Accepted("tool tip of 1 nm (--tip 0 0 1e-9)", [*RUN, "--tip", "0", "0", "1e-9", "--max-time", "6"]),
+    Accepted(
+        "the tip at a model's own site (--tip 0 0 0)",
+        [*_model_run(TWO_LINK, "--tip", "0", "0", "0")],
+    ),
+    Accepted("goal 5 m away (out of reach, not absurd)", ["run", "--goal", "5", "0", "0"]),
+    Accepted("--out holding a run, with --overwrite", [*RUN, "--max-time", "0.1", "--out", RUN_HOLDER, "--overwrite"]),
+)
+"""Inputs that must run (the README's table shows them after the refusals)."""
 
 
 def library_error(case: BadInput) -> InvalidInputError | None:
@@ -445,7 +505,18 @@ def cli_result(args: list[str], folder: Path | None = None) -> tuple[int, str, s
             folder = Path(stack.enter_context(tempfile.TemporaryDirectory()))
         file = folder / "a-file"
         file.write_text("not a folder\n")
-        args = [a.replace(FILE, str(file)) for a in args]
+        run = folder / "runs" / "A-close"
+        media = folder / "runs" / "media-run"
+        for path in (
+            run / RECORD_FILE,
+            run / SUMMARY_FILE,
+            media / RECORD_FILE,
+            media / SUMMARY_FILE,
+            media / "motion.gif",
+        ):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text("an earlier run\n")
+        args = [a.replace(FILE, str(file)).replace(RUNS, str(folder / "runs")) for a in args]
         out, err = io.StringIO(), io.StringIO()
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             status = cli_main(args)
@@ -475,6 +546,12 @@ def main() -> int:
             if status != 2 or len(lines) != 1 or out:
                 failures += 1
         print(f"| {_cell(case.what)} | {_cell(library)} | {_cell(cli)} |")
+    for ok in ACCEPTED:
+        status, out, stderr = cli_result(ok.cli)
+        first = (out.strip().splitlines() or [""])[0]
+        print(f"| {_cell(ok.what)} | runs | {status}: `{' '.join(first.split())}` |")
+        if status != 0:
+            failures += 1
     return 1 if failures else 0
 
 

@@ -52,18 +52,38 @@ def test_cli_refuses_bad_input_with_one_line_naming_the_flag(case, tmp_path: Pat
     assert lines[0].startswith("iiwa-mj")
     assert f"error: {case.flag}" in lines[0]
     assert not out.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file", "runs"]
+    earlier = sorted(str(p.relative_to(tmp_path)) for p in (tmp_path / "runs").rglob("*"))
+    assert earlier == [
+        "runs/A-close",
+        "runs/A-close/record.npz",
+        "runs/A-close/summary.json",
+        "runs/media-run",
+        "runs/media-run/motion.gif",
+        "runs/media-run/record.npz",
+        "runs/media-run/summary.json",
+    ]
+    assert all(p.read_text() == "an earlier run\n" for p in (tmp_path / "runs").rglob("*") if p.is_file())
+
+
+@pytest.mark.parametrize("case", bad_inputs.ACCEPTED, ids=[c.what for c in bad_inputs.ACCEPTED])
+def test_inputs_that_once_failed_now_run(case, tmp_path: Path) -> None:
+    """A tip at the flange, a goal merely out of reach and --overwrite run: exit 0, a summary, nothing on stderr."""
+    status, stdout, stderr = bad_inputs.cli_result(case.cli, tmp_path)
+    assert status == 0, stderr
+    assert stdout.splitlines()[0].split()[0] == "status"
+    assert stderr == ""
 
 
 def test_every_cli_field_error_names_a_flag_the_cli_has(capsys: pytest.CaptureFixture[str]) -> None:
-    """Each library field the CLI maps is shown as an option that `iiwa-mj run --help` (or bench's) lists."""
-    assert main(["run", "--help"]) == 0
-    run_help = capsys.readouterr().out
-    assert main(["bench", "--help"]) == 0
-    bench_help = capsys.readouterr().out
+    """Each library field the CLI maps is shown as an option that `iiwa-mj run --help` (or bench's, render's) lists."""
+    helps = []
+    for command in ("run", "bench", "render"):
+        assert main([command, "--help"]) == 0
+        helps.append(capsys.readouterr().out)
     for flag in FIELD_FLAGS.values():
         option = flag.split()[0]
-        assert option in run_help or option in bench_help, option
+        assert any(option in text for text in helps), option
 
 
 def test_the_bad_input_script_prints_a_row_per_case_and_succeeds(capsys: pytest.CaptureFixture[str]) -> None:
@@ -71,5 +91,5 @@ def test_the_bad_input_script_prints_a_row_per_case_and_succeeds(capsys: pytest.
     assert bad_inputs.main() == 0
     rows = capsys.readouterr().out.strip().splitlines()
     assert rows[0].startswith("| bad input |")
-    assert len(rows) == 2 + len(bad_inputs.CASES)
+    assert len(rows) == 2 + len(bad_inputs.CASES) + len(bad_inputs.ACCEPTED)
     assert not any("NOT REFUSED" in row for row in rows)
