@@ -61,6 +61,8 @@ at 500 Hz, 20000 at 2000 Hz)."""
 DEFAULT_WARMUP_S = 1.0
 """Control time run untimed first at each rate by default (500 ticks at 500 Hz)."""
 DEFAULT_GOAL_PERIOD_S = 2.5
+MAX_TICKS = 2_000_000
+"""Most timed (and warm-up) ticks a rate accepts: 1000 s of control at 2 kHz, some 300 MB of timings and record."""
 PEER_STRETCH_TICKS = 250
 """With a peer, it replays each stretch of this many of our timed ticks right
 after our loop ran it, so that the host's changes of speed (this project's VM
@@ -178,6 +180,19 @@ def ticks_for(rate_hz: int, ticks: int | None, warmup: int | None) -> tuple[int,
     timed = int(round(DEFAULT_WINDOW_S * rate_hz)) if ticks is None else ticks
     untimed = int(round(DEFAULT_WARMUP_S * rate_hz)) if warmup is None else warmup
     return timed, untimed
+
+
+def check_window(ticks: int, warmup: int) -> tuple[int, int]:
+    """The timed and warm-up ticks, checked: 1 to ``MAX_TICKS`` timed, 0 to ``MAX_TICKS`` warm-up.
+
+    Raises:
+        InvalidInputError: Naming 'ticks' or 'warmup' and the accepted range.
+    """
+    if not 1 <= ticks <= MAX_TICKS:
+        raise InvalidInputError("ticks", f"{ticks} timed ticks; accepted: a whole number in [1, {MAX_TICKS}]")
+    if not 0 <= warmup <= MAX_TICKS:
+        raise InvalidInputError("warmup", f"{warmup} warm-up ticks; accepted: a whole number in [0, {MAX_TICKS}]")
+    return ticks, warmup
 
 
 def bench_goals(arm: ArmModel) -> tuple[tuple[float, float, float], ...]:
@@ -335,11 +350,7 @@ def bench_rate(
         arm=arm.spec,
         tip_offset=tuple(arm.tip_offset.tolist()),
     )
-    ticks, warmup = ticks_for(rate_hz, ticks, warmup)
-    if ticks < 1:
-        raise InvalidInputError("ticks", f"{ticks} timed ticks; accepted: a whole number >= 1")
-    if warmup < 0:
-        raise InvalidInputError("warmup", f"{warmup} warm-up ticks; accepted: a whole number >= 0")
+    ticks, warmup = check_window(*ticks_for(rate_hz, ticks, warmup))
     total = warmup + ticks
     period_ticks = max(1, int(round(goal_period_s * rate_hz)))
     cycle = itertools.cycle(goals[1:] + goals[:1])
@@ -497,6 +508,9 @@ def run_benchmark(
     """
     if not rates:
         raise InvalidInputError("rate", "give at least one control rate")
+    for rate in rates:  # every input before any work (a peer allocates its timings for the window)
+        RunConfig(goal=GOALS[0], rate_hz=rate, r=r, fixture=fixture, fixture_grid=fixture_grid)
+        check_window(*ticks_for(rate, ticks, warmup))
     if peer not in (None, "mink"):
         raise InvalidInputError("peer", f"{peer!r}; accepted: ['mink']")
     if peer is not None and r != 0.0:

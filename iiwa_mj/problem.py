@@ -80,6 +80,7 @@ import scipy.sparse as sp
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import SphereFixture
+from iiwa_mj.model import MAX_JOINT_SPEED, MIN_JOINT_SPEED
 from iiwa_mj.validation import finite_number, joint_limits, positive_vector
 
 DEFAULT_GAIN_PER_S = 2.5
@@ -247,7 +248,7 @@ class IncrementProblem:
                 f"accepted gain_per_s at this rate: (0, {1.0 / self.dt:g}]",
             )
         self.q_lower, self.q_upper = joint_limits(q_lower, q_upper, n)
-        qdot_max = positive_vector(qdot_max, "qdot_max", n, "rad/s")
+        qdot_max = positive_vector(qdot_max, "qdot_max", n, "rad/s", MAX_JOINT_SPEED, MIN_JOINT_SPEED)
         servo_lag_s = finite_number(servo_lag_s, "servo_lag_s", minimum=0.0, unit="s")
         self.scale = qdot_max * self.dt  # s [rad per unit z]
         self._inv_scale = 1.0 / self.scale

@@ -121,18 +121,32 @@ def whole_number(value: object, field: str, *, minimum: int | None = None, maxim
     return number
 
 
-def positive_vector(value: object, field: str, size: int, unit: str = "") -> np.ndarray:
-    """:func:`finite_vector` whose every entry is > 0 (speed limits, say).
+def positive_vector(
+    value: object,
+    field: str,
+    size: int,
+    unit: str = "",
+    maximum: float | None = None,
+    minimum: float | None = None,
+) -> np.ndarray:
+    """:func:`finite_vector` whose every entry is > 0 (speed limits, say), within [minimum, maximum] if given.
 
     Raises:
-        InvalidInputError: If it is not ``size`` finite numbers, or one is not positive (named by its index).
+        InvalidInputError: If it is not ``size`` finite numbers, or one is not positive or above the
+            outside [minimum, maximum] (named by its index).
     """
     arr = finite_vector(value, field, size, unit)
-    bad = np.flatnonzero(arr <= 0.0)
+    suffix = f" {unit}" if unit else ""
+    if minimum is None and maximum is None:
+        accepted = f"every entry > 0{suffix}"
+    else:
+        low = "(0" if minimum is None else f"[{minimum:g}"
+        accepted = f"every entry in {low}, {np.inf if maximum is None else maximum:g}]{suffix}"
+    too_low = (arr <= 0.0) | (arr < (0.0 if minimum is None else minimum))
+    bad = np.flatnonzero(too_low | (arr > (np.inf if maximum is None else maximum)))
     if bad.size:
         i = int(bad[0])
-        suffix = f" {unit}" if unit else ""
-        raise InvalidInputError(field, f"joint{i + 1}: {arr[i]:g}{suffix}; accepted: every entry > 0{suffix}")
+        raise InvalidInputError(field, f"joint{i + 1}: {arr[i]:g}{suffix}; accepted: {accepted}")
     return arr
 
 
