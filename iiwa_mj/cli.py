@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import logging
 import math
@@ -41,6 +42,9 @@ _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infin
 
 EXIT_BAD_INPUT = 2
 """Exit status for bad input, as argparse uses for malformed arguments."""
+
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (SIGINT), as shells report a process ended by it."""
 
 EXIT_FAILED = 1
 """Exit status when a run failed for another reason (the physics diverged, the solver could not be set up)."""
@@ -82,6 +86,22 @@ FIELD_FLAGS: dict[str, str] = {
     "site": "--site",
     "qdot_max": "--qdot-max",
     "joints": "--joints",
+    "file": "--file",
+    "goals": "--goal",
+    "goals_csv": "--goals-csv",
+    "goals_grid": "--goals-grid",
+    "goals_random": "--goals-random",
+    "goals_box": "--goals-box",
+    "goals_shell": "--goals-shell",
+    "goals_reachable": "--goals-reachable",
+    "starts": "--q0",
+    "starts_random": "--starts-random",
+    "engine": "--engine",
+    "workers": "--workers",
+    "batch_size": "--batch",
+    "address": "--address",
+    "sweep": "--out",
+    "sweep_dir": "DIR",
 }
 """The library's field names (``InvalidInputError.field``) as the flags a user typed."""
 
@@ -374,7 +394,110 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
     bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
     _add_arm_options(bench)
+    _add_sweep(sub)
+    plot = sub.add_parser(
+        "sweep-plot",
+        help="draw a sweep's figures",
+        description="Draw the figures of a sweep (workspace maps of the outcome, success against each swept "
+        "parameter, r = 0 against r = 1) from DIR/results.csv into DIR/plots/, and print its summary table.",
+    )
+    plot.add_argument("sweep_dir", type=Path, metavar="DIR", help="a folder written by 'iiwa-mj sweep --out'")
+    plot.add_argument("--out", type=Path, default=None, metavar="PLOTS", help="where the PNGs go (default DIR/plots)")
     return parser
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    sweep = sub.add_parser(
+        "sweep",
+        help="run the product of goals, starts and parameters, one row per run",
+        description="Run every combination of the goal axis, the start axis and each parameter given several "
+        "values, on a local process pool (default) or a Ray cluster, into DIR: journal.jsonl (one row per "
+        "finished run, as it finishes), results.csv sorted by id at the end. Rerun the same sweep into DIR to "
+        "run only what is missing.",
+    )
+    sweep.add_argument("--out", type=Path, required=True, metavar="DIR", help="the sweep's folder (required)")
+    sweep.add_argument("--file", type=Path, default=None, metavar="SWEEP.toml", help="the sweep as a TOML file")
+    goals = sweep.add_argument_group("goals (exactly one)")
+    goals.add_argument(
+        "--goal", type=float, nargs=3, action="append", default=None, metavar=("X", "Y", "Z"), help="a goal [m]; repeat"
+    )
+    goals.add_argument("--goals-csv", type=Path, default=None, metavar="FILE", help="goals from a CSV with x, y, z")
+    goals.add_argument(
+        "--goals-grid", type=float, nargs=9, default=None, metavar="V", help="X0 X1 NX Y0 Y1 NY Z0 Z1 NZ: a grid [m]"
+    )
+    goals.add_argument("--goals-random", type=int, default=None, metavar="N", help="N random goals (in a box or shell)")
+    goals.add_argument(
+        "--goals-box", type=float, nargs=6, default=None, metavar="V", help="with --goals-random: X0 X1 Y0 Y1 Z0 Z1 [m]"
+    )
+    goals.add_argument(
+        "--goals-shell",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("R0", "R1"),
+        help="with --goals-random: a shell around the shoulder [m]",
+    )
+    goals.add_argument(
+        "--goals-reachable",
+        type=int,
+        default=None,
+        metavar="N",
+        help="N goals the arm reaches: tips of random configurations in the central 90%% of its ranges, "
+        "0.1 m above the floor, 0.15 m from the base axis",
+    )
+    starts = sweep.add_argument_group("starts (default: the arm's start pose)")
+    starts.add_argument(
+        "--q0", type=float, nargs="+", action="append", default=None, metavar="Q", help="a start [rad]; repeat"
+    )
+    starts.add_argument(
+        "--starts-random",
+        type=int,
+        default=None,
+        metavar="N",
+        help="N starts uniform in the central 90%% of the ranges",
+    )
+    starts.add_argument(
+        "--pair-starts", action="store_true", help="pair the i-th start with the i-th goal (no product)"
+    )
+    params = sweep.add_argument_group("parameters (each value a run; several values an axis)")
+    from iiwa_mj.sweep import PARAMS
+
+    for field, (flag, unit) in PARAMS.items():
+        kind = str if field == "fixture" else int if field == "rate_hz" else float
+        params.add_argument(
+            f"--{flag}",
+            dest=f"param_{field}",
+            type=kind,
+            nargs="+",
+            default=None,
+            metavar="V",
+            help=f"{field}{f' [{unit}]' if unit else ''}",
+        )
+    sweep.add_argument("--seed", type=int, default=None, help="seed of every random axis and of the noise (default 0)")
+    sweep.add_argument(
+        "--arm",
+        type=Path,
+        action="append",
+        default=None,
+        metavar="PROFILE",
+        help="an arm profile; repeat (default iiwa)",
+    )
+    run = sweep.add_argument_group("engine")
+    run.add_argument(
+        "--engine", choices=["local", "ray"], default="local", help="local process pool or Ray (default local)"
+    )
+    run.add_argument(
+        "--workers", type=int, default=None, help="worker processes (local) or CPUs (local Ray); default all"
+    )
+    run.add_argument("--batch", type=int, default=None, metavar="N", help="runs per task (default: about 1 s of work)")
+    run.add_argument(
+        "--address",
+        default=None,
+        help="with --engine ray: join the cluster at HOST:PORT (its token from RAY_AUTH_TOKEN)",
+    )
+    sweep.add_argument("--dry-run", action="store_true", help="print the run count and the first runs, run nothing")
+    sweep.add_argument("--plot", action="store_true", help="then draw the sweep's figures into DIR/plots/")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
 def _add_overwrite(parser: argparse.ArgumentParser, what: str) -> None:
@@ -656,6 +779,93 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep_options(args: argparse.Namespace) -> dict[str, object]:
+    from iiwa_mj.sweep import PARAMS, load_sweep_file
+
+    axis_flags = [
+        name
+        for name in (
+            "goal",
+            "goals_csv",
+            "goals_grid",
+            "goals_random",
+            "goals_box",
+            "goals_shell",
+            "goals_reachable",
+            "q0",
+            "starts_random",
+            "arm",
+            "seed",
+        )
+        if getattr(args, name) is not None
+    ] + [f"param_{f}" for f in PARAMS if getattr(args, f"param_{f}") is not None]
+    if args.file is not None:
+        if axis_flags or args.pair_starts:
+            flag = "--" + (axis_flags[0].removeprefix("param_") if axis_flags else "pair-starts").replace("_", "-")
+            raise InvalidInputError("file", f"{flag} given with --file; accepted: the sweep in the file, or in flags")
+        return load_sweep_file(args.file)
+    options: dict[str, object] = {
+        name: getattr(args, name)
+        for name in (
+            "goal",
+            "goals_csv",
+            "goals_grid",
+            "goals_random",
+            "goals_box",
+            "goals_shell",
+            "goals_reachable",
+            "q0",
+            "starts_random",
+        )
+    }
+    options["seed"] = 0 if args.seed is None else args.seed
+    options["pair_starts"] = args.pair_starts
+    options["params"] = {f: getattr(args, f"param_{f}") for f in PARAMS if getattr(args, f"param_{f}") is not None}
+    if args.arm is not None:
+        options["arms"] = tuple(load_profile(p) for p in args.arm)
+    return options
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from iiwa_mj.engines import make_engine
+    from iiwa_mj.sweep import build_spec, check_out_dir, check_runs, input_row, run_sweep
+
+    spec = build_spec(_sweep_options(args), base=Path.cwd())
+    check_runs(spec)
+    check_out_dir(args.out, spec)
+    if args.dry_run:
+        print(f"{spec.count} runs into {args.out}/")
+        for run in itertools.islice(spec.runs(), 10):
+            print(json.dumps(input_row(run)))
+        if spec.count > 10:
+            print(f"... and {spec.count - 10} more")
+        return 0
+    engine = make_engine(args.engine, workers=args.workers, batch_size=args.batch, address=args.address)
+    try:
+        report = run_sweep(spec, args.out, engine=engine, progress=not args.no_progress)
+    finally:
+        close = getattr(engine, "close", None)
+        if close is not None:
+            close()
+    print("\n".join(report.lines()))
+    if args.plot:
+        _print_plots(args.out, None)
+    return 0
+
+
+def _print_plots(sweep_dir: Path, out: Path | None) -> None:
+    from iiwa_mj.sweep_plot import load_results, plot_sweep, summary_table
+
+    for path in plot_sweep(sweep_dir, out):
+        print(path)
+    print(summary_table(load_results(sweep_dir)))
+
+
+def _cmd_sweep_plot(args: argparse.Namespace) -> int:
+    _print_plots(args.sweep_dir, args.out)
+    return 0
+
+
 def error_line(err: IiwaMjError) -> str:
     """The one line the CLI prints for a package error, with the flag the user typed for the field.
 
@@ -689,9 +899,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         "demo": _cmd_demo,
         "render": _cmd_render,
         "bench": _cmd_bench,
+        "sweep": _cmd_sweep,
+        "sweep-plot": _cmd_sweep_plot,
     }
     try:
         return commands[args.command](args)
+    except KeyboardInterrupt:
+        print(
+            "iiwa-mj: interrupted; what finished is kept (a sweep's journal: run the same command to resume)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # The reader went away (`iiwa-mj run | head -3`): no traceback, and none at exit when Python
         # flushes stdout into the closed pipe (the recipe of Python's signal docs).

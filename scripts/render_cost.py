@@ -111,8 +111,10 @@ def main() -> None:
         for s in SCENARIOS:
             run_dir = str(Path(tmp) / s.name)
             goal = [str(v) for v in s.goal]
-            runs = [command_s(["run", "--goal", *goal, "--r", str(s.r), "--out", run_dir]) for _ in range(args.repeat)]
-            renders = [command_s(["render", run_dir]) for _ in range(args.repeat)]
+            # --overwrite: each round redoes the same folder, as a user re-running a goal does.
+            run = ["run", "--goal", *goal, "--r", str(s.r), "--out", run_dir, "--overwrite"]
+            runs = [command_s(run) for _ in range(args.repeat)]
+            renders = [command_s(["render", run_dir, "--overwrite"]) for _ in range(args.repeat)]
             run_s, render_s = statistics.median(runs), statistics.median(renders)
             print(f"| {s.name} | {run_s:.2f} | {render_s:.2f} | {render_s / run_s:.1f} |")
 
