@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import logging
@@ -10,6 +11,7 @@ import math
 import os
 import re
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -493,7 +495,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     run.add_argument(
         "--address",
         default=None,
-        help="with --engine ray: join the cluster at HOST:PORT (its token from RAY_AUTH_TOKEN)",
+        help="with --engine ray: join the cluster at HOST:PORT, with its token from RAY_AUTH_TOKEN, "
+        "RAY_AUTH_TOKEN_PATH or ~/.ray/auth_token (without it: a new local instance, token-authenticated)",
     )
     sweep.add_argument("--dry-run", action="store_true", help="print the run count and the first runs, run nothing")
     sweep.add_argument("--plot", action="store_true", help="then draw the sweep's figures into DIR/plots/")
@@ -840,9 +843,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         if spec.count > 10:
             print(f"... and {spec.count - 10} more")
         return 0
+    started = time.perf_counter()
     engine = make_engine(args.engine, workers=args.workers, batch_size=args.batch, address=args.address)
+    engine_s = time.perf_counter() - started  # a Ray instance's start, or joining a cluster
     try:
         report = run_sweep(spec, args.out, engine=engine, progress=not args.no_progress)
+        report = dataclasses.replace(report, wall_s=report.wall_s + engine_s, startup_s=report.startup_s + engine_s)
     finally:
         close = getattr(engine, "close", None)
         if close is not None:
