@@ -78,7 +78,7 @@ def test_inputs_that_once_failed_now_run(case, tmp_path: Path) -> None:
 def test_every_cli_field_error_names_a_flag_the_cli_has(capsys: pytest.CaptureFixture[str]) -> None:
     """Each library field the CLI maps is shown as an option that `iiwa-mj run --help` (or bench's, render's) lists."""
     helps = []
-    for command in ("run", "bench", "render"):
+    for command in ("run", "bench", "render", "sweep"):
         assert main([command, "--help"]) == 0
         helps.append(capsys.readouterr().out)
     for flag in FIELD_FLAGS.values():
