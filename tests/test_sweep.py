@@ -340,3 +340,24 @@ def test_sweep_plot_draws_the_figures_and_prints_the_table(tmp_path: Path) -> No
     assert status == 0 and sorted(p.name for p in (tmp_path / "again").glob("*.png")) == pngs
     status, _, err = _cli(["sweep-plot", str(tmp_path / "nowhere")])
     assert status == 2 and err.startswith("iiwa-mj: error: DIR:")
+
+
+def test_a_bad_sweep_file_and_an_unreachable_cluster_are_refused_by_the_cli(tmp_path: Path) -> None:
+    """`sweep --file` with an unknown key, and `--address` of a port nothing listens on: exit 2, one line, no folder."""
+    import socket
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[goals]\nreachable = 3\nspeed = [1.0]\n")
+    out = tmp_path / "never"
+    status, stdout, stderr = _cli(["sweep", "--out", str(out), "--file", str(bad)])
+    assert status == 2 and stdout == "" and stderr.count("\n") == 1
+    assert stderr.startswith("iiwa-mj: error: --file:") and "unknown key goals.speed" in stderr
+    with socket.socket() as s:  # a free port: bound, then released
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    status, stdout, stderr = _cli(
+        ["sweep", "--out", str(out), "--goal", "-0.5", "0", "0.3", "--engine", "ray", "--address", f"127.0.0.1:{port}"]
+    )
+    assert status == 2 and stdout == "" and stderr.count("\n") == 1
+    assert stderr.startswith("iiwa-mj: error: --address:")
+    assert not out.exists()
