@@ -18,10 +18,10 @@ import logging
 import multiprocessing
 import os
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 
-from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.sweep import SUMMARY_COLUMNS, BatchResult, Run, input_row, run_batch
 from iiwa_mj.validation import whole_number
 
@@ -80,9 +80,16 @@ class Batcher:
         per_run = self._wall / self._timed
         return max(1, min(MAX_BATCH, round(TARGET_TASK_S / per_run))) if per_run > 0 else MAX_BATCH
 
-    def retry(self, task: Task) -> None:
-        """Queues a task again (its worker died): split into single runs, so that one bad run is found."""
-        task.tries += 1
+    def retry(self, task: Task, counted: bool = True) -> None:
+        """Queues a task again (its worker died): split into single runs, so that one bad run is found.
+
+        Args:
+            task: The lost task.
+            counted: Whether the death counts against it: only when it was the one task in flight (or
+                the engine can tell it was its own); a task lost with a pool that another task broke is
+                queued again without a try counted.
+        """
+        task.tries += int(counted)
         if len(task.runs) > 1:
             for run in task.runs:
                 self._retry.append(Task([run], task.tries))
@@ -106,6 +113,11 @@ class Batcher:
         self._next = None
         runs.extend(itertools.islice(self._runs, self.size - 1))
         return Task(runs)  # type: ignore[arg-type]
+
+    @property
+    def retrying(self) -> bool:
+        """Whether tasks lost with a worker are queued (they are run one at a time, to find the culprit)."""
+        return bool(self._retry)
 
     def give_up(self, max_tries: int) -> list[Task]:
         """Takes out the queued tasks whose worker died on them more than ``max_tries`` times."""
@@ -132,7 +144,8 @@ def died_rows(task: Task) -> BatchResult:
     return BatchResult(rows, 0.0)
 
 
-def _timed_batch(runs: Sequence[Run]) -> tuple[BatchResult, float]:
+def timed_batch(runs: Sequence[Run]) -> tuple[BatchResult, float]:
+    """:func:`iiwa_mj.sweep.run_batch` and its wall time [s]: what a worker runs on a task."""
     started = time.perf_counter()
     result = run_batch(runs)
     return result, time.perf_counter() - started
@@ -142,12 +155,18 @@ class LocalEngine:
     """A pool of worker processes on this machine.
 
     A worker that dies (``BrokenProcessPool`` fails every pending task) costs
-    the tasks in flight only: the pool is started again and they are queued
-    again, each of their runs alone.
+    the tasks in flight only: the pool is started again and their runs are
+    queued again, each alone, and run one at a time until they are through,
+    so that a run that kills its worker is told from the runs that only
+    shared the pool with it. A run that kills its worker alone
+    :data:`MAX_RETRIES` + 1 times is a ``WorkerDied`` row (run again when the
+    sweep is resumed).
 
     Args:
         workers: Worker processes; every core if None.
         batch_size: Runs per task; adapted to about :data:`TARGET_TASK_S` if None.
+        task: For fault tests: what a worker runs on a batch, returning its result and wall time
+            (a module-level function the workers can import); :func:`timed_batch` if None.
 
     Raises:
         InvalidInputError: Naming 'workers' or 'batch_size' when not a whole number >= 1.
@@ -155,7 +174,13 @@ class LocalEngine:
 
     name = "local"
 
-    def __init__(self, workers: int | None = None, batch_size: int | None = None) -> None:
+    def __init__(
+        self,
+        workers: int | None = None,
+        batch_size: int | None = None,
+        task: Callable[[Sequence[Run]], tuple[BatchResult, float]] | None = None,
+    ) -> None:
+        self._task = timed_batch if task is None else task
         if workers is None:
             self.workers = os.cpu_count() or 1
         else:
@@ -179,28 +204,39 @@ class LocalEngine:
         window = 2 * self.workers
         pool = self._pool()
         in_flight: dict[cf.Future[tuple[BatchResult, float]], Task] = {}
+        completed = 0
         try:
             while batcher or in_flight:
-                while batcher and len(in_flight) < window:
+                # Runs lost with a worker go one at a time, nothing beside them: a death is then theirs.
+                limit = 1 if batcher.retrying else window
+                broken = False
+                while batcher and len(in_flight) < limit:
                     task = batcher.next()
                     assert task is not None
-                    in_flight[pool.submit(_timed_batch, task.runs)] = task
-                finished, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
-                broken = False
-                for future in finished:
-                    task = in_flight.pop(future)
                     try:
-                        result, wall_s = future.result()
-                    except BrokenProcessPool:
+                        in_flight[pool.submit(self._task, task.runs)] = task
+                    except BrokenProcessPool:  # a worker died since the last wait: the pool takes no more
+                        batcher.retry(task, counted=False)
                         broken = True
-                        batcher.retry(task)
-                        continue
-                    batcher.observe(len(task.runs), wall_s)
-                    yield result
+                        break
+                if not broken:
+                    alone = len(in_flight) == 1
+                    finished, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
+                    for future in finished:
+                        task = in_flight.pop(future)
+                        try:
+                            result, wall_s = future.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            batcher.retry(task, counted=alone and len(task.runs) == 1)
+                            continue
+                        completed += 1
+                        batcher.observe(len(task.runs), wall_s)
+                        yield result
                 if broken:
                     # Every task still in flight is lost with the pool: queue them again, start a new pool.
                     for task in in_flight.values():
-                        batcher.retry(task)
+                        batcher.retry(task, counted=False)
                     in_flight.clear()
                     pool.shutdown(wait=True, cancel_futures=True)
                     self.restarts += 1
@@ -209,6 +245,12 @@ class LocalEngine:
                     )
                     pool = self._pool()
                     for task in batcher.give_up(MAX_RETRIES):
+                        if not completed:
+                            raise IiwaMjError(
+                                "every sweep worker died before finishing a run: called from a script, run_sweep "
+                                "must be under `if __name__ == '__main__':` (the pool's workers import the main "
+                                "module), or the model crashes MuJoCo; nothing was written for these runs"
+                            )
                         yield died_rows(task)
         finally:
             pool.shutdown(wait=False, cancel_futures=True)
