@@ -25,8 +25,11 @@ Engines (:mod:`iiwa_mj.engines`): a local process pool (the default) and Ray.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import fcntl
+import functools
 import hashlib
 import itertools
 import json
@@ -52,6 +55,7 @@ JOURNAL_FILE = "journal.jsonl"
 RESULTS_FILE = "results.csv"
 PARQUET_FILE = "results.parquet"
 SPEC_FILE = "sweep.json"
+LOCK_FILE = ".lock"
 
 SWEEP_VERSION = 1
 """Bumped when a row's meaning changes: a folder of another version is another sweep."""
@@ -85,8 +89,15 @@ _DEFAULTS = {f.name: f.default for f in dataclasses.fields(RunConfig)}
 
 ERROR_COLUMNS = ("error_kind", "error")
 
-MAX_RUNS = 100_000_000
-"""Most runs a sweep may hold."""
+MAX_RUNS = 10_000_000
+"""Most runs a sweep may hold, checked before any axis is built (its runs are made as they are cut
+into tasks, never held at once)."""
+
+MAX_AXIS = 1_000_000
+"""Most goals, or starts, a sweep may hold: an axis is held in memory (some 100 bytes a value)."""
+
+MAX_RANDOM_M = 100.0
+"""Largest coordinate or radius [m] of a goal grid, box or shell: far past any arm's reach."""
 
 BOX_DEFAULT = (-0.8, 0.8, -0.8, 0.8, 0.1, 1.0)
 """The default box of ``--goals-random`` [m]: around the iiwa's shoulder, above the floor."""
@@ -121,9 +132,54 @@ class Run:
 
 
 def run_id(inputs: dict[str, object]) -> str:
-    """A stable id of a run's inputs: the first 16 hex digits of the SHA-256 of their canonical JSON."""
-    text = json.dumps(inputs, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    """A stable id of a run's inputs: the first 16 hex digits of the SHA-256 of their canonical JSON.
+
+    The arm enters by :func:`arm_identity` (its model's content, not its path), and a swept value
+    enters as the type RunConfig gives it (``0`` and ``0.0`` are the same r); a value equal to its
+    default is left out of the inputs altogether (:meth:`SweepSpec.runs`), so stating a default
+    changes no id.
+
+    Raises:
+        InvalidInputError: If an input is not finite (JSON has no NaN).
+    """
+    keyed = dict(inputs)
+    if isinstance(keyed.get("arm"), dict):
+        keyed["arm"] = arm_identity(ArmSpec.from_dict(keyed["arm"]))  # type: ignore[arg-type]
+    try:
+        text = json.dumps(keyed, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    except ValueError as err:
+        raise InvalidInputError(
+            "goals", f"a run's inputs hold a NaN or infinity ({err}); accepted: finite numbers"
+        ) from err
     return hashlib.sha256(f"v{SWEEP_VERSION}:{text}".encode()).hexdigest()[:16]
+
+
+def arm_identity(spec: ArmSpec) -> str:
+    """What an arm is, for ids: a hash of its compiled model (MuJoCo's binary of it: every included file
+    and asset in it) and of the spec's values, not of the paths they were read from.
+
+    The same model from another folder, or another checkout, is the same arm; the same path with
+    the file edited is another (kept per file stamp: an edit is seen).
+    """
+    stamp = None
+    if spec.model is not None:
+        with contextlib.suppress(OSError):
+            stat = os.stat(spec.model)
+            stamp = (stat.st_mtime_ns, stat.st_size)
+    return _arm_identity(spec, stamp)
+
+
+@functools.lru_cache(maxsize=64)
+def _arm_identity(spec: ArmSpec, stamp: tuple[int, int] | None) -> str:
+    values = {k: v for k, v in spec.to_dict().items() if k not in ("model", "profile", "name")}
+    digest = hashlib.sha256(json.dumps(values, sort_keys=True).encode())
+    if not spec.builtin:
+        arm = load_arm(spec)
+        size = mujoco.mj_sizeModel(arm.model)
+        buffer = np.zeros(size, dtype=np.uint8)
+        mujoco.mj_saveModel(arm.model, None, buffer)
+        digest.update(buffer.tobytes())
+    return digest.hexdigest()[:16]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,7 +224,10 @@ class SweepSpec:
                 f"{len(self.starts)} starts to pair with {len(self.goals)} goals; accepted: as many starts as goals",
             )
         if self.count > MAX_RUNS:
-            raise InvalidInputError("sweep", f"{self.count} runs; accepted: at most {MAX_RUNS}")
+            raise InvalidInputError(
+                "goals",
+                f"the sweep holds {self.count} runs; accepted: at most {MAX_RUNS} (fewer goals, starts or values)",
+            )
 
     @property
     def count(self) -> int:
@@ -195,7 +254,10 @@ class SweepSpec:
                         "q0": None if start is None else [float(x) for x in start],  # type: ignore[attr-defined]
                         "seed": self.seed,
                     }
-                    inputs.update(zip(names, values, strict=True))
+                    for field, value in zip(names, values, strict=True):
+                        value = normalized(field, value)
+                        if value != _DEFAULTS[field]:  # a default stated or not is the same run
+                            inputs[field] = value
                     yield Run(run_id(inputs), inputs)
 
     def to_dict(self) -> dict[str, object]:
@@ -205,14 +267,40 @@ class SweepSpec:
             "goals": [list(g) for g in self.goals],
             "starts": [None if s is None else list(s) for s in self.starts],
             "arms": [a.to_dict() for a in self.arms],
-            "params": [[field, list(values)] for field, values in self.params],
+            "params": [[field, [normalized(field, v) for v in values]] for field, values in self.params],
             "seed": self.seed,
             "pair_starts": self.pair_starts,
         }
 
     def digest(self) -> str:
-        """A hash of the whole sweep: a folder holds the journal of one sweep only."""
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+        """A hash of the whole sweep, its arms by content: a folder holds the journal of one sweep only."""
+        keyed = self.to_dict()
+        keyed["arms"] = [arm_identity(a) for a in self.arms]
+        # An axis of the one default value is no axis: the same runs, the same sweep.
+        keyed["params"] = [p for p in keyed["params"] if p[1] != [_DEFAULTS[p[0]]]]  # type: ignore[index, union-attr]
+        return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def normalized(field: str, value: object) -> object:
+    """A swept value as RunConfig holds it: ``rate_hz`` an int, ``fixture`` a string, the rest floats.
+
+    Raises:
+        InvalidInputError: Naming the field when the value is not of its kind.
+    """
+    try:
+        if field == "fixture":
+            if not isinstance(value, str):
+                raise TypeError(value)
+            return value
+        if isinstance(value, bool):
+            raise TypeError(value)
+        if field == "rate_hz":
+            number = float(value)  # type: ignore[arg-type]
+            return int(number) if number.is_integer() else number
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as err:
+        kind = "a string" if field == "fixture" else "a number"
+        raise InvalidInputError(field, f"{value!r}; accepted: {kind}") from err
 
 
 # --- the axes ---------------------------------------------------------------------------------------
@@ -228,16 +316,20 @@ def goals_grid(values: Sequence[float]) -> tuple[tuple[float, float, float], ...
         raise InvalidInputError("goals_grid", f"{len(values)} numbers; accepted: X0 X1 NX Y0 Y1 NY Z0 Z1 NZ")
     axes = []
     for i, name in enumerate("xyz"):
-        lo = finite_number(values[3 * i], "goals_grid", unit="m")
-        hi = finite_number(values[3 * i + 1], "goals_grid", unit="m")
+        lo = finite_number(values[3 * i], "goals_grid", minimum=-MAX_RANDOM_M, maximum=MAX_RANDOM_M, unit="m")
+        hi = finite_number(values[3 * i + 1], "goals_grid", minimum=-MAX_RANDOM_M, maximum=MAX_RANDOM_M, unit="m")
         try:
-            n = whole_number(values[3 * i + 2], "goals_grid", minimum=1, maximum=100_000)
+            n = whole_number(values[3 * i + 2], "goals_grid", minimum=1, maximum=MAX_RUNS)
         except InvalidInputError as err:
             raise InvalidInputError(
                 "goals_grid", f"N{name.upper()} = {values[3 * i + 2]!r}; accepted: a whole number of points >= 1"
             ) from err
-        axes.append(np.linspace(lo, hi, n))
-    return tuple((float(x), float(y), float(z)) for x, y, z in itertools.product(*axes))
+        axes.append((lo, hi, n))
+    count = math.prod(n for _, _, n in axes)
+    if count > MAX_RUNS:
+        raise InvalidInputError("goals_grid", f"{count} points; accepted: at most {MAX_AXIS} goals")
+    grids = [np.linspace(lo, hi, n) for lo, hi, n in axes]
+    return tuple((float(x), float(y), float(z)) for x, y, z in itertools.product(*grids))
 
 
 def goals_csv(path: str | Path) -> tuple[tuple[float, float, float], ...]:
@@ -384,6 +476,12 @@ def build_spec(options: dict[str, object], base: Path | None = None) -> SweepSpe
         return first_arm
 
     kind = given[0]
+    for option in ("goals_box", "goals_shell"):
+        if options.get(option) is not None and kind != "goals_random":
+            raise InvalidInputError(option, "shapes --goals-random; accepted: with --goals-random N only")
+    if options.get("goals_box") is not None and options.get("goals_shell") is not None:
+        raise InvalidInputError("goals_shell", "--goals-box and --goals-shell both given; accepted: one of them")
+    _check_count(options, kind)
     # Each random axis draws from its own stream of the seed: adding starts leaves the goals as they were.
     goal_rng, start_rng = (np.random.default_rng([seed, stream]) for stream in (1, 2))
     if kind == "goal":
@@ -396,13 +494,18 @@ def build_spec(options: dict[str, object], base: Path | None = None) -> SweepSpe
     elif kind == "goals_random":
         n = whole_number(options["goals_random"], "goals_random", minimum=1, maximum=MAX_RUNS)
         if options.get("goals_shell") is not None:
-            r0, r1 = (finite_number(v, "goals_shell", minimum=0.0, unit="m") for v in options["goals_shell"])  # type: ignore[union-attr]
+            r0, r1 = (
+                finite_number(v, "goals_shell", minimum=0.0, maximum=MAX_RANDOM_M, unit="m")
+                for v in options["goals_shell"]
+            )  # type: ignore[union-attr]
             if not r0 < r1:
                 raise InvalidInputError("goals_shell", f"[{r0:g}, {r1:g}]; accepted: R0 < R1 [m]")
             goals = goals_random_shell(n, r0, r1, arm_model().shoulder, goal_rng)
         else:
             box = options.get("goals_box") or BOX_DEFAULT
-            box = tuple(finite_number(v, "goals_box", unit="m") for v in box)  # type: ignore[union-attr]
+            box = tuple(
+                finite_number(v, "goals_box", minimum=-MAX_RANDOM_M, maximum=MAX_RANDOM_M, unit="m") for v in box
+            )  # type: ignore[union-attr]
             if len(box) != 6 or not all(box[2 * i] <= box[2 * i + 1] for i in range(3)):
                 raise InvalidInputError("goals_box", f"{list(box)}; accepted: X0 X1 Y0 Y1 Z0 Z1 with X0 <= X1 ...")
             goals = goals_random_box(n, box, goal_rng)
@@ -413,9 +516,10 @@ def build_spec(options: dict[str, object], base: Path | None = None) -> SweepSpe
     if options.get("q0") is not None and options.get("starts_random") is not None:
         raise InvalidInputError("starts", "--q0 and --starts-random both given; accepted: one of them")
     if options.get("q0") is not None:
-        starts = tuple(tuple(float(x) for x in q) for q in options["q0"])  # type: ignore[union-attr]
-        if not starts:
+        given_starts = list(options["q0"])  # type: ignore[call-overload]
+        if not given_starts:
             raise InvalidInputError("q0", "no starts; accepted: one or more")
+        starts = tuple(tuple(finite_vector(q, "q0", len(q), "rad").tolist()) for q in given_starts)
     elif options.get("starts_random") is not None:
         n = whole_number(options["starts_random"], "starts_random", minimum=1, maximum=MAX_RUNS)
         starts = starts_random(arm_model(), n, start_rng)
@@ -431,6 +535,56 @@ def build_spec(options: dict[str, object], base: Path | None = None) -> SweepSpe
         seed=seed,
         pair_starts=bool(options.get("pair_starts", False)),
     )
+
+
+def _check_count(options: dict[str, object], kind: str) -> None:
+    """Refuses a sweep of more than MAX_RUNS runs before any axis is drawn or built."""
+    if kind == "goals_grid":
+        values = list(options["goals_grid"])  # type: ignore[call-overload]
+        counts = [values[i] for i in (2, 5, 8)] if len(values) == 9 else [1]
+        goals = math.prod(int(c) if isinstance(c, int | float) and math.isfinite(c) and c > 0 else 1 for c in counts)
+    elif kind in ("goals_random", "goals_reachable"):
+        n = options[kind]
+        goals = int(n) if isinstance(n, int | float) and math.isfinite(n) and n > 0 else 1
+    elif kind == "goal":
+        goals = len(options["goal"])  # type: ignore[arg-type]
+    else:
+        return  # a CSV: its rows are read, and counted by SweepSpec
+    starts = options.get("starts_random") or len(options.get("q0") or [None])  # type: ignore[arg-type]
+    starts = int(starts) if isinstance(starts, int | float) and math.isfinite(starts) and starts > 0 else 1
+    places = goals if options.get("pair_starts") else goals * starts
+    params = dict(options.get("params") or {})  # type: ignore[call-overload]
+    values = math.prod(len(v) if isinstance(v, list | tuple) else 1 for v in params.values())
+    arms = len(options.get("arms") or (None,))  # type: ignore[arg-type]
+    if goals > MAX_AXIS or starts > MAX_AXIS:
+        field, what, n = (kind, "goals", goals) if goals > MAX_AXIS else ("starts_random", "starts", starts)
+        raise InvalidInputError(
+            field, f"{n} {what}; accepted: at most {MAX_AXIS} (more runs: add values of a parameter)"
+        )
+    if places * values * arms > MAX_RUNS:
+        raise InvalidInputError(
+            kind,
+            f"the sweep would hold {places * values * arms} runs; accepted: at most {MAX_RUNS} "
+            "(fewer goals, starts or values)",
+        )
+
+
+def _numbers(path: Path, key: str, value: object, count: int | None = None) -> list[float]:
+    """A sweep file's list of numbers, checked (bools and strings refused)."""
+    if (
+        not isinstance(value, list)
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        or (count is not None and len(value) != count)
+    ):
+        size = f"{count} numbers" if count is not None else "a list of numbers"
+        raise InvalidInputError("file", f"{path}: {key} = {value!r}; accepted: {size}")
+    return [float(v) for v in value]
+
+
+def _count(path: Path, key: str, value: object) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise InvalidInputError("file", f"{path}: {key} = {value!r}; accepted: a whole number >= 1")
+    return value
 
 
 def load_sweep_file(path: str | Path) -> dict[str, object]:
@@ -456,7 +610,13 @@ def load_sweep_file(path: str | Path) -> dict[str, object]:
     for key in values:
         if key not in SWEEP_FILE_KEYS:
             raise InvalidInputError("file", f"{path}: unknown key {key!r}; {accepted}")
-    options: dict[str, object] = {"seed": values.get("seed", 0), "pair_starts": values.get("pair_starts", False)}
+    pair = values.get("pair_starts", False)
+    if not isinstance(pair, bool):
+        raise InvalidInputError("file", f"{path}: pair_starts = {pair!r}; accepted: true or false")
+    seed = values.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise InvalidInputError("file", f"{path}: seed = {seed!r}; accepted: a whole number >= 0")
+    options: dict[str, object] = {"seed": seed, "pair_starts": pair}
     goals = values.get("goals", {})
     known_goals = {
         "list": "goal",
@@ -472,6 +632,18 @@ def load_sweep_file(path: str | Path) -> dict[str, object]:
     for key, value in goals.items():
         if key not in known_goals:
             raise InvalidInputError("file", f"{path}: unknown key goals.{key}; accepted: {list(known_goals)}")
+        if key == "list":
+            if not isinstance(value, list) or not value:
+                raise InvalidInputError("file", f"{path}: goals.list = {value!r}; accepted: a list of [x, y, z]")
+            value = [_numbers(path, "goals.list[]", g, 3) for g in value]
+        elif key == "csv":
+            if not isinstance(value, str):
+                raise InvalidInputError("file", f"{path}: goals.csv = {value!r}; accepted: a file name")
+            value = str(Path(value) if Path(value).is_absolute() else path.parent / value)  # beside the file
+        elif key in ("random", "reachable"):
+            value = _count(path, f"goals.{key}", value)
+        else:
+            value = _numbers(path, f"goals.{key}", value, {"grid": 9, "box": 6, "shell": 2}[key])
         options[known_goals[key]] = value
     starts = values.get("starts", {})
     for key, value in starts.items() if isinstance(starts, dict) else [("?", starts)]:
@@ -619,30 +791,65 @@ class Journal:
         self.path = self.out_dir / JOURNAL_FILE
         check_out_dir(self.out_dir, spec)
         self._file = None
+        self._lock: int | None = None
+
+    def rows(self) -> Iterator[tuple[int, dict[str, object]]]:
+        """Every whole row of the journal with its byte offset; a torn or garbled line is skipped."""
+        if not self.path.exists():
+            return
+        with self.path.open("rb") as f:
+            offset = 0
+            for line in f:
+                start, offset = offset, offset + len(line)
+                if not line.endswith(b"\n"):
+                    continue  # the row in flight when the sweep was killed: it is run again
+                try:
+                    row = json.loads(line)
+                except ValueError:
+                    logger.warning("%s: an unreadable line at byte %d is skipped", self.path, start)
+                    continue
+                if isinstance(row, dict) and isinstance(row.get("id"), str):
+                    yield start, row
+
+    def chosen(self) -> dict[str, tuple[int, dict[str, object]]]:
+        """The row that stands for each id: its last real one (a ``WorkerDied`` row only if it has no other)."""
+        chosen: dict[str, tuple[int, dict[str, object]]] = {}
+        for offset, row in self.rows():
+            previous = chosen.get(row["id"])  # type: ignore[arg-type]
+            if previous is None or _died(previous[1]) or not _died(row):
+                chosen[row["id"]] = (offset, row)  # type: ignore[index]
+        return chosen
 
     def done_ids(self) -> set[str]:
-        """The ids of the rows already in the journal (a truncated last line, from a kill, is dropped)."""
-        done: set[str] = set()
-        if not self.path.exists():
-            return done
-        with self.path.open("rb") as f:
-            for line in f:
-                if not line.endswith(b"\n"):
-                    break  # the row in flight when the sweep was killed: it is run again
-                try:
-                    done.add(json.loads(line)["id"])
-                except (ValueError, KeyError):
-                    break
-        return done
+        """The ids already done: every id with a row that is not ``WorkerDied`` (those are run again)."""
+        return {run for run, (_, row) in self.chosen().items() if not _died(row)}
 
     def open(self) -> None:
-        """Starts (or resumes) the journal: writes sweep.json, drops a torn last line, opens for appending."""
+        """Starts (or resumes) the journal: locks the folder, writes sweep.json, drops a torn last line.
+
+        Raises:
+            InvalidInputError: Naming 'out' when another sweep holds the folder's lock, or wrote
+                another sweep.json there meanwhile.
+        """
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._lock = os.open(self.out_dir / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            os.close(self._lock)
+            self._lock = None
+            raise InvalidInputError(
+                "out", f"{self.out_dir} is being written by another sweep now; accepted: another folder, or wait"
+            ) from err
         spec_path = self.out_dir / SPEC_FILE
-        if not spec_path.exists():
-            tmp = spec_path.with_suffix(".partial")
-            tmp.write_text(json.dumps({"digest": self.spec.digest(), "spec": self.spec.to_dict()}, indent=1) + "\n")
-            os.replace(tmp, spec_path)
+        record = {"digest": self.spec.digest(), "versions": package_versions(), "spec": self.spec.to_dict()}
+        try:
+            fd = os.open(spec_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            check_out_dir(self.out_dir, self.spec)  # written by another process since: the same sweep?
+        else:
+            with os.fdopen(fd, "w") as f:
+                f.write(json.dumps(record, indent=1) + "\n")
         self._truncate_torn_tail()
         self._file = self.path.open("a", encoding="utf-8")
 
@@ -664,10 +871,13 @@ class Journal:
         os.fsync(self._file.fileno())
 
     def close(self) -> None:
-        """Closes the journal (idempotent)."""
+        """Closes the journal and releases the folder (idempotent)."""
         if self._file is not None:
             self._file.close()
             self._file = None
+        if self._lock is not None:
+            os.close(self._lock)  # releases the flock
+            self._lock = None
 
     def write_results(self) -> list[Path]:
         """Writes results.csv (and results.parquet with pyarrow) from the journal, sorted by id, one row per id.
@@ -678,29 +888,28 @@ class Journal:
         Returns:
             The files written.
         """
-        offsets: dict[str, int] = {}
+        ids = {run.id for run in self.spec.runs()}  # only this sweep's rows, whatever else got in
+        offsets = {run: offset for run, (offset, _) in self.chosen().items() if run in ids}
         columns: dict[str, None] = dict.fromkeys(["id", *INPUT_COLUMNS])
         extra: dict[str, None] = {}
-        with self.path.open("rb") as f:
-            offset = 0
-            for line in f:
-                row = json.loads(line)
-                offsets.setdefault(row["id"], offset)  # a run retried after a kill may be there twice
-                extra.update(dict.fromkeys(k for k in row if k.startswith("q0_")))
-                offset += len(line)
+        for _, row in self.rows():
+            extra.update(dict.fromkeys(k for k in row if k.startswith("q0_")))
         columns.update(dict.fromkeys(sorted(extra, key=lambda k: int(k[3:]))))
         columns.update(dict.fromkeys([*SUMMARY_COLUMNS, *ERROR_COLUMNS]))
         header = list(columns)
         out = self.out_dir / RESULTS_FILE
         tmp = out.with_suffix(".partial")
-        with self.path.open("rb") as journal, tmp.open("w", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=header, extrasaction="ignore", lineterminator="\n")
-            writer.writeheader()
-            for run in sorted(offsets):
-                journal.seek(offsets[run])
-                row = json.loads(journal.readline())
-                writer.writerow({k: _cell(v) for k, v in row.items()})
-        os.replace(tmp, out)
+        try:
+            with self.path.open("rb") as journal, tmp.open("w", newline="", encoding="utf-8") as f:
+                writer = csv.DictWriter(f, fieldnames=header, extrasaction="ignore", lineterminator="\n")
+                writer.writeheader()
+                for run in sorted(offsets):
+                    journal.seek(offsets[run])
+                    row = json.loads(journal.readline())
+                    writer.writerow({k: _cell(v) for k, v in row.items()})
+            os.replace(tmp, out)
+        finally:
+            tmp.unlink(missing_ok=True)
         written = [out]
         parquet = _write_parquet(out, self.out_dir / PARQUET_FILE)
         if parquet is not None:
@@ -725,9 +934,29 @@ def _write_parquet(csv_path: Path, out: Path) -> Path | None:
         return None
     table = pacsv.read_csv(csv_path)
     tmp = out.with_suffix(".partial")
-    pq.write_table(table, tmp)
-    os.replace(tmp, out)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
     return out
+
+
+def _died(row: dict[str, object]) -> bool:
+    return row.get("error_kind") == "WorkerDied"
+
+
+def package_versions() -> dict[str, str]:
+    """The versions a row depends on: iiwa-mj and the libraries that compute it."""
+    import importlib.metadata
+
+    versions = {}
+    for dist in ("iiwa-mj", "mujoco", "osqp", "numpy", "scipy"):
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = "none"
+    return versions
 
 
 def check_out_dir(out_dir: Path, spec: SweepSpec) -> None:
@@ -753,6 +982,13 @@ def check_out_dir(out_dir: Path, spec: SweepSpec) -> None:
                 "out",
                 f"{out_dir} holds another sweep's journal (sweep {digest}, this one {spec.digest()}); "
                 "accepted: a new folder, or this same sweep to resume it",
+            )
+        recorded = json.loads(spec_path.read_text()).get("versions")
+        if recorded is not None and recorded != package_versions():
+            raise InvalidInputError(
+                "out",
+                f"{out_dir}'s rows were made with {recorded}, this is {package_versions()}: resumed, the table "
+                "would mix rows of two versions; accepted: a new folder, or the versions it was made with",
             )
     elif (out_dir / JOURNAL_FILE).exists():
         raise InvalidInputError("out", f"{out_dir} holds a journal of no known sweep; accepted: a new folder")
@@ -813,18 +1049,12 @@ class SweepReport:
         ]
 
 
-def status_counts(journal_path: Path) -> dict[str, int]:
-    """Rows of the journal by status, each id once (``error`` for runs that raised)."""
+def status_counts(journal: Journal) -> dict[str, int]:
+    """The journal's rows by status, each id of the sweep once (``error`` for runs that raised)."""
     counts: dict[str, int] = {}
-    seen: set[str] = set()
-    if not journal_path.exists():
-        return counts
-    with journal_path.open("rb") as f:
-        for line in f:
-            row = json.loads(line)
-            if row["id"] in seen:
-                continue
-            seen.add(row["id"])
+    ids = {run.id for run in journal.spec.runs()}
+    for run, (_, row) in journal.chosen().items():
+        if run in ids:
             key = "error" if row.get("error_kind") else str(row.get("status"))
             counts[key] = counts.get(key, 0) + 1
     order = [*RUN_STATUSES, "error"]
@@ -858,7 +1088,7 @@ def run_sweep(
     out_dir: Path,
     *,
     engine: object = None,
-    progress: bool = True,
+    progress: bool = False,
 ) -> SweepReport:
     """Runs every run of ``spec`` not yet in ``out_dir``'s journal, then writes the results table.
 
@@ -866,7 +1096,7 @@ def run_sweep(
         spec: The sweep.
         out_dir: Its folder (``journal.jsonl``, ``sweep.json``, ``results.csv``).
         engine: An engine of :mod:`iiwa_mj.engines`; a local pool of every core if None.
-        progress: Show progress on stderr (tqdm).
+        progress: Show progress on stderr (tqdm); the CLI turns it on.
 
     Returns:
         How it went.
@@ -912,7 +1142,7 @@ def run_sweep(
         runs=spec.count,
         skipped=len(done),
         ran=ran,
-        statuses=status_counts(journal.path),
+        statuses=status_counts(journal),
         wall_s=time.perf_counter() - started,
         cpu_s=cpu_s,
         startup_s=first_result,
