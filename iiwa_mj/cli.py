@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import itertools
 import json
@@ -78,6 +79,7 @@ FIELD_FLAGS: dict[str, str] = {
     "ticks": "--ticks",
     "warmup": "--warmup",
     "compare": "--compare",
+    "json": "--json",
     "peer": "--peer",
     "width": "--width",
     "height": "--height",
@@ -102,7 +104,7 @@ FIELD_FLAGS: dict[str, str] = {
     "workers": "--workers",
     "batch_size": "--batch",
     "address": "--address",
-    "sweep": "--out",
+    "arms": "--arm",
     "sweep_dir": "DIR",
 }
 """The library's field names (``InvalidInputError.field``) as the flags a user typed."""
@@ -661,6 +663,7 @@ def _check_out_dir(
             if not path.is_dir():
                 raise InvalidInputError("out", f"{path} is a file; accepted: a folder path (new or existing)")
             break
+    _probe_folder(out, "out")
     if overwrite:
         return
     for sub in subfolders:
@@ -672,6 +675,32 @@ def _check_out_dir(
                 f"{folder} already holds {what} ({', '.join(found)}); accepted: another folder, or --overwrite "
                 "to replace it once the new one is complete",
             )
+
+
+def _probe_folder(folder: Path, field: str) -> None:
+    """Refuses a folder that cannot be made or written, before any work; leaves nothing behind.
+
+    Raises:
+        InvalidInputError: Naming ``field``, the folder and the system's reason.
+    """
+    folder = Path(folder)
+    made: list[Path] = []
+    try:
+        for path in reversed([folder, *folder.parents]):
+            if not path.exists():
+                path.mkdir()
+                made.append(path)
+        probe = folder / f".iiwa-mj-probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise InvalidInputError(
+            field, f"{folder} cannot be written ({err.strerror or err}); accepted: a folder you may write"
+        ) from err
+    finally:
+        for path in reversed(made):
+            with contextlib.suppress(OSError):
+                path.rmdir()
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -753,6 +782,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.json is not None:
+        if Path(args.json).is_dir():
+            raise InvalidInputError("json", f"{args.json} is a folder; accepted: a file path")
+        _probe_folder(Path(args.json).parent, "json")
     baseline = None
     if args.compare is not None:
         try:
@@ -777,6 +810,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print()
         print(format_comparison(result, baseline))
     if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(_json_ready(result), indent=2) + "\n")
         print(f"saved to {args.json}")
     return 0
@@ -836,6 +870,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     spec = build_spec(_sweep_options(args), base=Path.cwd())
     check_runs(spec)
     check_out_dir(args.out, spec)
+    _probe_folder(args.out, "out")
     if args.dry_run:
         print(f"{spec.count} runs into {args.out}/")
         for run in itertools.islice(spec.runs(), 10):
@@ -921,6 +956,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # flushes stdout into the closed pipe (the recipe of Python's signal docs).
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_FAILED
+    except OSError as err:  # the disk full, a folder taken away: one line, no traceback
+        print(f"iiwa-mj: error: {err}", file=sys.stderr)
         return EXIT_FAILED
     except IiwaMjError as err:
         print(error_line(err), file=sys.stderr)

@@ -327,6 +327,7 @@ class ClosedLoop:
                     controller.set_goal(goal_source.position)
                     if arm.goal_mocap_id >= 0:
                         data.mocap_pos[arm.goal_mocap_id] = goal
+                    stall.restart(k, _distance(true_tip, goal))  # a new goal: progress is counted from it
                 error = _distance(true_tip, goal)
                 self.error = error
                 physics.check(error, k)
@@ -532,7 +533,7 @@ class PhysicsWatch:
             raise InvalidInputError(
                 "goal",
                 f"the tip's distance to the goal is {error_m} at t = {t:.4f} s while the arm's state is finite; "
-                "accepted: finite goals within 10 times the arm's reach of its shoulder",
+                "accepted: a goal the arm can mean (within ten times its reach, for a run's goal)",
             )
         if not warned:
             raise SimulationError(

@@ -120,6 +120,13 @@ class StallWatch:
         self.last_progress_ratio = math.inf
         """Progress over the last window as a fraction of the asked-for progress."""
 
+    def restart(self, tick: int, error_m: float) -> None:
+        """Starts the rule afresh from ``tick`` (a new goal): no window counts before it."""
+        self.next_check = tick + self.window_ticks
+        self._last_error = error_m
+        self.flat_windows = 0
+        self.last_progress_ratio = math.inf
+
     def stalled(self, error_m: float) -> bool:
         """Checks the rule at a check tick (when the tick index equals ``next_check``) and moves on a window.
 
