@@ -32,7 +32,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from iiwa_mj.cli import FIELD_FLAGS, main
+from iiwa_mj.cli import main
 from iiwa_mj.record import RUN_STATUSES, save_run
 from iiwa_mj.scenarios import SCENARIOS
 from iiwa_mj.simulation import simulate
@@ -110,6 +110,17 @@ RENDER_FLAGS: dict[str, tuple[list[str], bool]] = {
     "--speedup": (["1"], False),
 }
 
+CONFLICTS: dict[str, tuple[str, ...]] = {
+    "--q-lower": ("--q0", "--q-upper"),
+    "--q-upper": ("--q0", "--q-lower"),
+    "--rate": ("--gain", "--max-time"),
+    "--q0": ("--q0",),
+}
+"""Flags whose values are checked against another's: an error may name that one instead."""
+
+PHYSICS_FLAGS = frozenset({"--push"})
+"""The flags whose values may make the physics fault (exit 1): a force the simulation cannot take."""
+
 SEEN: dict[str, collections.Counter[int]] = collections.defaultdict(collections.Counter)
 """Exit codes seen, by command and flag."""
 
@@ -140,10 +151,12 @@ def check_cli(args: list[str], flag: str, key: str, json_out: bool = True) -> in
             assert lines == [], (args, lines)  # bench and render report progress on stderr
     elif status == 2:
         assert len(lines) == 1 and lines[0].startswith("iiwa-mj"), (args, lines)
-        # The drawn flag, or one it conflicts with (drawn limits that leave out the default start name --q0).
-        flags = {flag, *(f.split()[0] for f in FIELD_FLAGS.values())}
+        # The drawn flag, or one it is checked against (drawn limits that leave out the start name --q0).
+        flags = {flag, *CONFLICTS.get(flag, ())}
         assert any(f"error: {f}" in lines[0] or f"argument {f}" in lines[0] for f in flags), (args, lines)
     elif status == 1:
+        # Only a force can make the physics fault; any other flag's value is input, never blamed on it.
+        assert flag in PHYSICS_FLAGS, (args, lines)
         assert len(lines) == 1 and ("physics" in lines[0] or "MuJoCo" in lines[0]), (args, lines)
     else:
         pytest.fail(f"exit {status} for {args}: {lines}")
@@ -229,6 +242,47 @@ def test_bench_answers_every_value_of_its_numeric_flags(flag: str) -> None:
     @given(drawn)
     def check(values: list[str]) -> None:
         check_cli(_args(BENCH, flag, values), flag, f"bench {flag}", json_out=False)
+
+    check()
+
+
+SWEEP = ["sweep", "--out", "/nonexistent-never-written", "--dry-run"]
+SWEEP_FLAGS: dict[str, tuple[list[str], bool, list[str]]] = {
+    "--goal": (["-0.5", "0", "0.3"], False, []),
+    "--q0": (["0", "0", "0", "1.57", "0", "-1.57", "0"], False, ["--goal", "-0.5", "0", "0.3"]),
+    "--goals-grid": (["-0.5", "0.5", "2", "-0.5", "0.5", "2", "0.3", "0.3", "1"], True, []),
+    "--goals-random": (["3"], True, []),
+    "--goals-box": (["-0.5", "0.5", "-0.5", "0.5", "0.2", "0.6"], False, ["--goals-random", "3"]),
+    "--goals-shell": (["0.3", "0.6"], False, ["--goals-random", "3"]),
+    "--r": (["0", "1"], False, ["--goal", "-0.5", "0", "0.3"]),
+    "--max-time": (["1", "2"], False, ["--goal", "-0.5", "0", "0.3"]),
+    "--seed": (["0"], True, ["--goals-random", "2"]),
+}
+"""``sweep``'s numeric flags (its run counts and axes), with ``--dry-run``: the sweep is built, nothing run."""
+
+
+def _refused_or_small(text: str) -> bool:
+    try:
+        value = float(text)
+    except ValueError:
+        return True
+    return not (value == value and 1000 < value <= 1_000_000)
+
+
+@pytest.mark.parametrize("flag", list(SWEEP_FLAGS))
+def test_sweep_answers_every_value_of_its_numeric_flags(flag: str) -> None:
+    """`iiwa-mj sweep --dry-run` with any values of one numeric flag exits 0 or 2 (naming it), never a traceback."""
+    default, integer, rest = SWEEP_FLAGS[flag]
+    drawn = numbers(default, integer)
+    if flag == "--goals-random":  # counts a sweep takes (up to 10^6 goals) are slow to draw: small or refused ones
+        drawn = st.one_of(drawn.filter(lambda v: _refused_or_small(v[0])), st.integers(-3, 40).map(lambda v: [str(v)]))
+
+    @settings(PROPERTY, max_examples=max(10, EXAMPLES // 2))
+    @given(drawn)
+    def check(values: list[str]) -> None:
+        args = [*SWEEP, *rest, flag, *values]
+        status = check_cli(args, flag, f"sweep {flag}", json_out=False)
+        assert status in (0, 2)
 
     check()
 

@@ -361,3 +361,58 @@ def test_a_bad_sweep_file_and_an_unreachable_cluster_are_refused_by_the_cli(tmp_
     assert status == 2 and stdout == "" and stderr.count("\n") == 1
     assert stderr.startswith("iiwa-mj: error: --address:")
     assert not out.exists()
+
+
+def test_a_run_that_kills_its_worker_is_one_worker_died_row_and_is_retried_on_resume(
+    tmp_path: Path, small_table: bytes
+) -> None:
+    """Only the run that kills its worker becomes a WorkerDied row (its pool-mates run); a resume runs it again."""
+    import functools
+
+    from tests.sweep_faults import kill_on
+
+    spec = build_spec(SMALL)
+    culprit = sorted(r.id for r in spec.runs())[3]
+    engine = LocalEngine(workers=2, batch_size=3, task=functools.partial(kill_on, culprit))
+    report = run_sweep(spec, tmp_path, engine=engine, progress=False)
+    rows = {r["id"]: r for r in _rows(tmp_path / RESULTS_FILE)}
+    died = [run for run, row in rows.items() if row["error_kind"]]
+    assert died == [culprit] and rows[culprit]["error_kind"] == "WorkerDied"
+    assert report.statuses.get("error") == 1 and len(rows) == 8
+    expected = {r["id"]: r for r in csv.DictReader(io.StringIO(small_table.decode()))}
+    assert all(rows[run] == expected[run] for run in rows if run != culprit)
+    # Resumed with a healthy worker, the WorkerDied run is run again and the table is complete.
+    again = run_sweep(spec, tmp_path, engine=LocalEngine(workers=1), progress=False)
+    assert (again.skipped, again.ran) == (7, 1)
+    assert (tmp_path / RESULTS_FILE).read_bytes() == small_table
+
+
+def test_ids_do_not_depend_on_where_the_arm_was_read_from_nor_on_stated_defaults(tmp_path: Path) -> None:
+    """The same profile from another folder, r given as 0 or 0.0, and a default stated or not: the same ids."""
+    import shutil
+
+    from iiwa_mj.profile import load_profile
+
+    here = REPO / "models" / "arms"
+    copy = tmp_path / "arms"
+    shutil.copytree(here, copy)
+    base = {"goal": [[0.3, 0.2, 0.4]], "params": {"r": [0, 1]}}
+    a = build_spec({**base, "arms": (load_profile(here / "ur5e_like.toml"),)})
+    b = build_spec(
+        {**base, "params": {"r": [0.0, 1.0], "max_time_s": [10.0]}, "arms": (load_profile(copy / "ur5e_like.toml"),)}
+    )
+    assert [r.id for r in a.runs()] == [r.id for r in b.runs()] and a.digest() == b.digest()
+    (copy / "ur5e_like.xml").write_text((copy / "ur5e_like.xml").read_text().replace('kp="2000"', 'kp="2100"', 1))
+    c = build_spec({**base, "arms": (load_profile(copy / "ur5e_like.toml"),)})
+    assert {r.id for r in c.runs()}.isdisjoint(r.id for r in a.runs())  # the model changed: other runs
+
+
+def test_a_journal_with_a_garbled_line_still_gives_its_table(tmp_path: Path, small_table: bytes) -> None:
+    """A line of junk in the journal (two writers, a bad disk) is skipped: the table is the same."""
+    spec = build_spec(SMALL)
+    run_sweep(spec, tmp_path, engine=LocalEngine(workers=1), progress=False)
+    journal = tmp_path / JOURNAL_FILE
+    lines = journal.read_text().splitlines(keepends=True)
+    journal.write_text("".join(lines[:4]) + '{"id": "abc", "sta\n' + "".join(lines[4:]))
+    report = run_sweep(spec, tmp_path, engine=LocalEngine(workers=1), progress=False)
+    assert report.ran == 0 and (tmp_path / RESULTS_FILE).read_bytes() == small_table
