@@ -341,15 +341,7 @@ def bench_rate(
     """
     goals = bench_goals(arm)
     # The rate first: the default window is counted in its ticks.
-    config = RunConfig(
-        goal=goals[0],
-        r=r,
-        rate_hz=rate_hz,
-        fixture=fixture,
-        fixture_grid=fixture_grid,
-        arm=arm.spec,
-        tip_offset=tuple(arm.tip_offset.tolist()),
-    )
+    config = _arm_config(arm, goals[0], r, rate_hz, fixture, fixture_grid)
     ticks, warmup = check_window(*ticks_for(rate_hz, ticks, warmup))
     total = warmup + ticks
     period_ticks = max(1, int(round(goal_period_s * rate_hz)))
@@ -386,6 +378,21 @@ def bench_rate(
     return result, timer.q_rows, timer.goal_rows
 
 
+def _arm_config(
+    arm: ArmModel, goal: tuple[float, float, float], r: float, rate_hz: int, fixture: str, grid: tuple[int, int]
+) -> RunConfig:
+    """A run of ``arm`` (its spec and tip) to ``goal``."""
+    return RunConfig(
+        goal=goal,
+        r=r,
+        rate_hz=rate_hz,
+        fixture=fixture,
+        fixture_grid=grid,
+        arm=arm.spec,
+        tip_offset=tuple(arm.tip_offset.tolist()),
+    )
+
+
 def tracking_runs(arm: ArmModel) -> tuple[tuple[str, tuple[float, float, float], float], ...]:
     """The runs a benchmark's tracking check makes: ``(name, goal, r)``.
 
@@ -404,16 +411,7 @@ def tracking_at(arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[i
     """Runs :func:`tracking_runs` at ``rate_hz`` and sums up how they went."""
     ticks, final, after, limits, capture, slack, holds, converged = {}, 0.0, 0.0, 0, 0, 0, 0, 0
     for name, goal, r in tracking_runs(arm):
-        config = RunConfig(
-            goal=goal,
-            r=r,
-            rate_hz=rate_hz,
-            fixture=fixture,
-            fixture_grid=fixture_grid,
-            arm=arm.spec,
-            tip_offset=tuple(arm.tip_offset.tolist()),
-        )
-        result = simulate(config, arm)
+        result = simulate(_arm_config(arm, goal, r, rate_hz, fixture, fixture_grid), arm)
         rec, summary = result.record, result.summary
         assert rec is not None  # every tick kept
         ticks[name] = summary.ticks

@@ -816,45 +816,32 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+SWEEP_AXIS_OPTIONS = (
+    "goal",
+    "goals_csv",
+    "goals_grid",
+    "goals_random",
+    "goals_box",
+    "goals_shell",
+    "goals_reachable",
+    "q0",
+    "starts_random",
+)
+"""The sweep's axis options (``iiwa_mj.sweep.build_spec``'s keys), as argparse names them."""
+
+
 def _sweep_options(args: argparse.Namespace) -> dict[str, object]:
     from iiwa_mj.sweep import PARAMS, load_sweep_file
 
-    axis_flags = [
-        name
-        for name in (
-            "goal",
-            "goals_csv",
-            "goals_grid",
-            "goals_random",
-            "goals_box",
-            "goals_shell",
-            "goals_reachable",
-            "q0",
-            "starts_random",
-            "arm",
-            "seed",
-        )
-        if getattr(args, name) is not None
-    ] + [f"param_{f}" for f in PARAMS if getattr(args, f"param_{f}") is not None]
+    axis_flags = [name for name in (*SWEEP_AXIS_OPTIONS, "arm", "seed") if getattr(args, name) is not None] + [
+        f"param_{f}" for f in PARAMS if getattr(args, f"param_{f}") is not None
+    ]
     if args.file is not None:
         if axis_flags or args.pair_starts:
             flag = "--" + (axis_flags[0].removeprefix("param_") if axis_flags else "pair-starts").replace("_", "-")
             raise InvalidInputError("file", f"{flag} given with --file; accepted: the sweep in the file, or in flags")
         return load_sweep_file(args.file)
-    options: dict[str, object] = {
-        name: getattr(args, name)
-        for name in (
-            "goal",
-            "goals_csv",
-            "goals_grid",
-            "goals_random",
-            "goals_box",
-            "goals_shell",
-            "goals_reachable",
-            "q0",
-            "starts_random",
-        )
-    }
+    options: dict[str, object] = {name: getattr(args, name) for name in SWEEP_AXIS_OPTIONS}
     options["seed"] = 0 if args.seed is None else args.seed
     options["pair_starts"] = args.pair_starts
     options["params"] = {f: getattr(args, f"param_{f}") for f in PARAMS if getattr(args, f"param_{f}") is not None}

@@ -20,6 +20,7 @@ import os
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.sweep import SUMMARY_COLUMNS, BatchResult, Run, input_row, run_batch
@@ -257,6 +258,24 @@ class LocalEngine:
 
     def close(self) -> None:
         """Nothing held between runs (the pool lives for one :meth:`run`)."""
+
+
+def pool_worker_pids() -> list[int]:
+    """The process ids of this interpreter's local-pool workers (the children of its forkserver), for
+    measuring them (``scripts/sweep_memory.py``) or killing one (the tests); none before a pool ran."""
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver._forkserver, "_forkserver_pid", None)  # type: ignore[attr-defined]
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            if server is not None and ppid == server:
+                pids.append(int(entry.name))
+    return sorted(pids)
 
 
 def make_engine(

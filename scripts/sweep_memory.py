@@ -16,7 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from iiwa_mj.engines import LocalEngine
+from iiwa_mj.engines import LocalEngine, pool_worker_pids
 from iiwa_mj.sweep import build_spec, run_sweep
 
 
@@ -29,23 +29,6 @@ def rss_kib(pid: int | str = "self") -> int:
     except OSError:
         pass
     return -1
-
-
-def worker_pids() -> list[int]:
-    """The processes forked by this interpreter's forkserver: the pool's workers."""
-    from multiprocessing import forkserver
-
-    server = getattr(forkserver._forkserver, "_forkserver_pid", None)  # type: ignore[attr-defined]
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, ValueError, IndexError):
-                continue
-            if ppid == server:
-                pids.append(int(entry.name))
-    return sorted(pids)
 
 
 class SampledEngine(LocalEngine):
@@ -62,7 +45,7 @@ class SampledEngine(LocalEngine):
         for result in super().run(runs):
             done += len(result.rows)
             if done >= next_sample:
-                self.samples.append((done, rss_kib(), [rss_kib(p) for p in worker_pids()]))
+                self.samples.append((done, rss_kib(), [rss_kib(p) for p in pool_worker_pids()]))
                 next_sample += self.every
             yield result
 

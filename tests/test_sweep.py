@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from iiwa_mj.cli import main
-from iiwa_mj.engines import Batcher, LocalEngine
+from iiwa_mj.engines import Batcher, LocalEngine, pool_worker_pids
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sweep import (
     JOURNAL_FILE,
@@ -226,23 +226,6 @@ def test_dry_run_prints_the_count_and_first_runs_and_writes_nothing(tmp_path: Pa
     assert not out.exists()
 
 
-def _worker_pids() -> list[int]:
-    """The processes forked by this interpreter's multiprocessing forkserver (the pool's workers)."""
-    from multiprocessing import forkserver
-
-    server = forkserver._forkserver._forkserver_pid  # type: ignore[attr-defined]
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, ValueError, IndexError):
-                continue
-            if ppid == server:
-                pids.append(int(entry.name))
-    return pids
-
-
 def test_a_worker_killed_mid_run_loses_nothing(tmp_path: Path, small_table: bytes) -> None:
     """SIGKILL of a pool worker mid-sweep: the pool restarts, lost runs run again, every id is there once."""
     spec = build_spec({**SMALL, "params": {"r": [0.0, 1.0], "max_time_s": [1.0, 1.5]}})
@@ -254,7 +237,7 @@ def test_a_worker_killed_mid_run_loses_nothing(tmp_path: Path, small_table: byte
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not killed:
             if journal.exists() and journal.read_text().count("\n") >= 2:
-                pids = _worker_pids()
+                pids = pool_worker_pids()
                 if pids:
                     os.kill(pids[0], signal.SIGKILL)
                     killed.append(pids[0])
