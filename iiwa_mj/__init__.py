@@ -1,13 +1,15 @@
-"""iiwa_mj: a simulated KUKA LBR iiwa 14 driven to a goal by a per-tick OSQP increment."""
+"""iiwa_mj: a simulated arm (the iiwa 14 built in, or any MuJoCo arm) driven to a goal by a per-tick OSQP increment."""
 
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError
-from iiwa_mj.model import ArmModel, load_model
+from iiwa_mj.model import ArmModel, ArmSpec, load_arm, load_model
+from iiwa_mj.profile import load_profile
 from iiwa_mj.simulation import RunConfig, RunResult, simulate
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ArmModel",
+    "ArmSpec",
     "IiwaMjError",
     "InvalidInputError",
     "RunConfig",
@@ -15,6 +17,8 @@ __all__ = [
     "SimulationError",
     "SolverError",
     "__version__",
+    "load_arm",
     "load_model",
+    "load_profile",
     "simulate",
 ]

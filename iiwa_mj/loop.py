@@ -82,7 +82,7 @@ class GoalSource:
     (3,) each. A source whose ``static`` is True never moves and is not asked
     again after the first tick; otherwise :meth:`update` is called every tick.
 
-    This base class is a fixed goal.
+    This base class is a fixed goal (the one a run gets when it names none).
 
     Args:
         position: The goal [m], 3 finite numbers.
@@ -101,10 +101,6 @@ class GoalSource:
     def update(self, tick: int, t: float) -> bool:
         """Moves the goal to tick ``tick`` at time ``t`` [s]; returns True when it moved."""
         return False
-
-
-FixedGoal = GoalSource
-"""A goal that stays put (velocity zero)."""
 
 
 class SteppedGoal(GoalSource):
