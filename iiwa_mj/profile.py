@@ -30,6 +30,20 @@ BUILTIN_PROFILE = "iiwa14.toml"
 """The built-in arm's profile, in :func:`iiwa_mj.model.models_dir`."""
 
 
+def read_toml(path: Path, field: str, what: str) -> dict[str, object]:
+    """A TOML file's table (an arm profile, a sweep file).
+
+    Raises:
+        InvalidInputError: Naming ``field`` and the file when it cannot be read or is not TOML.
+    """
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except OSError as err:
+        raise InvalidInputError(field, f"{path}: cannot read it ({err.strerror}); accepted: {what}") from err
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise InvalidInputError(field, f"{path}: not TOML ({err}); accepted: {what}") from err
+
+
 def builtin_profile_path() -> Path:
     """The path of the iiwa 14's profile."""
     return models_dir() / BUILTIN_PROFILE
@@ -51,14 +65,7 @@ def load_profile(path: str | Path) -> ArmSpec:
     """
     path = Path(path)
     accepted = f"accepted: the keys {list(REQUIRED_KEYS)} (required) and {list(OPTIONAL_KEYS)} (optional)"
-    try:
-        values = tomllib.loads(path.read_text())
-    except OSError as err:
-        raise InvalidInputError(
-            "arm", f"{path}: cannot read it ({err.strerror}); accepted: an arm profile (.toml)"
-        ) from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InvalidInputError("arm", f"{path}: not TOML ({err}); accepted: an arm profile (.toml)") from err
+    values = read_toml(path, "arm", "an arm profile (.toml)")
     unknown = sorted(set(values) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
     if unknown:
         raise InvalidInputError("arm", f"{path}: unknown key {unknown[0]!r}; {accepted}")
