@@ -15,7 +15,7 @@ row with ``error_kind`` and ``error``, not the end of the sweep.
 
 A row is ``id``, the inputs flat (:data:`INPUT_COLUMNS`, ``q0_1``.. for the
 start), every key of ``iiwa-mj run --json`` flat (:data:`SUMMARY_COLUMNS`;
-``holds_by_reason`` and ``fixture`` as JSON text), then ``error_kind`` and
+``holds_by_reason`` and ``fixture_polytope`` as JSON text), then ``error_kind`` and
 ``error``. Rows are the same, bit for bit, whatever the engine, the number of
 workers or the batch size: a run is deterministic and its row carries no
 timing.
@@ -593,19 +593,10 @@ def load_sweep_file(path: str | Path) -> dict[str, object]:
     Raises:
         InvalidInputError: Naming 'file', the file and the key that is wrong.
     """
-    import tomllib
-
-    from iiwa_mj.profile import load_profile
+    from iiwa_mj.profile import load_profile, read_toml
 
     path = Path(path)
-    try:
-        values = tomllib.loads(path.read_text())
-    except OSError as err:
-        raise InvalidInputError(
-            "file", f"{path}: cannot read it ({err.strerror}); accepted: a sweep file (.toml)"
-        ) from err
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InvalidInputError("file", f"{path}: not TOML ({err}); accepted: a sweep file (.toml)") from err
+    values = read_toml(path, "file", "a sweep file (.toml)")
     accepted = f"accepted keys: {', '.join(f'{k} ({v})' for k, v in SWEEP_FILE_KEYS.items())}"
     for key in values:
         if key not in SWEEP_FILE_KEYS:
@@ -811,18 +802,27 @@ class Journal:
                 if isinstance(row, dict) and isinstance(row.get("id"), str):
                     yield start, row
 
-    def chosen(self) -> dict[str, tuple[int, dict[str, object]]]:
-        """The row that stands for each id: its last real one (a ``WorkerDied`` row only if it has no other)."""
-        chosen: dict[str, tuple[int, dict[str, object]]] = {}
+    def index(self) -> tuple[dict[str, tuple[int, bool, str]], list[str]]:
+        """One pass over the journal: for each id the row that stands for it, and the start columns seen.
+
+        The row that stands for an id is its last real one (a ``WorkerDied`` row only if it has no
+        other); it is kept as ``(offset, worker_died, outcome)``, the outcome its status or ``error``,
+        so that memory holds the ids and not the rows.
+        """
+        entries: dict[str, tuple[int, bool, str]] = {}
+        starts: dict[str, None] = {}
         for offset, row in self.rows():
-            previous = chosen.get(row["id"])  # type: ignore[arg-type]
-            if previous is None or _died(previous[1]) or not _died(row):
-                chosen[row["id"]] = (offset, row)  # type: ignore[index]
-        return chosen
+            run = str(row["id"])
+            died = _died(row)
+            previous = entries.get(run)
+            if previous is None or previous[1] or not died:
+                entries[run] = (offset, died, "error" if row.get("error_kind") else str(row.get("status")))
+            starts.update(dict.fromkeys(k for k in row if k.startswith("q0_")))
+        return entries, sorted(starts, key=lambda k: int(k[3:]))
 
     def done_ids(self) -> set[str]:
         """The ids already done: every id with a row that is not ``WorkerDied`` (those are run again)."""
-        return {run for run, (_, row) in self.chosen().items() if not _died(row)}
+        return {run for run, (_, died, _) in self.index()[0].items() if not died}
 
     def open(self) -> None:
         """Starts (or resumes) the journal: locks the folder, writes sweep.json, drops a torn last line.
@@ -879,24 +879,20 @@ class Journal:
             os.close(self._lock)  # releases the flock
             self._lock = None
 
-    def write_results(self) -> list[Path]:
-        """Writes results.csv (and results.parquet with pyarrow) from the journal, sorted by id, one row per id.
+    def finish(self) -> tuple[list[Path], dict[str, int]]:
+        """Writes results.csv (and results.parquet with pyarrow) from the journal, sorted by id, one row per
+        id of this sweep (whatever else got in), and counts the rows by outcome.
 
-        Reads the journal twice (ids and offsets, then the rows in id order),
-        so that memory holds the ids and not the rows.
+        Reads the journal twice (an index of offsets, then the rows in id order), so that memory holds
+        the ids and not the rows.
 
         Returns:
-            The files written.
+            The files written, and the rows by status (``error`` for runs that raised).
         """
-        ids = {run.id for run in self.spec.runs()}  # only this sweep's rows, whatever else got in
-        offsets = {run: offset for run, (offset, _) in self.chosen().items() if run in ids}
-        columns: dict[str, None] = dict.fromkeys(["id", *INPUT_COLUMNS])
-        extra: dict[str, None] = {}
-        for _, row in self.rows():
-            extra.update(dict.fromkeys(k for k in row if k.startswith("q0_")))
-        columns.update(dict.fromkeys(sorted(extra, key=lambda k: int(k[3:]))))
-        columns.update(dict.fromkeys([*SUMMARY_COLUMNS, *ERROR_COLUMNS]))
-        header = list(columns)
+        ids = {run.id for run in self.spec.runs()}
+        entries, starts = self.index()
+        offsets = {run: entry[0] for run, entry in entries.items() if run in ids}
+        header = ["id", *INPUT_COLUMNS, *starts, *SUMMARY_COLUMNS, *ERROR_COLUMNS]
         out = self.out_dir / RESULTS_FILE
         tmp = out.with_suffix(".partial")
         try:
@@ -914,7 +910,13 @@ class Journal:
         parquet = _write_parquet(out, self.out_dir / PARQUET_FILE)
         if parquet is not None:
             written.append(parquet)
-        return written
+        counts: dict[str, int] = {}
+        for run, (_, _, outcome) in entries.items():
+            if run in ids:
+                counts[outcome] = counts.get(outcome, 0) + 1
+        order = [*RUN_STATUSES, "error"]
+        statuses = dict(sorted(counts.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
+        return written, statuses
 
 
 def _cell(value: object) -> object:
@@ -1049,18 +1051,6 @@ class SweepReport:
         ]
 
 
-def status_counts(journal: Journal) -> dict[str, int]:
-    """The journal's rows by status, each id of the sweep once (``error`` for runs that raised)."""
-    counts: dict[str, int] = {}
-    ids = {run.id for run in journal.spec.runs()}
-    for run, (_, row) in journal.chosen().items():
-        if run in ids:
-            key = "error" if row.get("error_kind") else str(row.get("status"))
-            counts[key] = counts.get(key, 0) + 1
-    order = [*RUN_STATUSES, "error"]
-    return dict(sorted(counts.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
-
-
 def check_runs(spec: SweepSpec) -> None:
     """Checks what every run shares before any work: each arm loads and each swept value alone is accepted.
 
@@ -1137,18 +1127,18 @@ def run_sweep(
         journal.close()
         if bar is not None:
             bar.close()
-    files = tuple(journal.write_results())
+    files, statuses = journal.finish()
     return SweepReport(
         runs=spec.count,
         skipped=len(done),
         ran=ran,
-        statuses=status_counts(journal),
+        statuses=statuses,
         wall_s=time.perf_counter() - started,
         cpu_s=cpu_s,
         startup_s=first_result,
         engine=engine.name,  # type: ignore[attr-defined]
         workers=engine.workers,  # type: ignore[attr-defined]
-        files=files,
+        files=tuple(files),
     )
 
 
