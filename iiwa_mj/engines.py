@@ -5,7 +5,7 @@ as batches finish, in any order. Runs are batched into tasks of about
 :data:`TARGET_TASK_S` so that the per-task overhead stays small; each worker
 process loads a model once (:func:`iiwa_mj.sweep.run_batch` keeps them). A
 run is deterministic and its row carries no timing, so a batch run twice (a
-retry after a worker died) gives the same rows: the journal keeps the first.
+retry after a worker died) gives the same rows, and the table keeps one row per id.
 """
 
 from __future__ import annotations

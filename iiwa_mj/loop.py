@@ -9,7 +9,7 @@ quantities current:
 1. read the measurement (joint state, tip, tool axis, Jacobians), adding any
    noise to the tip the controller sees;
 2. move the goal if its source says so (the fixture goes back to its
-   approach rows only when the goal moved);
+   approach rows, and the stall rule starts afresh, only when the goal moved);
 3. check the physics (MuJoCo's warnings, a non-finite tip) and the stop rules
    (converged: within tolerance and at rest; stalled);
 4. build and solve the increment QP, integrate a valid answer into the
