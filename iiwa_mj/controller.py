@@ -11,9 +11,26 @@ one the loop is slower than the servos, so it does not overshoot.
 
 The other law, ``q_cmd <- q_measured + dq`` (``command_law="measured"``), is
 kept for the comparison in ``scripts/command_laws.py``.
+
+A transfer (:meth:`Controller.start_transfer`, the loop's recovery from a
+stall, :mod:`iiwa_mj.recovery`) replaces the QP for a while: the command moves
+along the straight line in joint space to a given pose, every joint at most a
+step (``qdot_max dt``) a tick and all arriving together, then the QP takes
+over again (at once if the measured tip comes within ``TRANSFER_HANDOVER_M`` of
+the goal on the way). The line lies inside the joint box, as its ends do. Its speed
+ramps up and down over ``TRANSFER_RAMP_S`` (a trapezoid: constant
+acceleration, ``v = min(1, t / T, sqrt(2 d / T))`` of the fastest joint's
+limit, ``d`` the distance left in seconds at full speed): a command that
+stopped dead at full speed would leave the lagging servos to carry the tip
+through the goal and out of the fixture's sphere before it could capture it.
+Where the tip is headed (``t + tau Jp qdot``, as for the fixture) within
+``TRANSFER_SLOW_M`` of the goal it also slows in proportion to the distance
+(down to ``TRANSFER_MIN_SHARE``), for the same reason.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -22,8 +39,22 @@ from iiwa_mj.fixture import SphereFixture
 from iiwa_mj.measurement import Measurement
 from iiwa_mj.model import ArmModel
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
-from iiwa_mj.solver import AnswerFault, IncrementSolver, Solution
+from iiwa_mj.solver import AnswerFault, IncrementSolver, Solution, TickStatus
 from iiwa_mj.validation import finite_vector, within_limits
+
+TRANSFER_RAMP_S = 0.3
+"""Time a transfer takes to reach full speed, and to stop from it [s] (about three servo lags)."""
+
+TRANSFER_SLOW_M = 0.1
+"""Within this distance of the goal [m] (of where the tip is headed, ``t + tau Jp qdot``) a transfer slows
+in proportion ..."""
+
+TRANSFER_MIN_SHARE = 0.02
+"""... down to this share of its speed, so that the servos' lag carries the tip no more than a few mm."""
+
+TRANSFER_HANDOVER_M = 3e-3
+"""A transfer whose tip comes this close to the goal [m] (the fixture's radius) hands over to the QP at
+once: slowly, inside the sphere, where the fixture captures the tip and keeps it."""
 
 COMMAND_LAWS = ("integrated", "measured")
 """Accepted command laws: ``q_cmd += dq`` (the default) or ``q_cmd = q_measured + dq``."""
@@ -48,6 +79,7 @@ class Controller:
         solver_settings: Overrides of the OSQP settings.
         solver_fault: For fault-injection tests: a replacement of OSQP's raw
             answer each tick (:data:`iiwa_mj.solver.AnswerFault`); None in use.
+        secondary_fault: The same for stage 2's raw answers.
         command_law: 'integrated' (``q_cmd += dq``) or 'measured'
             (``q_cmd = q_measured + dq``, the QP's position limits then taken
             from the measured angles).
@@ -70,6 +102,7 @@ class Controller:
         solver_settings: dict[str, object] | None = None,
         solver_fault: AnswerFault | None = None,
         command_law: str = "integrated",
+        secondary_fault: AnswerFault | None = None,
     ) -> None:
         if command_law not in COMMAND_LAWS:
             raise InvalidInputError("command_law", f"{command_law!r}; accepted: one of {list(COMMAND_LAWS)}")
@@ -88,7 +121,13 @@ class Controller:
         self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
         self._base = self._q_cmd  # what the increment is added to: the command, or the measured angles
         self.build(first)
-        self.solver = IncrementSolver(self.problem, solver_settings, solver_fault)
+        self.solver = IncrementSolver(self.problem, solver_settings, solver_fault, secondary_fault)
+        self._transfer: np.ndarray | None = None
+        self._transfer_tick = 0
+        self._ramp_ticks = max(1.0, TRANSFER_RAMP_S / dt)
+        self._step_max = self.problem.scale
+        self.transfer_ticks = 0
+        """Ticks commanded by a transfer so far."""
 
     @property
     def q_cmd(self) -> np.ndarray:
@@ -143,7 +182,7 @@ class Controller:
         return solution
 
     def step(self, meas: Measurement) -> Solution:
-        """Builds and solves this tick's QP and integrates a valid increment.
+        """Builds and solves this tick's QP and integrates a valid increment (or steps a transfer).
 
         An answer that is not solved, not finite or out of bounds leaves the
         command where it was (a hold).
@@ -154,5 +193,53 @@ class Controller:
         Returns:
             The checked solution; its ``dq`` is what was added to the command.
         """
+        if self._transfer is not None:
+            tip, goal = meas.tip.tolist(), self.goal.tolist()
+            error = math.dist(tip, goal)
+            if error > TRANSFER_HANDOVER_M:
+                # Where the tip is headed: the servos' lag carries it tau Jp qdot further.
+                ahead = (meas.jac_pos @ meas.qdot) * self.problem.servo_lag_s + meas.tip
+                return self._transfer_step(math.dist(ahead.tolist(), goal))
+            self._end_transfer()  # inside the fixture's sphere: the QP (and its fixture) take over now
         self.build(meas)
         return self.apply(self.solver.solve())
+
+    @property
+    def transferring(self) -> bool:
+        """Whether a transfer is under way (module docstring)."""
+        return self._transfer is not None
+
+    def start_transfer(self, q_target: np.ndarray) -> None:
+        """Moves the command to ``q_target`` [rad] along a straight line in joint space, then hands back to the QP.
+
+        Raises:
+            InvalidInputError: If ``q_target`` is not n finite numbers inside the
+                joint limits (field 'q_target').
+        """
+        q_target = finite_vector(q_target, "q_target", len(self._q_cmd), "rad")
+        within_limits(q_target, self._q_lower, self._q_upper, "q_target")
+        self._transfer = q_target.copy()
+        self._transfer_tick = 0
+
+    def _end_transfer(self) -> None:
+        self._transfer = None
+        self.problem.forget_box()  # the command moved without builds
+
+    def _transfer_step(self, error_m: float) -> Solution:
+        target = self._transfer
+        assert target is not None
+        q_cmd = self._q_cmd
+        dq = target - q_cmd
+        ratio = float(np.max(np.abs(dq) / self._step_max))  # ticks left at full speed
+        self._transfer_tick += 1
+        ramp = self._ramp_ticks
+        speed = min(1.0, self._transfer_tick / ramp, math.sqrt(2.0 * ratio / ramp))
+        speed *= max(TRANSFER_MIN_SHARE, min(1.0, error_m / TRANSFER_SLOW_M))
+        if ratio > speed:
+            dq *= speed / ratio  # every joint arrives together; the fastest moves speed steps
+        else:
+            self._end_transfer()  # there: the next tick builds the QP afresh
+        q_cmd += dq
+        _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
+        self.transfer_ticks += 1
+        return Solution(TickStatus.SOLVED, dq, "joint transfer", 0, 0.0)

@@ -11,7 +11,8 @@ quantities current:
 2. move the goal if its source says so (the fixture goes back to its
    approach rows, and the stall rule starts afresh, only when the goal moved);
 3. check the physics (MuJoCo's warnings, a non-finite tip) and the stop rules
-   (converged: within tolerance and at rest; stalled);
+   (converged: within tolerance and at rest; stalled), trying a recovery
+   (:mod:`iiwa_mj.recovery`) after the first window without progress;
 4. build and solve the increment QP, integrate a valid answer into the
    command and write it to the arm's actuators, and only theirs;
 5. hand the tick to the observers;
@@ -35,11 +36,13 @@ from typing import TYPE_CHECKING, Protocol
 import mujoco
 import numpy as np
 
-from iiwa_mj.controller import Controller
+from iiwa_mj.controller import TRANSFER_RAMP_S, Controller
 from iiwa_mj.errors import InvalidInputError, SimulationError
 from iiwa_mj.measurement import Measurement, Sensor
 from iiwa_mj.model import ArmModel
-from iiwa_mj.progress import REST_JOINT_SPEED_RAD_S, StallWatch, stall_status
+from iiwa_mj.progress import REST_JOINT_SPEED_RAD_S, StallWatch, distance_beyond_reach, joints_on_limits, stall_status
+from iiwa_mj.record import CAPTURE_RADIUS_M
+from iiwa_mj.recovery import MAX_RECOVERIES, RECOVERY_PROGRESS_RATIO, RECOVERY_WINDOW_S, GoalPoses
 from iiwa_mj.solver import AnswerFault, Solution
 from iiwa_mj.validation import finite_vector, within_limits
 
@@ -147,12 +150,19 @@ class LoopEnd:
     """How a loop ended.
 
     Attributes:
-        status: 'converged', 'unreachable', 'stuck' or 'time_limit'.
+        status: 'converged', 'unreachable', 'joint_limits', 'local_minimum'
+            or 'time_limit' (:mod:`iiwa_mj.progress`).
         ticks: Control ticks run.
+        recoveries: Recoveries started (transfers to a goal pose).
+        limited_joints: The joints commanded on a limit at the end.
+        best_error_m: The smallest true tip error of the run [m].
     """
 
     status: str
     ticks: int
+    recoveries: int = 0
+    limited_joints: tuple[str, ...] = ()
+    best_error_m: float = math.inf
 
 
 class PhaseClock:
@@ -224,7 +234,9 @@ class ClosedLoop:
         self.controller: Controller | None = None
         self.q_cmd0: np.ndarray | None = None
         self.stall: StallWatch | None = None
+        self.recovery_watch: StallWatch | None = None
         self.end: LoopEnd | None = None
+        self._poses: GoalPoses | None = None
         # The arm's actuators in ctrl: a view when they are contiguous (one copy a tick), else indices.
         self._ctrl_slice = _as_slice(arm.ctrl_adr)
 
@@ -278,6 +290,8 @@ class ClosedLoop:
         observers = self.observers
         status = "time_limit"
         ticks = 0
+        recoveries = 0
+        best_error = math.inf
         tip_vel = np.zeros(3)
         with capture_mujoco_warnings() as warning_texts:
             physics = PhysicsWatch(data, self.dt, warning_texts)
@@ -309,6 +323,18 @@ class ClosedLoop:
             stall = self.stall = StallWatch(
                 config.rate_hz, config.tolerance_m, config.gain_per_s, config.max_tip_speed, _distance(true_tip, goal)
             )
+            # The recovery's own watch: one short window without progress starts one.
+            watch = self.recovery_watch = StallWatch(
+                config.rate_hz,
+                config.tolerance_m,
+                config.gain_per_s,
+                config.max_tip_speed,
+                _distance(true_tip, goal),
+                window_s=RECOVERY_WINDOW_S,
+                windows=1,
+                progress_ratio=RECOVERY_PROGRESS_RATIO,
+            )
+            watch.defer(watch.window_ticks)  # the first window, the arm gathering speed from rest, is no evidence
             stop = self.stop
             moving = not goal_source.static
             tolerance = config.tolerance_m
@@ -336,9 +362,14 @@ class ClosedLoop:
                     ):
                         status = "converged"
                         break
-                    if k == stall.next_check and stall.stalled(error):
-                        status = stall_status(arm, goal)
+                    if error < best_error:
+                        best_error = error
+                    if k == stall.next_check and not controller.transferring and stall.stalled(error):
+                        status = stall_status(arm, goal, controller.q_cmd)
                         break
+                    if k == watch.next_check and not controller.transferring and watch.stalled(error):
+                        if recoveries < MAX_RECOVERIES and best_error > CAPTURE_RADIUS_M and self._recover(goal):
+                            recoveries += 1
                 solution = step(meas)
                 if ctrl_view is not None:
                     ctrl_view[:] = q_cmd
@@ -356,10 +387,38 @@ class ClosedLoop:
                 self.meas = meas
                 self.error = _distance(true_tip, goal)
                 physics.check(self.error, max_ticks)
-        self.end = LoopEnd(status, ticks)
+        best_error = min(best_error, self.error)
+        limited = joints_on_limits(arm, self.controller.q_cmd) if self.controller is not None else ()
+        self.end = LoopEnd(status, ticks, recoveries, limited, best_error)
         for obs in observers:
             obs.finish(self)
         return self.end
+
+    def _recover(self, goal: np.ndarray) -> bool:
+        """Starts a transfer to a goal pose after a window without progress (:mod:`iiwa_mj.recovery`).
+
+        Not once the tip has been within the fixture's radius of the goal
+        (``CAPTURE_RADIUS_M``, measured on the true tip, as the summary's
+        ``max_error_after_capture_m`` is; the loop checks it) or the fixture has
+        captured it: it must not leave the sphere. Nor toward a goal beyond the
+        reach sphere. Returns whether a
+        transfer started; the stall watch is then put off until it is over.
+        """
+        controller, stall = self.controller, self.stall
+        assert controller is not None and stall is not None
+        if controller.problem.captured or distance_beyond_reach(self.arm, goal) > 0.0:
+            return False
+        if self._poses is None:
+            self._poses = GoalPoses(self.arm)
+        pose = self._poses.search(goal, controller.q_cmd)
+        if pose is None:
+            return False
+        controller.start_transfer(pose.q)
+        ticks = int(math.ceil((pose.transfer_s + TRANSFER_RAMP_S) * self.config.rate_hz)) + 1
+        stall.defer(ticks)
+        self.recovery_watch.defer(ticks)  # type: ignore[union-attr]
+        logger.debug("recovery: transfer of %.2f s to a goal pose", pose.transfer_s)
+        return True
 
     def _timed_phases(
         self, rng: np.random.Generator, ctrl_all: np.ndarray, ctrl_view: np.ndarray | None

@@ -1,48 +1,107 @@
-"""The per-tick increment problem: a QP in the joint increment, built not solved.
+"""The per-tick increment problem: two QPs in the joint increment, built not solved.
 
-The maths, once (SPEC "The control problem, per tick"). Given the measured
-tip ``t`` [m], tool axis ``a`` (unit), tip Jacobians ``Jp``, ``Jr`` (3, 7),
-the goal ``p`` [m] and the position currently commanded ``q_cmd`` [rad], find
-the joint increment ``dq`` [rad] that minimises
-
-    ||Jp dq + g (t - p)||^2  +  r ||(Jr dq) x a||^2  +  lambda ||dq||^2
-
-subject to, for each joint i,
+The maths, once (SPEC "The control problem, per tick"; strict task priority).
+Given the measured tip ``t`` [m], tool axis ``a`` (unit), tip Jacobians
+``Jp``, ``Jr`` (3, 7), the goal ``p`` [m] and the position currently
+commanded ``q_cmd`` [rad], the joint increment ``dq`` [rad] comes from two
+stages, each a QP over the same joint box, for each joint i,
 
     q_L_i - q_cmd_i  <=  dq_i  <=  q_U_i - q_cmd_i        (position limits)
     -qdot_max_i dt   <=  dq_i  <=  qdot_max_i dt          (speed limits)
 
+Stage 1, the tip (the primary task, with the fixture's rows below):
+
+    dq1 = argmin  ||Jp dq + g (t - p)||^2  +  lambda ||dq||^2
+
+Stage 2, the rest (the secondary tasks, among increments whose tip step is
+stage 1's, or stage 1's shortened, never turned), over ``dq`` and a share
+``alpha`` of stage 1's tip step:
+
+    (dq, alpha) = argmin  r ||(Jr dq) x a||^2  +  ||alpha Jp dq1 + g (t - p)||^2
+                          +  lambda ||dq||^2  +  sum_i w_i (dq_i - dq_post_i)^2
+                  subject to  Jp dq = alpha Jp dq1,   alpha_min <= alpha <= 1,   the joint box
+
 Here ``g = gain * dt`` is the per-tick gain (a fraction of the whole step, so
 that the commanded motion is rate independent), ``r = eta / zeta`` the axis
-weight and ``lambda`` the damping.
+weight and ``lambda`` the damping. ``(dq1, 1)`` is feasible in stage 2, so
+stage 2 is always feasible. Its tip step points where stage 1's does and is
+at least ``alpha_min`` of it (``TIP_STEP_MIN_SHARE``, 1/2, with the axis term;
+``alpha = 1`` without it, and whenever the fixture's faces act, so that the
+tip step that kept them is kept exactly): the tip keeps getting closer at half
+of stage 1's pace at worst, while the axis term may take up to half of the
+step's length where the joints' speed limits leave it no other way to hold
+the tool (stage 2 is the report's Part B objective restricted to that ray of
+tip steps). Stage 1 alone decides where the tip goes; the axis weight ``r``
+shapes how the arm moves and how fast, not whether it arrives. The SPEC's
+weighted sum in a single QP, where a tilt of 1 mrad costs as much as 1 mm of
+tip error at ``r = 1``, let the axis term turn and shorten the tip's step
+freely: on the any-start yardstick it held the tip away from, or slowed it
+past the time limit of, 60 % of the goals the arm could reach. With
+``alpha = 1`` fixed, stage 2 tilted the tool 32 degrees on the report's B-far
+(more than half of A-far's 53: the fastest joints were at their speed limits
+and left no null space to hold the axis); with ``alpha_min = 1/4`` it kept
+the tool better but 19 % of the runs at r = 1 ran out of time.
 
-Units that make ``r`` meaningful: the position residual is in metres, the axis
-residual ``(Jr dq) x a`` is the change of a unit vector (radians of tilt for
-small steps). ``r`` is therefore in m^2/rad^2: with ``r = 1`` a tilt of 1 mrad
-costs as much as 1 mm of tip error; ``r = 1e-4`` would make 1 mrad cost as
-much as 10 um. ``lambda`` is in m^2/rad^2 too: it competes with ``||Jp dq||^2``
-and only matters where a direction moves the tip by less than about
-``sqrt(lambda)`` m/rad.
+The posture term (joint-limit avoidance in the null space of the tip task:
+Liegeois' gradient of a limit distance, with a dead band). With each joint's
+normalised offset ``rho_i = (q_cmd_i - mid_i) / half_i`` (``mid``, ``half``:
+the centre and half-width of its range) and ``x_i = max(0, |rho_i| - beta)``
+(``beta = POSTURE_BAND``), a joint past the band is asked to move back toward
+it at the rate ``k = posture_gain_per_s``,
+
+    dq_post_i = -sign(rho_i) k dt half_i x_i,     w_i = POSTURE_WEIGHT (x_i / (1 - beta))^2,
+
+with a weight that grows from 0 at the band to ``POSTURE_WEIGHT`` at the
+limit: a joint inside the band (``x_i = 0``) feels only the damping, so an arm
+whose joints are all inside it comes to rest (no self-motion), and a joint
+near its limit outweighs the axis term. ``-dq_post`` is, up to its weight, the
+gradient step of ``sum_i half_i^2 x_i^2``. The request fades in proportion to
+the tip error below ``POSTURE_FADE_M``. The posture term is off by default
+(``DEFAULT_POSTURE_GAIN_PER_S``). Stage 2 runs when ``r > 0`` or when a joint
+is past the band; otherwise its answer would be stage 1's (the damped
+least-squares step is already the least-norm one), and it is skipped: at
+``r = 0`` without posture a tick solves stage 1 alone, as before.
+
+Units. The position residual is in metres, the axis residual ``(Jr dq) x a``
+is the change of a unit vector (radians of tilt for small steps); ``r``,
+``lambda`` and the posture weights are therefore in m^2/rad^2. In stage 1
+``lambda`` competes with ``||Jp dq||^2`` and only matters where a direction
+moves the tip by less than about ``sqrt(lambda)`` m/rad. In stage 2 ``r``
+competes with ``lambda`` (1e-4: at ``r = 1`` the tool axis is held 10^4 times
+more firmly than a joint is kept still) and with the posture weights (up to
+``POSTURE_WEIGHT``, 1 m^2/rad^2, at a limit: there a joint's escape weighs as
+much as the tilt it costs).
 
 Scaling. OSQP works on ``z = dq / s`` with ``s_i = qdot_max_i dt``, so the
 speed limits are ``|z_i| <= 1`` and every variable is of order one whatever the
-rate; the objective is divided by ``s2 = mean(s^2)`` so that its terms are of
-order one too. The tip's step gets a variable of its own, ``y = Jp S z / f``
-with ``f = sqrt(s2)`` metres, tied to ``z`` by three equality rows; the
-per-tick Jacobian then sits in those 21 entries of ``A`` only, the position
-term has the constant Hessian ``I`` in ``y``, and the fixture's faces (below)
-are constant rows in ``y``. In OSQP form (``min 1/2 x'Px + c'x  s.t.
-l <= A x <= u``, ``x = (z, y[, sigma])``):
+rate; the objectives are divided by ``s2 = mean(s^2)`` so that their terms are
+of order one too. In stage 1 the tip's step gets a variable of its own,
+``y = Jp S z / f`` with ``f = sqrt(s2)`` metres, tied to ``z`` by three
+equality rows; the per-tick Jacobian then sits in those 21 entries of ``A``
+only, the position term has the constant Hessian ``I`` in ``y``, and the
+fixture's faces (below) are constant rows in ``y``. In OSQP form (``min
+1/2 x'Px + c'x  s.t.  l <= A x <= u``), stage 1 in ``x = (z, y[, sigma])``:
 
-    P = blockdiag(Ga'Ga + D^2,  I  [, W])       Ga = sqrt(r) (-[a]x Jr) S / f
-                                                D = sqrt(lambda) S / f
-    c = (0,  g' (t - p) / f  [, 0])              g' = g, or less: see max_tip_speed
+    P = blockdiag(D^2,  I  [, W])                 D = sqrt(lambda) S / f
+    c = (0,  g' (t - p) / f  [, 0])               g' = g, or less: see max_tip_speed
     rows  z                 in [max(-1, (q_L - q_cmd)/s), min(1, (q_U - q_cmd)/s)]
           Jp S z / f - y    =  0
 
-The ``z`` block of ``P`` is the dense upper triangle (28 entries) when
-``r > 0`` and its diagonal (constant) when ``r = 0``; either way the sparsity
-pattern never changes and the solver is updated in place.
+and stage 2 in ``x = (z, alpha)``, with ``z1`` stage 1's checked answer and
+``y1 = Jp S z1 / f`` its tip step:
+
+    P2 = blockdiag(Ga'Ga + D^2 + Wp,  |y1|^2)    Ga = sqrt(r) (-[a]x Jr) S / f
+    c2 = (-Wp z_post,  y1 . c_y)                 Wp = diag(w) S^2 / f^2,  z_post = S^-1 dq_post
+    rows  z                    in the same box
+          Jp S z / f - alpha y1 = 0
+          alpha                in [alpha_min, 1]
+
+(``|y1|^2`` is floored at ``ALPHA_MIN_CURVATURE`` to keep ``P2`` positive
+definite at rest.) Stage 1's ``P`` is constant (its diagonal); stage 2's ``z``
+block is the dense upper triangle (28 entries) when ``r > 0`` and its
+diagonal when ``r = 0``; stage 2's ``A`` is stage 1's ``z`` columns without
+the ``y`` ones, and ``alpha``'s column ``(-y1, 1)``. Either way the sparsity
+patterns never change and both solvers are updated in place.
 
 The virtual fixture (optional, :mod:`iiwa_mj.fixture`) adds one row per face
 ``u_k`` of a polytope inscribed in the sphere of radius ``eps``, on
@@ -92,6 +151,36 @@ DEFAULT_DAMPING = 1e-4
 DEFAULT_MAX_TIP_SPEED = 0.5
 """Default cap on the tip speed one step asks for [m/s]."""
 
+DEFAULT_POSTURE_GAIN_PER_S = 0.0
+"""Default rate [1/s] at which a joint past ``POSTURE_BAND`` is asked back toward it: 0, no posture term.
+
+Measured on the SPEC's any-start yardstick (200 pairs, seed 1): with 2 /s the
+posture term alone took r = 0 from 96 % to 97-98 % converged, but with the
+stall recovery (:mod:`iiwa_mj.recovery`) it added nothing (99.5 % either way)
+and at r = 1 it cost time and tool tilt (its null-space drift turns the
+tool). It stays an option."""
+
+MAX_POSTURE_GAIN_PER_S = 100.0
+"""Largest accepted posture gain [1/s]."""
+
+POSTURE_FADE_M = 0.05
+"""Tip error [m] below which the posture request fades in proportion (``k`` times
+``min(1, e / POSTURE_FADE_M)``), so that the arm comes to rest at the goal
+rather than drift in its null space (which also turns the tool at r > 0)."""
+
+POSTURE_BAND = 0.8
+"""Fraction of each joint's half range, about its centre, inside which the
+posture term leaves the joint alone (``beta`` in the module docstring)."""
+
+TIP_STEP_MIN_SHARE = 0.5
+"""With the axis term, the least share ``alpha_min`` of stage 1's tip step stage 2 keeps (module docstring)."""
+
+ALPHA_MIN_CURVATURE = 1e-12
+"""Floor on alpha's Hessian entry (``|y1|^2``, units of f^2), which is 0 at rest: keeps P2 positive definite."""
+
+POSTURE_WEIGHT = 1.0
+"""Weight [m^2/rad^2] of a joint's posture request at its limit (module docstring)."""
+
 MAX_R = 100.0
 """Largest accepted axis weight [m^2/rad^2]: at 100 a tilt of 1 mrad already
 costs as much as 10 mm of tip error, and beyond a few hundred OSQP's
@@ -138,6 +227,9 @@ class ObjectiveWeights:
         damping: Damping ``lambda`` [m^2/rad^2] in ``[0, MAX_DAMPING]``.
         max_tip_speed: Cap on the tip speed a step asks for [m/s], > 0: the
             step target ``g (t - p)`` is shortened to at most ``max_tip_speed * dt``.
+        posture_gain_per_s: Rate [1/s] in ``[0, MAX_POSTURE_GAIN_PER_S]`` at
+            which stage 2 moves a joint past ``POSTURE_BAND`` back toward it,
+            in the null space of the tip step; 0 turns the posture term off.
 
     Raises:
         InvalidInputError: If a weight is not a finite number in its range
@@ -148,6 +240,7 @@ class ObjectiveWeights:
     gain_per_s: float = DEFAULT_GAIN_PER_S
     damping: float = DEFAULT_DAMPING
     max_tip_speed: float = DEFAULT_MAX_TIP_SPEED
+    posture_gain_per_s: float = DEFAULT_POSTURE_GAIN_PER_S
 
     def __post_init__(self) -> None:
         checks = (
@@ -155,6 +248,7 @@ class ObjectiveWeights:
             ("gain_per_s", {"minimum": 0.0, "strict": True, "unit": "/s"}),
             ("damping", {"minimum": 0.0, "maximum": MAX_DAMPING, "unit": "m^2/rad^2"}),
             ("max_tip_speed", {"minimum": 0.0, "strict": True, "unit": "m/s"}),
+            ("posture_gain_per_s", {"minimum": 0.0, "maximum": MAX_POSTURE_GAIN_PER_S, "unit": "/s"}),
         )
         for name, bounds in checks:
             object.__setattr__(self, name, finite_number(getattr(self, name), name, **bounds))  # type: ignore[arg-type]
@@ -162,7 +256,9 @@ class ObjectiveWeights:
 
 @dataclasses.dataclass(frozen=True)
 class QuadraticProgram:
-    """One tick's QP in OSQP form, in ``x = (dq / s, y[, sigma / f])`` (module docstring).
+    """One tick's QP in OSQP form: stage 1 in ``x = (dq / s, y[, sigma / f])``, stage 2 in ``x = (dq / s, alpha)``.
+
+    :meth:`variables` and :meth:`objective` are stage 1's.
 
     Copies, safe to keep: for inspection and tests.
 
@@ -184,7 +280,7 @@ class QuadraticProgram:
     scale: np.ndarray
 
     def variables(self, dq: np.ndarray, slack: float = 0.0) -> np.ndarray:
-        """The QP's variables for increment ``dq`` [rad]: ``z``, the tip step ``y`` it makes, and the slack."""
+        """Stage 1's variables for increment ``dq`` [rad]: ``z``, the tip step ``y`` it makes, and the slack."""
         n = len(dq)
         x = np.zeros(self.P.shape[0])
         x[:n] = dq / self.scale
@@ -267,28 +363,16 @@ class IncrementProblem:
         self.m = n + 3 + (1 + k if has_slack else 0)
         self._face_row0 = n + 4  # first face row, with a fixture
 
-        # --- P: the z block (dense triangle when r > 0, else its diagonal), I for y, W for sigma.
-        self._axis = weights.r > 0.0
+        # --- P: the z block's diagonal D^2 (constant), I for y, W for sigma.
         damping = weights.damping * self._col_scale**2  # diagonal of D^2
-        if self._axis:
-            rows, cols = np.triu_indices(n)
-            order = np.lexsort((rows, cols))
-            z_rows, z_cols = rows[order], cols[order]
-        else:
-            z_rows = z_cols = np.arange(n)
-        self._triu_flat = z_rows * n + z_cols
-        extra = np.arange(n, self.nx)
-        self.P_indices = np.concatenate([z_rows, extra]).astype(np.int32)
-        counts = np.bincount(z_cols, minlength=n).tolist() + [1] * len(extra)
-        self.P_indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self._damping_diag = damping
+        self.P_indices = np.arange(self.nx, dtype=np.int32)
+        self.P_indptr = np.arange(self.nx + 1, dtype=np.int32)
         self.P_data = np.zeros(len(self.P_indices))
-        self._P_z = self.P_data[: len(self._triu_flat)]
-        self._P_z[z_rows == z_cols] = damping
-        self.P_data[len(self._triu_flat) : len(self._triu_flat) + 3] = 1.0
+        self.P_data[:n] = damping
+        self.P_data[n : n + 3] = 1.0
         if has_slack:
             self.P_data[-1] = SLACK_WEIGHT
-        self.P_changes = self._axis
-        """Whether P changes from tick to tick (only the axis term makes it)."""
 
         # --- A, column by column (CSC): z_j: box row j, tip-step rows n..n+2;
         # y_i: its tip-step row, the faces; sigma: its bound row, the faces.
@@ -364,17 +448,82 @@ class IncrementProblem:
             self._face_state = _OFF
             self._bounds_fresh = False
 
+        # --- Stage 2, in z alone: P2's z block (dense triangle when r > 0, else
+        # its diagonal), A2 the z columns of stage 1's A (the same data: a view),
+        # rows the box and the fixed tip step.
+        self._axis = weights.r > 0.0
+        self._posture = weights.posture_gain_per_s > 0.0
+        self.has_secondary = self._axis or self._posture
+        """Whether stage 2 exists (``r > 0`` or a posture term)."""
+        self.secondary_active = self._axis
+        """Whether stage 2 is to run after this tick's stage 1 (module docstring)."""
+        if self._axis:
+            rows, cols = np.triu_indices(n)
+            order = np.lexsort((rows, cols))
+            s_rows, s_cols = rows[order], cols[order]
+        else:
+            s_rows = s_cols = np.arange(n)
+        self._triu_flat = s_rows * n + s_cols
+        self._sec_diag = np.flatnonzero(s_rows == s_cols)  # where the z diagonal sits in P2's data
+        # x2 = (z, alpha): P2 is the z block and alpha's diagonal entry.
+        self.sec_nx = n + 1
+        self.sec_P_indices = np.concatenate([s_rows, [n]]).astype(np.int32)
+        self.sec_P_indptr = np.concatenate([[0], np.cumsum(np.bincount(s_cols, minlength=n).tolist() + [1])]).astype(
+            np.int32
+        )
+        self.sec_P_data = np.zeros(len(s_rows) + 1)
+        self._sec_P_z = self.sec_P_data[: len(s_rows)]
+        self._sec_P_z[self._sec_diag] = damping
+        self.sec_P_data[-1] = 1.0
+        # A2: z_j: box row j, tip-step rows n..n+2 (stage 1's z columns); alpha: the
+        # tip-step rows (-y1) and its bound row n+3.
+        self.sec_A_indices = np.concatenate([self.free_A_indices[: 4 * n], np.arange(n, n + 4)]).astype(np.int32)
+        self.sec_A_indptr = np.concatenate([self.free_A_indptr[: n + 1], [4 * n + 4]]).astype(np.int32)
+        self.sec_A_data = np.zeros(4 * n + 4)
+        self.sec_A_data[-1] = 1.0
+        self._sec_A_z = self.sec_A_data[: 4 * n]
+        self._sec_A_alpha = self.sec_A_data[4 * n : 4 * n + 3]
+        self.sec_c = np.zeros(n + 1)
+        self._sec_c_z = self.sec_c[:n]
+        self.sec_m = n + 4
+        self.sec_lower = np.zeros(n + 4)
+        self.sec_upper = np.zeros(n + 4)
+        self.sec_upper[n + 3] = 1.0
+        self._sec_box_lower = self.sec_lower[:n]
+        self._sec_box_upper = self.sec_upper[:n]
+        self.sec_P_changes = True
+        """Whether P2 changes from tick to tick (alpha's entry, the axis term, the posture weights)."""
+        self._sec_step = np.zeros(3)
+        self._min_share = TIP_STEP_MIN_SHARE if self._axis else 1.0
+
+        # Posture: the joints' centres and inverse half ranges, and what the
+        # request of joint i costs: dq_post_i / s_i per unit of x_i.
+        mid = 0.5 * (self.q_lower + self.q_upper)
+        half = 0.5 * (self.q_upper - self.q_lower)
+        self._mid = mid
+        self._inv_half = 1.0 / half
+        self._posture_was_on = False
+        self._post_z_per_x = weights.posture_gain_per_s * self.dt * half * self._inv_scale
+        self._post_w_per_x2 = POSTURE_WEIGHT / (1.0 - POSTURE_BAND) ** 2 * self._col_scale**2
+        self._rho = np.zeros(n)
+        self._x_post = np.zeros(n)
+        self._w_post = np.zeros(n)
+
         # --- Work buffers.
         self._G_pos = self._A_step_t.T  # Jp S / f, (3, n), a view into A's data
         if self._axis:
             self._G_rest = np.zeros((3 + n, n))  # [Ga; D]
             self._G_rest[3:] = np.diag(np.sqrt(weights.damping) * self._col_scale)
             self._G_axis = self._G_rest[:3]
-            self._axis_scale = np.sqrt(weights.r) * self._col_scale
+            self._axis_scale = np.tile(np.sqrt(weights.r) * self._col_scale, (3, 1))
             self._neg_skew_a = np.zeros((3, 3))
             self._H = np.zeros((n, n))
             self._H_flat = self._H.reshape(-1)
         self._max_step = weights.max_tip_speed * self.dt
+
+    def forget_box(self) -> None:
+        """Makes the next build fill the joint box afresh (after the command moved without builds)."""
+        self._speed_box_builds = 0
 
     def reset_capture(self) -> None:
         """Back to the approach rows (for a new goal)."""
@@ -420,10 +569,13 @@ class IncrementProblem:
             k[0, 1], k[0, 2] = a2, -a1
             k[1, 0], k[1, 2] = -a2, a0
             k[2, 0], k[2, 1] = a1, -a0
-            np.matmul(k, jac_rot, out=self._G_axis)
+            # np.dot, a full-shape scale and the array's own take (its 'clip'
+            # mode writes straight into out): each a fraction of the cost of
+            # matmul, a broadcast and np.take's Python layer on arrays this small.
+            np.dot(k, jac_rot, out=self._G_axis)
             np.multiply(self._G_axis, self._axis_scale, out=self._G_axis)
-            np.matmul(self._G_rest.T, self._G_rest, out=self._H)
-            np.take(self._H_flat, self._triu_flat, out=self._P_z)
+            np.dot(self._G_rest.T, self._G_rest, out=self._H)
+            self._H_flat.take(self._triu_flat, out=self._sec_P_z, mode="clip")
 
         # c_y = g' (t - p) / f, the step target shortened to max_tip_speed dt.
         # Three-vectors in Python floats: a numpy call costs more than its arithmetic.
@@ -436,6 +588,8 @@ class IncrementProblem:
         step = gain * math.sqrt(ex * ex + ey * ey + ez * ez)
         factor = (gain if step <= self._max_step else gain * self._max_step / step) * self._inv_f
         self._c_y[:] = (ex * factor, ey * factor, ez * factor)
+        if self._posture:
+            self._build_posture(q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez))
 
         if within_a_step and self._speed_box_builds > 0:
             # At the last fill every joint had room for this build's step and
@@ -450,12 +604,41 @@ class IncrementProblem:
                 raise ValueError("qdot is needed to build the fixture rows")
             self._build_fixture(jac_pos, qdot, ex, ey, ez)
 
+    def _build_posture(self, q_cmd: np.ndarray, error_m: float) -> None:
+        # rho = (q_cmd - mid) / half; x = max(0, |rho| - beta) (module docstring).
+        rho, x = self._rho, self._x_post
+        np.subtract(q_cmd, self._mid, out=rho)
+        np.multiply(rho, self._inv_half, out=rho)
+        np.abs(rho, out=x)
+        x -= POSTURE_BAND
+        past = float(_max(x)) > 0.0
+        if past:
+            np.maximum(x, 0.0, out=x)
+            w = self._w_post
+            np.multiply(x, x, out=w)
+            w *= self._post_w_per_x2  # w S^2 / f^2: the diagonal of Wp
+            # c2 = -Wp z_post with z_post = -sign(rho) k dt half x / s.
+            c = self._sec_c_z
+            fade = min(1.0, error_m / POSTURE_FADE_M)
+            np.multiply(x, self._post_z_per_x * fade, out=c)
+            np.copysign(c, rho, out=c)
+            c *= w
+        elif self._posture_was_on:
+            self._w_post.fill(0.0)
+            self._sec_c_z.fill(0.0)
+        if past or self._posture_was_on:
+            diag = self._sec_P_z[self._sec_diag] if self._axis else self._damping_diag
+            self._sec_P_z[self._sec_diag] = diag + self._w_post
+        self._posture_was_on = past
+        self.secondary_active = self._axis or past
+
     def _fill_box(self, q_cmd: np.ndarray) -> None:
         # Joint box: [max(-1, q_L/s - q_cmd/s), min(1, q_U/s - q_cmd/s)] on
-        # contiguous slices, with the limits pre-divided by s.
+        # contiguous slices, with the limits pre-divided by s: stage 2's, then
+        # copied into stage 1's.
         q_s = self._q_s
         np.multiply(q_cmd, self._inv_scale, out=q_s)
-        lo, hi = self._box_lower, self._box_upper
+        lo, hi = self._sec_box_lower, self._sec_box_upper
         np.subtract(self._lower_s, q_s, out=lo)
         np.subtract(self._upper_s, q_s, out=hi)
         # The room to the nearest limit, in steps of qdot_max dt, before the
@@ -466,6 +649,8 @@ class IncrementProblem:
         room = min(-max(below), min(above))
         np.maximum(lo, self._minus_ones, out=lo)
         np.minimum(hi, self._ones, out=hi)
+        np.copyto(self._box_lower, lo)
+        np.copyto(self._box_upper, hi)
         # Python's max and min may step over a NaN; the sum does not: no room then.
         finite = math.isfinite(room + sum(below) + sum(above))
         self._speed_box_builds = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if finite else 0
@@ -551,6 +736,48 @@ class IncrementProblem:
             self.upper[self.slack_index] = INFINITY  # the slack may take up what the joint limits refuse
         self._bounds_fresh = True
 
+    def posture(self) -> tuple[np.ndarray, np.ndarray]:
+        """This tick's posture term: the weights ``w`` [m^2/rad^2] and the request ``dq_post`` [rad], (n,) each.
+
+        Zeros where a joint is inside the band, and everywhere without a posture term.
+        """
+        if not self._posture or not self._posture_was_on:
+            return np.zeros(self.n), np.zeros(self.n)
+        weights = self._w_post / self._col_scale**2
+        request = -np.sign(self._rho) * self._x_post * self._post_z_per_x * self.scale
+        return weights, request
+
+    def fix_tip_step(self, z1: np.ndarray) -> tuple[float, float, float, float]:
+        """Fills stage 2's tick data for stage 1's answer ``z1`` (scaled, (n,)): its tip step ``y1``, alpha's range.
+
+        ``z1`` must lie in stage 1's box (the solver's checked answer, clipped
+        onto it): then ``(z1, 1)`` is feasible in stage 2, which is therefore
+        never infeasible.
+
+        Returns:
+            ``y1`` in units of ``f`` and alpha's lower bound, as floats (for the solver's check).
+        """
+        n = self.n
+        y0, y1_, y2 = np.dot(self._G_pos, z1, out=self._sec_step).tolist()
+        self._sec_A_z[:] = self._free_A_z_block
+        self._sec_A_alpha[:] = (-y0, -y1_, -y2)
+        # alpha's cost: Part B's position term on the ray alpha y1, 1/2 ||alpha y1 + c_y||^2.
+        cx, cy, cz = self._c_y.tolist()
+        yy = y0 * y0 + y1_ * y1_ + y2 * y2
+        self.sec_P_data[-1] = yy if yy > ALPHA_MIN_CURVATURE else ALPHA_MIN_CURVATURE
+        self.sec_c[n] = y0 * cx + y1_ * cy + y2 * cz
+        # The tip step may be shortened (never turned) only with the axis term and with the faces off.
+        alpha_min = self._min_share if self.fixture is None or self._face_state == _OFF else 1.0
+        self.sec_lower[n + 3] = alpha_min
+        return y0, y1_, y2, alpha_min
+
+    @property
+    def fixed_tip_step(self) -> np.ndarray:
+        """The tip step stage 2 is held to (:meth:`fix_tip_step`), in units of ``f``, (3,) (read-only view)."""
+        view = self._sec_step.view()
+        view.setflags(write=False)
+        return view
+
     def tip_step(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The tip step ``Jp S z / f`` that ``z`` makes (in units of ``f``), into ``out`` (3,)."""
         return np.dot(self._G_pos, z, out=out)
@@ -583,6 +810,28 @@ class IncrementProblem:
             return sp.csc_matrix((self.free_A_data.copy(), self.free_A_indices, self.free_A_indptr), shape=(nx, nx))
         self.sync_full()
         return sp.csc_matrix((self.A_data.copy(), self.A_indices, self.A_indptr), shape=(self.m, self.nx))
+
+    def secondary_P_matrix(self) -> sp.csc_matrix:
+        """Stage 2's current ``P2`` (upper triangle), (n + 1, n + 1), as a new CSC matrix."""
+        nx = self.sec_nx
+        return sp.csc_matrix((self.sec_P_data.copy(), self.sec_P_indices, self.sec_P_indptr), shape=(nx, nx))
+
+    def secondary_A_matrix(self) -> sp.csc_matrix:
+        """Stage 2's current constraint matrix ``A2`` (n + 4, n + 1): the box, the tip-step rows, alpha's bound."""
+        return sp.csc_matrix(
+            (self.sec_A_data.copy(), self.sec_A_indices, self.sec_A_indptr), shape=(self.sec_m, self.sec_nx)
+        )
+
+    def secondary_snapshot(self) -> QuadraticProgram:
+        """A copy of stage 2's QP as last built and fixed (:meth:`fix_tip_step`), in ``x = z``, for inspection."""
+        return QuadraticProgram(
+            P=self.secondary_P_matrix(),
+            c=self.sec_c.copy(),
+            A=self.secondary_A_matrix(),
+            lower=self.sec_lower.copy(),
+            upper=self.sec_upper.copy(),
+            scale=self.scale.copy(),
+        )
 
     @property
     def fixture_scale(self) -> float:

@@ -27,10 +27,21 @@ at a few hundredths of a rad/s; pinned at a limit, the free joints shuffle).
 Two windows make a single flat second, while the arm swings its way round a
 limit, no reason to stop.
 
-A stalled run ends ``unreachable`` when the goal lies beyond the reach sphere
-(``|goal - shoulder| > reach``, ``ArmModel.reach_m``), ``stuck`` otherwise
-(the joint limits, the floor, or the fixture's approach rows, which let the
-tip only approach, keep it away).
+Before a run ends on a stall, the loop tries a recovery (:mod:`iiwa_mj.recovery`)
+after the first window without progress: a pose whose tip is on the goal,
+found by kinematics alone, and a transfer to it in joint space. The watch is
+then put off (:meth:`StallWatch.defer`) until the transfer is over and a
+window has passed. A run that stalls with no recovery left (or none found, or
+the fixture's capture forbidding the tip to leave) ends:
+
+- ``unreachable`` when the goal lies beyond the reach sphere
+  (``|goal - shoulder| > reach``, ``ArmModel.reach_m``);
+- ``joint_limits`` when, inside it, commanded joints are on their limits (the
+  limits keep the tip away from this start; the summary names them, with the
+  best error of the run);
+- ``local_minimum`` otherwise (no joint on a limit: the free joints are
+  singular in the direction the error needs, the floor holds a link, or the
+  fixture's approach rows, which let the tip only approach, keep it away).
 
 The cost is one comparison of a tick counter per tick, and a few scalar
 operations once a window.
@@ -57,7 +68,11 @@ REST_JOINT_SPEED_RAD_S = 1e-2
 """Every joint counts as at rest below this speed [rad/s] (for convergence)."""
 
 UNREACHABLE = "unreachable"
-STUCK = "stuck"
+JOINT_LIMITS = "joint_limits"
+LOCAL_MINIMUM = "local_minimum"
+
+ON_LIMIT_RAD = 1e-3
+"""A commanded joint this close to a limit [rad] is on it (for the ``joint_limits`` status)."""
 
 
 def distance_beyond_reach(arm: ArmModel, goal: np.ndarray) -> float:
@@ -69,9 +84,25 @@ def distance_beyond_reach(arm: ArmModel, goal: np.ndarray) -> float:
     return float(np.linalg.norm(np.asarray(goal, dtype=float) - arm.shoulder)) - arm.reach_m
 
 
-def stall_status(arm: ArmModel, goal: np.ndarray) -> str:
-    """How a stalled run toward ``goal`` ends: ``'unreachable'`` beyond the reach sphere, else ``'stuck'``."""
-    return UNREACHABLE if distance_beyond_reach(arm, goal) > 0.0 else STUCK
+def joints_on_limits(arm: ArmModel, q_cmd: np.ndarray) -> tuple[str, ...]:
+    """The names of the joints whose command ``q_cmd`` [rad] is within ``ON_LIMIT_RAD`` of a limit."""
+    q_cmd = np.asarray(q_cmd, dtype=float)
+    near = np.minimum(q_cmd - arm.q_lower, arm.q_upper - q_cmd) <= ON_LIMIT_RAD
+    return tuple(name for name, on in zip(arm.joint_names, near.tolist(), strict=True) if on)
+
+
+def stall_status(arm: ArmModel, goal: np.ndarray, q_cmd: np.ndarray | None = None) -> str:
+    """How a stalled run toward ``goal`` ends (module docstring).
+
+    ``'unreachable'`` beyond the reach sphere; inside it ``'joint_limits'``
+    when a commanded joint of ``q_cmd`` is on a limit, else ``'local_minimum'``
+    (also when ``q_cmd`` is not given).
+    """
+    if distance_beyond_reach(arm, goal) > 0.0:
+        return UNREACHABLE
+    if q_cmd is not None and joints_on_limits(arm, q_cmd):
+        return JOINT_LIMITS
+    return LOCAL_MINIMUM
 
 
 def asked_progress(error_m: float, gain_per_s: float, max_tip_speed: float, window_s: float) -> float:
@@ -94,6 +125,8 @@ class StallWatch:
         first_error_m: The tip error at the first tick [m].
         window_s: Window [s] (``STALL_WINDOW_S``).
         windows: Windows in a row without progress that make a stall (``STALL_WINDOWS``).
+        progress_ratio: A window whose progress is below this share of the
+            asked-for progress made none (``STALL_PROGRESS_RATIO``).
     """
 
     def __init__(
@@ -105,7 +138,9 @@ class StallWatch:
         first_error_m: float,
         window_s: float = STALL_WINDOW_S,
         windows: int = STALL_WINDOWS,
+        progress_ratio: float = STALL_PROGRESS_RATIO,
     ) -> None:
+        self._ratio = progress_ratio
         self.window_ticks = max(1, int(round(window_s * rate_hz)))
         self.next_check = self.window_ticks
         """The tick index of the next check: the loop compares its counter with it."""
@@ -140,8 +175,18 @@ class StallWatch:
         previous, self._last_error = self._last_error, error_m
         asked = asked_progress(previous, self._gain, self._max_tip_speed, self._window_s)
         self.last_progress_ratio = (previous - error_m) / asked if asked > 0.0 else math.inf
-        if error_m > self._tolerance and self.last_progress_ratio < STALL_PROGRESS_RATIO:
+        if error_m > self._tolerance and self.last_progress_ratio < self._ratio:
             self.flat_windows += 1
         else:
             self.flat_windows = 0
         return self.flat_windows >= self._windows
+
+    def defer(self, ticks: int) -> None:
+        """Puts the next check off by ``ticks`` more ticks and starts afresh (after a recovery's transfer).
+
+        The window that ends at the next check counts as one with progress;
+        the rule then needs its windows in a row again.
+        """
+        self.next_check += max(0, int(ticks))
+        self.flat_windows = 0
+        self._last_error = math.inf

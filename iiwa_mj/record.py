@@ -25,7 +25,7 @@ from iiwa_mj.solver import (
 if TYPE_CHECKING:
     from iiwa_mj.loop import ClosedLoop
 
-RUN_STATUSES = ("converged", "unreachable", "stuck", "time_limit")
+RUN_STATUSES = ("converged", "unreachable", "joint_limits", "local_minimum", "time_limit")
 """How a run can end (``RunSummary.status``); only 'converged' is converged."""
 
 _OSQP_SOLVED = next(code for code, name in OSQP_STATUS_NAMES.items() if name == "solved")
@@ -165,9 +165,12 @@ class RunSummary:
     Attributes:
         status: How the run ended, one of :data:`RUN_STATUSES`: 'converged'
             (tip within tolerance and at rest), 'unreachable' (stalled with the
-            goal beyond the arm's reach sphere), 'stuck' (stalled inside it: the
-            joint limits or the floor keep the tip away), 'time_limit'. The
-            stall rule is :mod:`iiwa_mj.progress`'s.
+            goal beyond the arm's reach sphere), 'joint_limits' (stalled inside
+            it with joints on their limits: see ``limited_joints``),
+            'local_minimum' (stalled inside it with no joint on a limit),
+            'time_limit'. The stall rule, and the recovery tried before a
+            stall ends a run, are :mod:`iiwa_mj.progress`'s and
+            :mod:`iiwa_mj.recovery`'s.
         converged: ``status == 'converged'``.
         ticks: Control ticks run.
         sim_time_s: Simulated time at the end [s].
@@ -190,6 +193,10 @@ class RunSummary:
         goal: The goal [m].
         r: Axis weight.
         rate_hz: Control rate [Hz].
+        best_error_m: Smallest tip distance to the goal over the run [m].
+        limited_joints: The joints commanded on a limit (within
+            ``progress.ON_LIMIT_RAD``) at the end.
+        recoveries: Recoveries started (transfers to a goal pose after a stall).
     """
 
     status: str
@@ -210,6 +217,9 @@ class RunSummary:
     goal: tuple[float, float, float]
     r: float
     rate_hz: float
+    best_error_m: float = math.inf
+    limited_joints: tuple[str, ...] = ()
+    recoveries: int = 0
 
     def to_dict(self) -> dict[str, object]:
         """The summary as JSON-ready builtins."""
@@ -243,6 +253,7 @@ class SummaryAccumulator:
         self._iterations = 0
         self._holds: dict[str, int] = {}
         self._slack_ticks = 0
+        self._best_error = math.inf
 
     def fold(
         self,
@@ -271,6 +282,7 @@ class SummaryAccumulator:
         self._slack_ticks += int(np.count_nonzero(fixture_excess_m > FIXTURE_TOLERANCE_M))
 
     def _fold_errors(self, errors: np.ndarray) -> None:
+        self._best_error = min(self._best_error, float(errors.min()))
         if self._captured:
             self._after_capture = max(self._after_capture, float(errors.max()))
             return
@@ -295,6 +307,8 @@ class SummaryAccumulator:
         r: float,
         rate_hz: float,
         fixture: SphereFixture | None = None,
+        limited_joints: tuple[str, ...] = (),
+        recoveries: int = 0,
     ) -> RunSummary:
         """The summary of the ticks folded so far and the state after the last.
 
@@ -327,6 +341,9 @@ class SummaryAccumulator:
             goal=tuple(float(x) for x in goal),  # type: ignore[arg-type]
             r=float(r),
             rate_hz=float(rate_hz),
+            best_error_m=min(self._best_error, float(final_error_m)),
+            limited_joints=tuple(limited_joints),
+            recoveries=int(recoveries),
         )
 
 

@@ -406,9 +406,11 @@ def simulate(
     the controller saw.
 
     How a run ends (``RunSummary.status``): ``converged`` (within
-    ``tolerance_m`` and at rest), ``unreachable`` or ``stuck`` (the stall rule
-    of :mod:`iiwa_mj.progress`: at rest, no longer getting closer; beyond the
-    reach sphere or not), or ``time_limit``.
+    ``tolerance_m`` and at rest), ``unreachable``, ``joint_limits`` or
+    ``local_minimum`` (the stall rule of :mod:`iiwa_mj.progress`: no longer
+    getting closer, after the recovery of :mod:`iiwa_mj.recovery` was tried;
+    beyond the reach sphere, with joints on their limits, or neither), or
+    ``time_limit``.
 
     A tick whose answer is refused holds the last command (see
     :meth:`iiwa_mj.solver.IncrementSolver.check`); the record keeps its
@@ -475,6 +477,8 @@ def simulate(
         config.r,
         config.rate_hz,
         config.fixture_polytope(),
+        end.limited_joints,
+        end.recoveries,
     )
     logger.info(
         "run %s after %d ticks, %.3f s: error %.3g m",

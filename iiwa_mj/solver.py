@@ -1,4 +1,15 @@
-"""OSQP for the increment problem: set up once, updated in place, every answer checked."""
+"""OSQP for the increment problem's two stages: set up once, updated in place, every answer checked.
+
+A tick solves stage 1 (the tip: the "free" QP, and the full QP with the
+fixture's faces only when the free answer breaks one), checks its answer, and
+then, where the problem asks for it (``r > 0``, or a joint past the posture
+band), solves stage 2 with the tip step fixed to stage 1's answer and checks
+that answer too: solved, finite, inside the box, the same tip step to
+``TIP_STEP_TOLERANCE_M``, no fixture face broken more than stage 1's. A stage-2
+answer that fails a check is never commanded: stage 1's is. A tick whose
+stage 1 needed the full QP skips stage 2, so that no tick solves more than two
+QPs.
+"""
 
 from __future__ import annotations
 
@@ -31,6 +42,12 @@ a tick where the fixture gave way. OSQP holds a face to about its tolerance
 times a face row's unit ``f`` (1e-6 * 1.8e-2 m at 100 Hz, plus the relative
 term): breaches up to a few 1e-8 m are the solver's accuracy, not the fixture
 yielding; 0.1 um is still 30000 times inside the 3 mm."""
+
+TIP_STEP_TOLERANCE_M = 1e-7
+"""Largest difference [m] (in any coordinate) between the tip steps of stage 2's
+answer and stage 1's for stage 2's to be commanded. OSQP holds the equality
+rows to about its tolerance times ``f`` (some 4e-9 m at 500 Hz, 2e-8 m at
+100 Hz); 0.1 um a tick is far below anything the tip can show."""
 
 OSQP_SETTINGS: dict[str, object] = {
     "verbose": False,
@@ -143,6 +160,20 @@ an answer past a bound...)."""
 _SOLVED_TICK = TickStatus.SOLVED
 
 
+class Secondary(enum.IntEnum):
+    """What became of a tick's stage 2 (module docstring)."""
+
+    SKIPPED = 0
+    """Not run: not asked for this tick, stage 1 held, or stage 1 needed the full QP."""
+    COMMANDED = 1
+    """Run, checked, and its answer commanded."""
+    REJECTED = 2
+    """Run, but its answer failed a check: stage 1's answer was commanded."""
+
+
+_COMMANDED, _REJECTED = Secondary.COMMANDED, Secondary.REJECTED
+
+
 class Solution(NamedTuple):
     """One tick's answer (a NamedTuple: one is made every tick, and it is cheap).
 
@@ -156,7 +187,11 @@ class Solution(NamedTuple):
         fixture_excess_m: How far the commanded answer breaks the worst
             fixture face [m]; <= 0 when none is broken, and then only a bound
             (see :meth:`IncrementProblem.face_excess`); 0 without a fixture.
-        osqp_code: OSQP's status value (``osqp.SolverStatus``; 1 is solved).
+        osqp_code: OSQP's status value (``osqp.SolverStatus``; 1 is solved),
+            stage 1's.
+        secondary: What became of stage 2 this tick.
+
+    ``iterations`` and ``solve_time_s`` count every QP the tick solved.
     """
 
     status: TickStatus
@@ -167,6 +202,7 @@ class Solution(NamedTuple):
     reason: str = ""
     fixture_excess_m: float = 0.0
     osqp_code: int = int(_SOLVED)
+    secondary: Secondary = Secondary.SKIPPED
 
     @property
     def fixture_gave(self) -> bool:
@@ -192,16 +228,21 @@ class IncrementSolver:
     Args:
         problem: The problem whose buffers are read at each solve.
         settings: Overrides of :data:`OSQP_SETTINGS`.
-        fault: For tests: a replacement of each raw answer (:data:`AnswerFault`),
-            applied after OSQP runs and before the answer is checked. None (the
-            default) leaves :meth:`run` exactly as it is.
+        fault: For tests: a replacement of each raw answer of stage 1
+            (:data:`AnswerFault`), applied after OSQP runs and before the answer
+            is checked. None (the default) leaves :meth:`run` exactly as it is.
+        secondary_fault: For tests: the same for stage 2's raw answers.
 
     Raises:
         SolverError: If OSQP rejects the problem at setup.
     """
 
     def __init__(
-        self, problem: IncrementProblem, settings: dict[str, object] | None = None, fault: AnswerFault | None = None
+        self,
+        problem: IncrementProblem,
+        settings: dict[str, object] | None = None,
+        fault: AnswerFault | None = None,
+        secondary_fault: AnswerFault | None = None,
     ) -> None:
         self.problem = problem
         self.settings = {**OSQP_SETTINGS, **(settings or {})}
@@ -227,14 +268,44 @@ class IncrementSolver:
         # Python (copies of l and u, a namespace of 20 info fields per solve).
         # Its compiled solver object takes the same calls directly; fall back to
         # the wrapper if a future osqp lays it out otherwise.
+        # Stage 2: its own instance, in z alone (the box and the fixed tip step).
+        self._osqp_sec = (
+            self._setup(
+                problem.secondary_P_matrix(),
+                problem.sec_c,
+                problem.secondary_A_matrix(),
+                problem.sec_lower,
+                problem.sec_upper,
+            )
+            if problem.has_secondary
+            else None
+        )
         self._core = _compiled(self._osqp)
         self._core_full = _compiled(self._osqp_full) if self._osqp_full is not None else None
+        self._core_sec = _compiled(self._osqp_sec) if self._osqp_sec is not None else None
+        self._sec_data = (
+            problem.sec_P_data if problem.sec_P_changes else None,
+            problem.sec_A_data,
+            problem.sec_c,
+            problem.sec_lower,
+            problem.sec_upper,
+        )
+        self._step_tol = TIP_STEP_TOLERANCE_M / problem.fixture_scale
+        self._step_z = np.zeros(3)
+        self._tip_step = problem.tip_step  # bound once: it runs every stage-2 tick
+        self._secondary_fault = secondary_fault
+        self.secondary_runs = 0
+        """Ticks that solved stage 2."""
+        self.secondary_rejected = 0
+        """Ticks whose stage-2 answer failed a check (stage 1's was commanded)."""
         n = problem.n
         self._n = n
         # One tolerance in z for every joint: the strictest (fastest joint's).
         self._tol_z = float(np.min(LIMIT_TOLERANCE_RAD / problem.scale))
         self._lower_z = problem.lower[:n]  # views: the joint box in z
         self._upper_z = problem.upper[:n]
+        self._sec_lower_z = problem.sec_lower[:n]  # stage 2's box (the same as stage 1's)
+        self._sec_upper_z = problem.sec_upper[:n]
         self._scale = problem.scale
         self._slack = np.zeros(n)
         self._other = np.zeros(n)
@@ -243,7 +314,7 @@ class IncrementSolver:
         self._f = problem.fixture_scale
         # The free QP's data, views made once: (P's data or None when P is constant, A's data, c, l, u).
         self._free_data = (
-            problem.free_P_data if problem.P_changes else None,
+            None,  # stage 1's P is constant
             problem.free_A_data,
             problem.free_c,
             problem.free_lower,
@@ -264,6 +335,7 @@ class IncrementSolver:
         self.solve_calls_ns = 0
         """Wall time of the OSQP solve (and, when needed, full update + solve) calls of the last run [ns]."""
         self._faces_checked = False
+        self._full_ran = False
         self._face_excess = 0.0
         self._rho = float(self.settings.get("rho", 0.1))  # type: ignore[arg-type]
         self._fault = fault
@@ -318,6 +390,7 @@ class IncrementSolver:
         iterations = info.iter
         status_val = info.status_val
         self._faces_checked = False
+        self._full_ran = False
         if self._has_fixture and status_val == _SOLVED and not self.problem.faces_on:
             # No face acts this tick: the free QP is the whole of it.
             self._face_excess, self._faces_checked = -math.inf, True
@@ -326,7 +399,7 @@ class IncrementSolver:
             p.sync_full()
             full, core = self._osqp_full, self._core_full
             start = _clock()
-            _update(full, core, p.P_data if p.P_changes else None, p.A_data, p.c, p.lower, p.upper)
+            _update(full, core, None, p.A_data, p.c, p.lower, p.upper)
             info, x = _solve(full, core)
             calls_ns += _clock() - start
             self._info_full = info
@@ -337,6 +410,7 @@ class IncrementSolver:
             status_val = info.status_val
             self.full_solves += 1
             self._faces_checked = False
+            self._full_ran = True
         self.solve_calls_ns = calls_ns
         self.osqp_time_s = time_s
         self._status_val = status_val
@@ -405,8 +479,86 @@ class IncrementSolver:
         elif self._has_fixture:
             # The faces without the slack: how far the commanded increment breaks them.
             excess = p.face_excess(z) * self._f
+        if p.secondary_active and not self._full_ran:
+            return self._secondary(z, excess, iterations, solve_time)
         z *= self._scale
         return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
+
+    def _secondary(self, z1: np.ndarray, excess1: float, iterations: int, solve_time: float) -> Solution:
+        """Solves stage 2 for stage 1's checked answer ``z1`` and commands its answer if it passes every check.
+
+        Its OSQP calls count in :attr:`solve_calls_ns` and :attr:`osqp_time_s`,
+        its iterations and solve time in the solution's.
+        """
+        p = self.problem
+        fixed = p.fix_tip_step(z1)
+        sec, core = self._osqp_sec, self._core_sec
+        start = _clock()
+        _update(sec, core, *self._sec_data)
+        info, x = _solve(sec, core)
+        self.solve_calls_ns += _clock() - start
+        sec_solve_s = info.solve_time
+        self.osqp_time_s += info.update_time + sec_solve_s
+        status_val, sec_iterations = info.status_val, info.iter
+        if self._secondary_fault is not None:
+            raw = self._secondary_fault(RawAnswer(int(status_val), x, sec_iterations, sec_solve_s))
+            status_val, x = raw.status_val, np.array(raw.x, dtype=float)
+            sec_iterations, sec_solve_s = raw.iterations, raw.solve_time_s
+        self.secondary_runs += 1
+        iterations += sec_iterations
+        solve_time += sec_solve_s
+        excess = self._checked_secondary(status_val, x, excess1, fixed)
+        if excess is None:
+            self.secondary_rejected += 1
+            logger.debug("stage 2 rejected: stage 1's answer commanded")
+            sec.warm_start(x=np.zeros(p.sec_nx), y=np.zeros(p.sec_m))
+            sec.update_settings(rho=self._rho)
+            z1 *= self._scale
+            return Solution(_SOLVED_TICK, z1, "solved", iterations, solve_time, "", excess1, int(_SOLVED), _REJECTED)
+        dq = x[: p.n]
+        dq *= self._scale
+        return Solution(_SOLVED_TICK, dq, "solved", iterations, solve_time, "", excess, int(_SOLVED), _COMMANDED)
+
+    def _checked_secondary(
+        self, status_val: int, z: np.ndarray, excess1: float, fixed: tuple[float, float, float, float]
+    ) -> float | None:
+        """Stage 2's answer checked (clipped onto the box in place): its fixture excess [m], or None if refused.
+
+        ``fixed`` is stage 1's tip step ``y1`` (units of ``f``) and alpha's lower bound.
+        """
+        if status_val != _SOLVED:
+            return None
+        p = self.problem
+        n = self._n
+        dz = z[:n]
+        lower, upper = self._sec_lower_z, self._sec_upper_z
+        # Within tol of every bound, in Python floats (cheaper than numpy's
+        # calls for 7 numbers); a NaN fails every comparison and is refused.
+        tol_z = self._tol_z
+        clipped = False
+        for value, low, high in zip(dz.tolist(), lower.tolist(), upper.tolist(), strict=True):
+            if not (low - tol_z <= value <= high + tol_z):
+                return None  # outside the box, or not finite
+            if value < low or value > high:
+                clipped = True
+        alpha = float(z[n])
+        if clipped:
+            np.minimum(dz, upper, out=dz)
+            np.maximum(dz, lower, out=dz)
+        # The tip step: alpha times stage 1's (in units of f), coordinate by
+        # coordinate, alpha within its bounds (then the increment is z alone).
+        fx, fy, fz, lo = fixed
+        tol = self._step_tol
+        if not (lo - tol <= alpha <= 1.0 + tol):
+            return None
+        alpha = min(1.0, max(lo, alpha))
+        sx, sy, sz = self._tip_step(dz, self._step_z).tolist()
+        if not (abs(sx - alpha * fx) <= tol and abs(sy - alpha * fy) <= tol and abs(sz - alpha * fz) <= tol):
+            return None
+        if not self._has_fixture:
+            return 0.0
+        excess = p.face_excess(dz) * self._f
+        return excess if excess <= max(excess1, 0.0) + FIXTURE_TOLERANCE_M else None
 
     def solve(self) -> Solution:
         """Updates OSQP from the problem's buffers, solves and checks the answer (see :meth:`check`)."""
@@ -427,6 +579,9 @@ class IncrementSolver:
         if self._osqp_full is not None:
             self._osqp_full.warm_start(x=np.zeros(p.nx), y=np.zeros(p.m))
             self._osqp_full.update_settings(rho=self._rho)
+        if self._osqp_sec is not None:
+            self._osqp_sec.warm_start(x=np.zeros(p.sec_nx), y=np.zeros(p.sec_m))
+            self._osqp_sec.update_settings(rho=self._rho)
 
 
 def _compiled(solver: osqp.OSQP) -> object | None:

@@ -57,7 +57,7 @@ PARQUET_FILE = "results.parquet"
 SPEC_FILE = "sweep.json"
 LOCK_FILE = ".lock"
 
-SWEEP_VERSION = 1
+SWEEP_VERSION = 2
 """Bumped when a row's meaning changes: a folder of another version is another sweep."""
 
 PARAMS: dict[str, tuple[str, str]] = {
@@ -741,11 +741,12 @@ def input_row(run: Run) -> dict[str, object]:
 
 
 def summary_row(summary: RunSummary) -> dict[str, object]:
-    """A summary as row columns: ``holds_by_reason`` and ``fixture`` as compact JSON text."""
+    """A summary as row columns: ``holds_by_reason``, ``limited_joints`` and ``fixture`` as compact JSON text."""
     values = summary.to_dict()
     values["fixture_polytope"] = values.pop("fixture")
     row = {key: values[key] for key in SUMMARY_COLUMNS}
     row["holds_by_reason"] = json.dumps(values["holds_by_reason"], sort_keys=True, separators=(",", ":"))
+    row["limited_joints"] = json.dumps(list(values["limited_joints"]), separators=(",", ":"))
     polytope = values["fixture_polytope"]
     row["fixture_polytope"] = None if polytope is None else json.dumps(polytope, separators=(",", ":"))
     for key, value in row.items():

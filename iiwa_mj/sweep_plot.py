@@ -41,13 +41,14 @@ PLOTS_DIR = "plots"
 
 DPI = 120
 
-OUTCOMES: tuple[str, ...] = ("converged", "time_limit", "stuck", "unreachable", "error")
+OUTCOMES: tuple[str, ...] = ("converged", "time_limit", "joint_limits", "local_minimum", "unreachable", "error")
 """How a row can end, best first: a run's status, or 'error' for a run that raised."""
 
 OUTCOME_COLORS: dict[str, str] = {
     "converged": "#1a9850",
     "time_limit": "#fdae61",
-    "stuck": "#d73027",
+    "joint_limits": "#d73027",
+    "local_minimum": "#fc8d59",
     "unreachable": "#7b3294",
     "error": "#252525",
 }

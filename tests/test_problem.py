@@ -19,12 +19,13 @@ def _objective(tick: dict[str, np.ndarray], dq: np.ndarray, g: float, w: Objecti
 
 
 @pytest.mark.parametrize("r", [0.0, 1.0, 7.5])
-def test_qp_objective_is_the_spec_objective_up_to_scale(r: float) -> None:
-    """1/2 z'Pz + c'z equals (f(dq) - f(0)) / (2 mean(s^2)) for the SPEC's f, at random dq."""
+def test_stage_1_objective_is_the_spec_position_objective_up_to_scale(r: float) -> None:
+    """Stage 1's 1/2 z'Pz + c'z equals (f(dq) - f(0)) / (2 mean(s^2)) for the SPEC's f at r = 0, whatever r."""
     rng = np.random.default_rng(11)
     dt = 1 / 500
     # A large max tip speed so that the step target is not shortened here.
     w = ObjectiveWeights(r=r, gain_per_s=2.5, damping=1e-3, max_tip_speed=1e6)
+    part_a = ObjectiveWeights(r=0.0, gain_per_s=2.5, damping=1e-3, max_tip_speed=1e6)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, w)
     s2 = np.mean((QDOT_MAX * dt) ** 2)
     for _ in range(10):
@@ -33,23 +34,23 @@ def test_qp_objective_is_the_spec_objective_up_to_scale(r: float) -> None:
         qp = problem.snapshot()
         for dq in rng.normal(scale=1e-3, size=(5, 7)):
             g = w.gain_per_s * dt
-            expected = (_objective(tick, dq, g, w) - _objective(tick, np.zeros(7), g, w)) / (2 * s2)
+            expected = (_objective(tick, dq, g, part_a) - _objective(tick, np.zeros(7), g, part_a)) / (2 * s2)
             assert qp.objective(dq) == pytest.approx(expected, rel=1e-9, abs=1e-15)
 
 
-@pytest.mark.parametrize(("r", "z_entries"), [(1.0, 28), (0.0, 7)])
-def test_p_is_positive_definite_upper_triangle(r: float, z_entries: int) -> None:
-    """P is upper triangular and positive definite: the joints' dense triangle (r > 0) or diagonal, I for the step."""
+@pytest.mark.parametrize("z_entries", [10])
+def test_stage_1_p_is_a_constant_positive_diagonal(z_entries: int) -> None:
+    """Stage 1's P is diagonal and positive, the joints' damping then I for the step, the same after any build."""
     rng = np.random.default_rng(12)
-    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=r))
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
     problem.build(**random_tick(rng))
     P = problem.P_matrix().toarray()
-    assert problem.P_matrix().nnz == z_entries + 3
-    assert problem.P_changes == (r > 0)
-    np.testing.assert_array_equal(np.tril(P, k=-1), 0.0)
+    assert problem.P_matrix().nnz == z_entries
+    np.testing.assert_array_equal(P, np.diag(np.diag(P)))
     np.testing.assert_array_equal(P[7:, 7:], np.eye(3))
-    full = P + np.triu(P, 1).T
-    assert np.linalg.eigvalsh(full).min() > 0.0
+    assert np.diag(P).min() > 0.0
+    problem.build(**random_tick(rng))
+    np.testing.assert_array_equal(problem.P_matrix().toarray(), P)
 
 
 def test_tip_step_rows_tie_y_to_the_increment() -> None:
@@ -104,15 +105,16 @@ def test_step_target_is_shortened_to_the_tip_speed_cap() -> None:
 
 
 def test_build_reuses_its_buffers() -> None:
-    """Building a tick writes into the same arrays (no per-tick allocation of the QP data)."""
+    """Building a tick writes into the same arrays (no per-tick allocation of either stage's data)."""
     rng = np.random.default_rng(14)
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(r=1.0))
-    buffers = [problem.P_data, problem.c, problem.lower, problem.upper]
+    names = ["P_data", "c", "lower", "upper", "sec_P_data", "sec_c", "sec_A_data", "sec_lower", "sec_upper"]
+    buffers = [getattr(problem, name) for name in names]
     problem.build(**random_tick(rng))
-    first = [b.copy() for b in buffers]
+    first = problem.sec_P_data.copy()
     problem.build(**random_tick(rng))
-    assert all(a is b for a, b in zip(buffers, [problem.P_data, problem.c, problem.lower, problem.upper], strict=True))
-    assert not np.allclose(first[0], problem.P_data)
+    assert all(a is getattr(problem, name) for a, name in zip(buffers, names, strict=True))
+    assert not np.allclose(first, problem.sec_P_data)
 
 
 @pytest.mark.parametrize(

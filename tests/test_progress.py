@@ -1,4 +1,4 @@
-"""Unreachable and stuck goals end by the stall rule; singular starts give bounded, limit-respecting commands."""
+"""Unreachable and limit-held goals end by the stall rule; singular starts give bounded, limit-respecting commands."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from iiwa_mj.progress import (
     StallWatch,
     asked_progress,
     distance_beyond_reach,
+    joints_on_limits,
     stall_status,
 )
 from iiwa_mj.record import RunRecord
@@ -84,10 +85,16 @@ def test_stall_rule_scales_with_the_gain() -> None:
     assert watch.flat_windows == 0
 
 
-def test_stall_status_is_unreachable_only_beyond_the_reach_sphere(arm: ArmModel) -> None:
-    """A stalled goal beyond the sphere is 'unreachable'; one inside it is 'stuck'."""
-    assert stall_status(arm, np.array([0.0, 0.0, 2.0])) == "unreachable"
-    assert stall_status(arm, np.array([0.05, 0.0, 0.40])) == "stuck"
+def test_stall_status_names_beyond_reach_joint_limits_or_local_minimum(arm: ArmModel) -> None:
+    """A stall beyond the sphere is 'unreachable'; inside, 'joint_limits' (a joint on a limit) or 'local_minimum'."""
+    q_mid = 0.5 * (arm.q_lower + arm.q_upper)
+    q_on_limit = q_mid.copy()
+    q_on_limit[3] = arm.q_upper[3]
+    assert stall_status(arm, np.array([0.0, 0.0, 2.0]), q_on_limit) == "unreachable"
+    assert stall_status(arm, np.array([0.05, 0.0, 0.40]), q_on_limit) == "joint_limits"
+    assert stall_status(arm, np.array([0.05, 0.0, 0.40]), q_mid) == "local_minimum"
+    assert stall_status(arm, np.array([0.05, 0.0, 0.40])) == "local_minimum"
+    assert joints_on_limits(arm, q_on_limit) == (arm.joint_names[3],)
 
 
 def test_goal_beyond_reach_ends_unreachable_at_the_closest_point(arm: ArmModel) -> None:
@@ -122,13 +129,19 @@ def test_goal_straight_up_from_the_singular_pose_ends_unreachable_without_moving
     ],
     ids=["beside-shoulder", "under-floor", "base-held-by-software-limits"],
 )
-def test_goal_the_limits_keep_away_ends_stuck(arm: ArmModel, goal: tuple, kwargs: dict) -> None:
-    """A goal inside the reach sphere that limits or the floor keep away ends 'stuck' within 5 s, limits respected."""
+def test_goal_the_limits_keep_away_ends_joint_limits(arm: ArmModel, goal: tuple, kwargs: dict) -> None:
+    """A goal inside the reach sphere that limits or the floor keep away ends 'joint_limits' within 5 s, naming them.
+
+    No pose inside 90 % of the ranges puts the tip there, so no recovery starts.
+    """
     result = simulate(RunConfig(goal=goal, max_time_s=10.0, **kwargs), arm)
     s = result.summary
-    assert s.status == "stuck" and not s.converged
+    assert s.status == "joint_limits" and not s.converged
     assert s.sim_time_s <= 5.0 + 1e-9  # data.time accumulates rounding
     assert s.final_error_m > 0.01
+    assert s.best_error_m <= s.final_error_m
+    assert s.limited_joints and set(s.limited_joints) <= set(arm.joint_names)
+    assert s.recoveries == 0
     _assert_commands_safe(result.record)
 
 
@@ -191,3 +204,23 @@ def test_disturbed_runs_do_not_stop_on_a_stall(arm: ArmModel) -> None:
     result = simulate(RunConfig(goal=(-1.6, 0.0, 0.36), noise_m=1e-4, max_time_s=3.0), arm)
     assert result.summary.status == "time_limit"
     assert result.record.ticks == 1500
+
+
+def test_a_higher_progress_ratio_fires_on_a_creeping_window() -> None:
+    """A watch with progress_ratio 0.3 counts a window at 20 % of the asked progress as flat; the default does not."""
+    asked = asked_progress(0.04, 2.5, 0.5, 0.5)
+    creeping = 0.04 - 0.2 * asked
+    default = StallWatch(500, 1e-4, 2.5, 0.5, 0.04, window_s=0.5, windows=1)
+    strict = StallWatch(500, 1e-4, 2.5, 0.5, 0.04, window_s=0.5, windows=1, progress_ratio=0.3)
+    assert not default.stalled(creeping)
+    assert strict.stalled(creeping)
+
+
+def test_deferred_watch_counts_its_next_window_as_progress() -> None:
+    """After defer(k) the next check is k ticks later, and its window counts as one with progress."""
+    watch = StallWatch(500, 1e-4, 2.5, 0.5, 0.04, window_s=0.5, windows=1)
+    first = watch.next_check
+    watch.defer(300)
+    assert watch.next_check == first + 300
+    assert not watch.stalled(0.04)  # no change, yet progress: the window after a transfer
+    assert watch.stalled(0.04)

@@ -41,10 +41,13 @@ def _objective(tick: dict[str, np.ndarray], problem: IncrementProblem, dq: np.nd
 
 
 @pytest.mark.parametrize("rate", [200, 1000])
-@pytest.mark.parametrize("r", [0.0, 1.0])
+@pytest.mark.parametrize("r", [0.0])
 @pytest.mark.parametrize("near_limits", [False, True], ids=["free", "near-limits"])
 def test_osqp_answer_matches_bounded_least_squares(rate: int, r: float, near_limits: bool) -> None:
-    """Over a sequence of in-place updates, each answer is feasible and as good as scipy's BVLS answer."""
+    """Over a sequence of in-place updates, each stage-1 answer is feasible and as good as scipy's BVLS answer.
+
+    At r = 0 (no posture) the commanded answer is stage 1's; stage 2 is tested in tests/test_priority.py.
+    """
     rng = np.random.default_rng(rate + int(10 * r) + near_limits)
     dt = 1 / rate
     problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, dt, ObjectiveWeights(r=r))
@@ -75,7 +78,7 @@ def test_osqp_answer_matches_bounded_least_squares(rate: int, r: float, near_lim
 
 
 def test_updated_solver_equals_fresh_solver() -> None:
-    """An instance updated in place answers as a freshly set-up OSQP does: same objective, same tip step."""
+    """An instance updated in place answers as a freshly set-up OSQP does: same stage-1 objective, same tip step."""
     rng = np.random.default_rng(21)
     dt = 1 / 500
     step = QDOT_MAX * dt

@@ -81,6 +81,7 @@ def test_sweep_rows_equal_single_runs_of_the_same_inputs(tmp_path: Path, small_t
         single = json.loads(out)
         single["fixture_polytope"] = json.dumps(single.pop("fixture"), separators=(",", ":"))
         single["holds_by_reason"] = json.dumps(single["holds_by_reason"], sort_keys=True, separators=(",", ":"))
+        single["limited_joints"] = json.dumps(single["limited_joints"], separators=(",", ":"))
         for key in SUMMARY_COLUMNS:
             value = single[key]
             expected = "" if value is None else repr(value) if isinstance(value, float) else str(value)
