@@ -16,7 +16,7 @@ from iiwa_mj.problem import POSTURE_BAND, TIP_STEP_MIN_SHARE, IncrementProblem, 
 from iiwa_mj.scenarios import scenario
 from iiwa_mj.simulation import RunConfig
 from iiwa_mj.solver import TIP_STEP_TOLERANCE_M, IncrementSolver, RawAnswer, Secondary, TickStatus
-from tests.ticks import Q_LOWER, Q_UPPER, random_tick
+from tests.ticks import Q_LOWER, Q_UPPER, random_tick, step_target
 
 DT = 1 / 500
 STEP = QDOT_MAX * DT
@@ -47,11 +47,7 @@ def _spec_stage_2(
 ):
     """Stage 2's objective written from the SPEC (Part B on the ray alpha * y1, damping), no posture, in m^2."""
     w = problem.weights
-    err = tick["tip"] - tick["goal"]
-    target = problem.gain * err
-    norm = np.linalg.norm(target)
-    if norm > w.max_tip_speed * problem.dt:
-        target *= w.max_tip_speed * problem.dt / norm
+    target = step_target(tick, problem.gain, w.max_tip_speed * problem.dt)
     pos = alpha * y1_m + target
     axis = np.cross(tick["jac_rot"] @ dq, tick["tool_axis"])
     return float(pos @ pos + w.r * axis @ axis + w.damping * dq @ dq)

@@ -8,7 +8,7 @@ import pytest
 
 from iiwa_mj.controller import TRANSFER_RAMP_S, TRANSFER_SLOW_M, Controller
 from iiwa_mj.errors import InvalidInputError
-from iiwa_mj.measurement import Sensor
+from iiwa_mj.measurement import Measurement, Sensor
 from iiwa_mj.model import ArmModel
 from iiwa_mj.problem import ObjectiveWeights
 from iiwa_mj.recovery import POSE_RANGE_SHARE, POSE_TOLERANCE_M, GoalPoses
@@ -50,6 +50,15 @@ def test_goal_pose_puts_the_tip_on_the_goal_inside_the_ranges_clear_of_the_floor
     assert pose.transfer_s == pytest.approx(float(np.max(np.abs(pose.q - q_now) / arm.qdot_max)))
 
 
+def _at_mid_range(arm: ArmModel) -> tuple[mujoco.MjData, np.ndarray, Measurement]:
+    """The arm at rest with every joint at the middle of its range: its data, the pose and a measurement."""
+    data = mujoco.MjData(arm.model)
+    q0 = 0.5 * (arm.q_lower + arm.q_upper)
+    data.qpos[arm.qpos_adr] = q0
+    mujoco.mj_forward(arm.model, data)
+    return data, q0, Sensor(arm).read(data)
+
+
 def test_no_goal_pose_beyond_reach(arm: ArmModel) -> None:
     """A goal 1 m beyond the reach sphere gets no pose."""
     goal = arm.shoulder + np.array([0.0, 0.0, arm.reach_m + 1.0])
@@ -59,11 +68,7 @@ def test_no_goal_pose_beyond_reach(arm: ArmModel) -> None:
 def test_transfer_moves_along_the_joint_line_within_a_step_a_tick_and_arrives(arm: ArmModel) -> None:
     """A transfer's commands lie on the segment to the target, move each joint at most a step a tick, all
     arriving on the same tick, exactly at the target, in the time of a trapezoidal profile; then the QP runs again."""
-    data = mujoco.MjData(arm.model)
-    q0 = 0.5 * (arm.q_lower + arm.q_upper)
-    data.qpos[arm.qpos_adr] = q0
-    mujoco.mj_forward(arm.model, data)
-    meas = Sensor(arm).read(data)
+    data, q0, meas = _at_mid_range(arm)
     dt = 1 / 500
     # A goal far from the tip: the transfer does not slow for it (TRANSFER_SLOW_M) nor hand over.
     controller = Controller(arm, dt, ObjectiveWeights(), meas.tip + np.array([0.0, 0.0, 0.5]), q0, meas)
@@ -114,11 +119,7 @@ def test_no_recovery_once_the_fixture_has_captured_the_tip(arm: ArmModel) -> Non
 def test_transfer_slows_near_the_goal_and_hands_over_inside_the_sphere(arm: ArmModel) -> None:
     """A transfer whose measured tip is within TRANSFER_SLOW_M moves slower in proportion; within
     TRANSFER_HANDOVER_M of the goal the QP takes the tick."""
-    data = mujoco.MjData(arm.model)
-    q0 = 0.5 * (arm.q_lower + arm.q_upper)
-    data.qpos[arm.qpos_adr] = q0
-    mujoco.mj_forward(arm.model, data)
-    meas = Sensor(arm).read(data)
+    data, q0, meas = _at_mid_range(arm)
     dt = 1 / 500
     target = q0 + 1.5
     data.qvel[:] = 0.0

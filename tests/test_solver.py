@@ -9,17 +9,13 @@ import scipy.optimize
 from iiwa_mj.model import QDOT_MAX
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.solver import LIMIT_TOLERANCE_RAD, IncrementSolver, TickStatus
-from tests.ticks import Q_LOWER, Q_UPPER, random_tick
+from tests.ticks import Q_LOWER, Q_UPPER, random_tick, step_target
 
 
 def _reference(tick: dict[str, np.ndarray], problem: IncrementProblem) -> np.ndarray:
     """The same problem as a bounded linear least squares in dq, solved by scipy's BVLS."""
     w = problem.weights
-    err = tick["tip"] - tick["goal"]
-    target = problem.gain * err
-    norm = np.linalg.norm(target)
-    if norm > w.max_tip_speed * problem.dt:
-        target *= w.max_tip_speed * problem.dt / norm
+    target = step_target(tick, problem.gain, w.max_tip_speed * problem.dt)
     skew_a = np.array(
         [
             [0, -tick["tool_axis"][2], tick["tool_axis"][1]],

@@ -33,3 +33,12 @@ def random_tick(rng: np.random.Generator, dt: float = 1 / 500, near_limits: bool
             rng.random(7) < 0.5, Q_UPPER - rng.uniform(0, 1, 7) * step, Q_LOWER + rng.uniform(0, 1, 7) * step
         )
     return tick
+
+
+def step_target(tick: dict[str, np.ndarray], gain: float, max_step_m: float) -> np.ndarray:
+    """The tip step a tick asks for, written from the SPEC: ``g (t - p)``, shortened to ``max_step_m`` [m]."""
+    target = gain * (tick["tip"] - tick["goal"])
+    norm = np.linalg.norm(target)
+    if norm > max_step_m:
+        target *= max_step_m / norm
+    return target
