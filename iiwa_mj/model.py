@@ -67,6 +67,9 @@ TIP_SITE = "tool_tip"
 GOAL_BODY = "goal"
 WORKSPACE_CAMERA = "workspace"
 
+TOOL_GEOM = "tool"
+"""The built-in iiwa's tool rod: a capsule from the flange to the tip."""
+
 ADDED_TIP_SITE = "iiwa_mj_tip"
 ADDED_TOOL_GEOM = "iiwa_mj_tool"
 ADDED_GOAL_BODY = "iiwa_mj_goal"
@@ -356,7 +359,7 @@ def load_model(
     # in the flange frame adds to the flange position in link7's frame.
     tip_pos = np.asarray(flange.pos, dtype=float) + offset
     spec.site(TIP_SITE).pos = tip_pos
-    tool = spec.geom("tool")
+    tool = spec.geom(TOOL_GEOM)
     if np.linalg.norm(offset) >= MIN_DRAWN_TOOL_M:
         tool.fromto = np.concatenate([flange.pos, tip_pos])
     else:
