@@ -49,7 +49,13 @@
               <body name="link5" pos="0 0.1845 0" quat="0 0 1 1">
                 <inertial pos="0.0001 0.021 0.076" mass="3.5" diaginertia="0.01 0.0087 0.00449"/>
                 <joint name="joint5" range="-2.96705972839036 2.96705972839036"/>
-                <geom name="link5" size="0.06" fromto="0 0 0 0 0 0.2155"/>
+                <!-- Link 5 is round at joint 5 and narrows to a strut on one side
+                     (+y, along joint 6's axis) that carries joint 6: the flange
+                     swings past it in the plane y = 0 at joint 6 = +-120 deg.
+                     One capsule on the axis (a 0.06 m capsule to joint 6 met
+                     the flange by up to 12 mm there) and one for the strut. -->
+                <geom name="link5" size="0.06" fromto="0 0 0 0 0 0.06"/>
+                <geom name="link5_wrist" size="0.042" fromto="0 0.035 0.09 0 0.065 0.19"/>
                 <body name="link6" pos="0 0 0.2155" quat="1 1 0 0">
                   <inertial pos="0 0.0006 0.0004" mass="1.8" diaginertia="0.0049 0.0036 0.0047"/>
                   <joint name="joint6" range="-2.09439510239320 2.09439510239320"/>
