@@ -1,13 +1,12 @@
-"""Collision pairs of an arm: which geoms keep apart from the floor, from each other and from obstacles.
+"""Collision pairs of an arm and their velocity-damper distance rows, filled in place each tick.
 
-The arm's links are the bodies on the path from the world to the tool tip's
-body, grouped into rigid links (bodies welded together, ``body_weldid``, are
-one link; the bodies no joint moves, the iiwa's base, are link 0). Its
-geoms are the colliding geoms (``contype`` or ``conaffinity`` set) of those
-bodies, planes left out, plus the tool rod (visual only in the physics, but
-it is what reaches the floor and the obstacles first).
-
-Three kinds of pair, geom 1 the one nearer the world:
+Which pairs. The arm's links are the bodies on the path from the world to
+the tool tip's body, grouped into rigid links (bodies welded together,
+``body_weldid``, are one link; the bodies no joint moves, the iiwa's base,
+are link 0). Its geoms are the colliding geoms (``contype`` or
+``conaffinity`` set) of those bodies, planes left out, plus the tool rod
+(visual only in the physics, but it is what reaches the floor and the
+obstacles first). Three kinds of pair, geom 1 the one nearer the world:
 
 - ``floor``: each plane of the world with each arm geom a joint moves (the
   base stands on the floor and never leaves it).
@@ -16,17 +15,54 @@ Three kinds of pair, geom 1 the one nearer the world:
   surface and their capsules overlap by design; the model's own contact
   exclusions (``<exclude>``) are left out too.
 - ``obstacle``: a geom the user marks with each arm geom a joint moves.
+
+The rows (SPEC "Beyond the report", collision-free motion). For a pair at
+signed distance ``d`` [m] (``mj_geomDistance``: negative by the depth where
+the geoms overlap) with witness points ``a`` on geom 1 and ``b`` on geom 2,
+``n`` is the unit normal from geom 1 to geom 2. MuJoCo writes the witness
+points as ``pos -+ d/2 n`` (its contact normal, from geom 1 to geom 2), so
+``b - a = d n``: ``n = (b - a) / |b - a|`` while the geoms are apart and the
+opposite, ``(a - b) / |a - b|``, while they overlap; ``n = (b - a) / d``
+either way. For convex geoms the distance moves, to first order, with the
+witness points' relative velocity along the normal (the points also slide
+over the surfaces, which changes nothing at first order):
+
+    d(q + dq)  ~  d + n . (J_b - J_a) dq
+
+``J_a`` and ``J_b`` being the linear Jacobians (3, n) of the points ``a``
+and ``b`` fixed in their bodies, over the arm's joints (zero for a body no
+arm joint moves: the world, the floor, the base). The velocity damper
+(Faverjon and Tournassoud) keeps the pair apart:
+
+    n . (J_b - J_a) dq  >=  -xi (d - d_s) / (d_i - d_s)        while d < d_i
+
+with ``d_s`` the safety distance [m], ``d_i`` the distance at which the row
+acts [m] and ``xi`` [m] the most the pair may close in one increment at
+``d_i``; at ``d_s`` it may not close at all, and below ``d_s`` the row asks
+it to open. Beyond ``d_i`` the row is all zeros with no bound, so that a QP
+keeps one sparsity pattern whichever rows act.
+
+Where the witness points coincide (the geoms just touch, ``d = 0``) MuJoCo
+gives no normal: the plane's normal stands in for a floor pair, else the
+line between the geoms' centres; where that is none either the row is left
+without a bound and counted (``DistanceRows.unresolved``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
+import math
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.model import ADDED_TOOL_GEOM, TOOL_GEOM, ArmModel
+from iiwa_mj.validation import finite_number
+
+logger = logging.getLogger(__name__)
 
 PAIR_KINDS: tuple[str, ...] = ("floor", "self", "obstacle")
 """The kinds of collision pair, in the order summaries list them."""
@@ -222,3 +258,231 @@ def pair_distances(arm: ArmModel, pairs: tuple[CollisionPair, ...], q: np.ndarra
         for col, pair in enumerate(pairs):
             out[row, col] = mujoco.mj_geomDistance(model, data, pair.geom1, pair.geom2, distmax_m, None)
     return out
+
+
+MAX_DETECT_M = 1.0
+"""Largest accepted detection distance ``d_i`` [m]: an arm's whole length; beyond it every row always acts."""
+
+NORMAL_MIN_M = 1e-9
+"""Witness points closer than this [m] give no normal of their own: their difference is rounding."""
+
+
+class ClassMinima(NamedTuple):
+    """The smallest signed distance of each kind of pair at one fill [m].
+
+    A kind whose pairs are all at least ``d_i`` apart reads ``d_i`` (they were
+    not measured farther); a kind with no pairs reads ``inf``.
+    """
+
+    floor_m: float
+    self_m: float
+    obstacle_m: float
+
+
+class DistanceRows:
+    """The velocity-damper rows of a fixed list of pairs, preallocated and refilled in place (module docstring).
+
+    Each :meth:`fill` asks ``mj_geomDistance`` for every pair with ``distmax
+    = d_i``, so a pair farther than ``d_i`` costs only the query; a pair
+    within it gets the Jacobians of its witness points (``mj_jac``) and its
+    row. The arrays below are the evaluator's own, rewritten by each fill:
+    copy what you keep. Row ``i`` is pair ``i``; ``k = len(pairs)``, ``n`` the
+    arm's joints.
+
+    Attributes:
+        pairs: The pairs, in row order.
+        coeffs: ``n . (J_b - J_a)`` over the arm's joints [m/rad], (k, n);
+            all zeros while the row does not act.
+        lower: The rows' bounds ``-xi (d - d_s) / (d_i - d_s)`` [m], (k,):
+            ``coeffs @ dq >= lower``; ``-inf`` while the row does not act.
+        distance: Signed distance of each pair [m], (k,); ``d_i`` where the
+            pair is at least that far apart.
+        active: Whether each row acts (``d < d_i``), (k,).
+        normal: Unit normal from geom 1 to geom 2, (k, 3); zeros while the
+            row does not act.
+        witness: Witness points ``a`` then ``b`` in the world [m], (k, 6);
+            zeros while the row does not act.
+        unresolved: Rows so far left without a bound for want of a normal
+            (touching geoms with coinciding centres).
+
+    Args:
+        arm: The loaded model.
+        pairs: The pairs (``default_pairs``, ``obstacle_pairs``), each once.
+        safety_m: ``d_s``, the distance a pair is kept at [m], >= 0.
+        detect_m: ``d_i``, the distance at which a pair's row starts to act
+            [m], in ``(d_s, MAX_DETECT_M]``.
+        gain_m: ``xi``, the most a pair may close in one increment at
+            ``d_i`` [m], > 0.
+
+    Raises:
+        InvalidInputError: Naming 'safety_m', 'detect_m' or 'gain_m' when out
+            of range, or 'pairs' when one is not a :class:`CollisionPair`,
+            names a geom the model lacks, or comes twice.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        pairs: tuple[CollisionPair, ...],
+        *,
+        safety_m: float,
+        detect_m: float,
+        gain_m: float,
+    ) -> None:
+        self.safety_m = finite_number(safety_m, "safety_m", minimum=0.0, unit="m")
+        self.detect_m = finite_number(
+            detect_m, "detect_m", minimum=self.safety_m, maximum=MAX_DETECT_M, strict=True, unit="m"
+        )
+        self.gain_m = finite_number(gain_m, "gain_m", minimum=0.0, strict=True, unit="m")
+        model = arm.model
+        pairs = tuple(pairs)
+        seen: set[frozenset[int]] = set()
+        for pair in pairs:
+            if not isinstance(pair, CollisionPair):
+                raise InvalidInputError("pairs", f"{pair!r}; accepted: CollisionPair items")
+            if max(pair.geom1, pair.geom2) >= model.ngeom:
+                raise InvalidInputError(
+                    "pairs", f"{pair} names a geom the model lacks; accepted: geom ids in [0, {model.ngeom})"
+                )
+            key = frozenset((pair.geom1, pair.geom2))
+            if key in seen:
+                raise InvalidInputError("pairs", f"{pair.label(model)} comes twice; accepted: each pair once")
+            seen.add(key)
+        self.pairs = pairs
+        self._model = model
+        k, n, nv = len(pairs), arm.nq, model.nv
+        self.coeffs = np.zeros((k, n))
+        self.lower = np.full(k, -np.inf)
+        self.distance = np.full(k, self.detect_m)
+        self.active = np.zeros(k, dtype=bool)
+        self.normal = np.zeros((k, 3))
+        self.witness = np.zeros((k, 6))
+        self.unresolved = 0
+        self._minima = [math.inf] * len(PAIR_KINDS)
+        # A fill starts each kind at d_i (what 'farther' reads), a kind without pairs at inf.
+        self._minima_start = [self.detect_m if kind in {p.kind for p in pairs} else math.inf for kind in PAIR_KINDS]
+
+        # Per pair, as plain Python values for the loop.
+        self._geoms = [(p.geom1, p.geom2) for p in pairs]
+        self._bodies = [(int(model.geom_bodyid[p.geom1]), int(model.geom_bodyid[p.geom2])) for p in pairs]
+        # A body welded to the world has a zero Jacobian: no call for it.
+        self._moves = [(bool(model.body_weldid[b1]), bool(model.body_weldid[b2])) for b1, b2 in self._bodies]
+        self._kind = [PAIR_KINDS.index(p.kind) for p in pairs]
+        self._planes = [
+            (int(model.geom_type[p.geom1]) == _PLANE, int(model.geom_type[p.geom2]) == _PLANE) for p in pairs
+        ]
+        self._scale = self.gain_m / (self.detect_m - self.safety_m)
+        dofs = np.asarray(arm.dof_adr)
+        # The arm's joints are the model's only dofs: rows are then written straight into coeffs.
+        self._direct = nv == n and bool(np.array_equal(dofs, np.arange(n)))
+        self._dofs = dofs
+        self._jac_a = np.zeros((3, nv))
+        self._jac_b = np.zeros((3, nv))
+        self._jac_ab = np.zeros((3, nv))
+        self._row_nv = np.zeros(nv)
+        self._is_active = [False] * k
+
+    @property
+    def minima(self) -> ClassMinima:
+        """The smallest distance of each kind of pair at the last fill (``inf`` before the first)."""
+        return ClassMinima(*self._minima)
+
+    def fill(self, data: mujoco.MjData) -> int:
+        """Measures every pair in ``data`` and rewrites the rows in place.
+
+        Args:
+            data: The model's data, its positions current: ``mj_kinematics``
+                and ``mj_comPos`` (or ``mj_fwdPosition``, ``mj_step1``) run
+                for its ``qpos``, as :class:`~iiwa_mj.measurement.Sensor`
+                needs.
+
+        Returns:
+            How many rows act (pairs closer than ``d_i``).
+        """
+        model = self._model
+        geom_distance = mujoco.mj_geomDistance
+        detect = self.detect_m
+        minima = self._minima
+        minima[:] = self._minima_start
+        distance = self.distance
+        is_active = self._is_active
+        count = 0
+        for i, (g1, g2) in enumerate(self._geoms):
+            fromto = self.witness[i]
+            d = geom_distance(model, data, g1, g2, detect, fromto)
+            distance[i] = d
+            kind = self._kind[i]
+            if d < minima[kind]:
+                minima[kind] = d
+            if d >= detect:
+                if is_active[i]:
+                    self._clear(i)
+                continue
+            count += 1
+            is_active[i] = True
+            self.active[i] = True
+            if self._set_normal(i, data, d):
+                self._set_row(i, data)
+                self.lower[i] = self._scale * (self.safety_m - d)
+            else:
+                self.coeffs[i] = 0.0
+                self.lower[i] = -np.inf
+                self.unresolved += 1
+                logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
+        return count
+
+    def _clear(self, i: int) -> None:
+        self._is_active[i] = False
+        self.active[i] = False
+        self.coeffs[i] = 0.0
+        self.lower[i] = -np.inf
+        self.normal[i] = 0.0
+        self.witness[i] = 0.0
+
+    def _set_normal(self, i: int, data: mujoco.MjData, d: float) -> bool:
+        """Writes ``normal[i]``; False where there is none."""
+        ax, ay, az, bx, by, bz = self.witness[i].tolist()
+        nx, ny, nz = bx - ax, by - ay, bz - az
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if length >= NORMAL_MIN_M:
+            scale = (1.0 if d > 0.0 else -1.0) / length  # b - a = d n
+            self.normal[i] = (nx * scale, ny * scale, nz * scale)
+            return True
+        g1, g2 = self._geoms[i]
+        plane1, plane2 = self._planes[i]
+        if plane1 or plane2:  # the plane's own z axis, turned to point from geom 1 to geom 2
+            axis = data.geom_xmat[g1 if plane1 else g2][2::3]
+            self.normal[i] = axis if plane1 else -axis
+            return True
+        centres = data.geom_xpos[g2] - data.geom_xpos[g1]
+        length = float(np.linalg.norm(centres))
+        if length < NORMAL_MIN_M:
+            self.normal[i] = 0.0
+            return False
+        self.normal[i] = centres / length
+        return True
+
+    def _set_row(self, i: int, data: mujoco.MjData) -> None:
+        """Writes ``coeffs[i] = normal[i] . (J_b - J_a)`` over the arm's joints."""
+        model = self._model
+        body1, body2 = self._bodies[i]
+        moves1, moves2 = self._moves[i]
+        fromto = self.witness[i]
+        if moves1:
+            mujoco.mj_jac(model, data, self._jac_a, None, fromto[:3], body1)
+        if moves2:
+            mujoco.mj_jac(model, data, self._jac_b, None, fromto[3:], body2)
+        if moves1 and moves2:
+            jac = np.subtract(self._jac_b, self._jac_a, out=self._jac_ab)
+        elif moves2:
+            jac = self._jac_b
+        elif moves1:
+            jac = np.negative(self._jac_a, out=self._jac_ab)
+        else:  # two bodies no joint moves: the distance cannot change
+            self.coeffs[i] = 0.0
+            return
+        if self._direct:
+            np.dot(self.normal[i], jac, out=self.coeffs[i])
+        else:
+            np.dot(self.normal[i], jac, out=self._row_nv)
+            np.take(self._row_nv, self._dofs, out=self.coeffs[i])
