@@ -279,15 +279,103 @@ class ClassMinima(NamedTuple):
     obstacle_m: float
 
 
+_HFIELD = int(mujoco.mjtGeom.mjGEOM_HFIELD)
+
+BOUND_SLACK_M = 1e-9
+"""Added to the bounding-sphere reach [m], so that rounding never rules out a pair closer than ``d_i``."""
+
+
+class _BoundingSpheres:
+    """Rules out, all pairs at once, those whose bounding spheres are at least ``d_i`` apart.
+
+    A geom lies within ``geom_rbound`` of its centre, so two geoms are at
+    least ``|c2 - c1| - r1 - r2`` apart, and a geom at least ``h - r`` from a
+    plane its centre is ``h`` above. Such a pair would read ``d_i`` from
+    ``mj_geomDistance``: the query is skipped, with the same result. Pairs
+    with a height field, or a plane that moves, are always asked.
+    """
+
+    def __init__(self, model: mujoco.MjModel, pairs: tuple[CollisionPair, ...], detect_m: float) -> None:
+        types = model.geom_type
+        rbound = model.geom_rbound
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)  # where the fixed planes are
+        spheres: list[tuple[int, int, int]] = []
+        planes: dict[int, list[tuple[int, int]]] = {}  # plane geom -> (row, other geom)
+        self._always: list[int] = []
+        for i, p in enumerate(pairs):
+            t1, t2 = int(types[p.geom1]), int(types[p.geom2])
+            if _HFIELD in (t1, t2) or (t1 == _PLANE and t2 == _PLANE):
+                self._always.append(i)
+            elif _PLANE in (t1, t2):
+                plane, other = (p.geom1, p.geom2) if t1 == _PLANE else (p.geom2, p.geom1)
+                if model.body_weldid[model.geom_bodyid[plane]] == 0:
+                    planes.setdefault(plane, []).append((i, other))
+                else:
+                    self._always.append(i)
+            else:
+                spheres.append((i, p.geom1, p.geom2))
+        ns = len(spheres)
+        g1 = [g for _, g, _ in spheres]
+        g2 = [g for _, _, g in spheres]
+        others = [o for group in planes.values() for _, o in group]
+        # One gather of every centre the test needs: geom 1s, geom 2s, then the geoms over planes.
+        self._gather = np.array(g1 + g2 + others, dtype=int)
+        self._centres = np.zeros((len(self._gather), 3))
+        self._c1, self._c2 = self._centres[:ns], self._centres[ns : 2 * ns]
+        self._diff = np.zeros((ns, 3))
+        self._sq = np.zeros(ns)
+        self._ones = np.ones(3)
+        self._sphere_rows = np.array([i for i, _, _ in spheres], dtype=int)
+        reach = detect_m + rbound[g1] + rbound[g2] + BOUND_SLACK_M
+        self._sphere_reach_sq = reach * reach
+        self._planes = []  # (centres over it, its normal, heights out, reach, rows)
+        start = 2 * ns
+        for plane, group in planes.items():
+            normal = data.geom_xmat[plane][2::3].copy()
+            offset = float(normal @ data.geom_xpos[plane])
+            other = [o for _, o in group]
+            view = self._centres[start : start + len(group)]
+            start += len(group)
+            self._planes.append(
+                (
+                    view,
+                    normal,
+                    np.zeros(len(group)),
+                    offset + rbound[other] + detect_m + BOUND_SLACK_M,
+                    np.array([i for i, _ in group], dtype=int),
+                )
+            )
+
+    def near(self, data: mujoco.MjData) -> list[int]:
+        """The rows whose pairs may be closer than ``d_i``, ascending."""
+        np.take(data.geom_xpos, self._gather, axis=0, out=self._centres)
+        diff = np.subtract(self._c2, self._c1, out=self._diff)
+        np.multiply(diff, diff, out=diff)
+        np.dot(diff, self._ones, out=self._sq)
+        rows = self._sphere_rows[self._sq < self._sphere_reach_sq].tolist()
+        for centres, normal, height, reach, plane_rows in self._planes:
+            np.dot(centres, normal, out=height)
+            rows += plane_rows[height < reach].tolist()
+        if self._always:
+            rows += self._always
+        rows.sort()
+        return rows
+
+
 class DistanceRows:
     """The velocity-damper rows of a fixed list of pairs, preallocated and refilled in place (module docstring).
 
-    Each :meth:`fill` asks ``mj_geomDistance`` for every pair with ``distmax
-    = d_i``, so a pair farther than ``d_i`` costs only the query; a pair
-    within it gets the Jacobians of its witness points (``mj_jac``) and its
-    row. The arrays below are the evaluator's own, rewritten by each fill:
-    copy what you keep. Row ``i`` is pair ``i``; ``k = len(pairs)``, ``n`` the
-    arm's joints.
+    Each :meth:`fill` first rules out, all pairs at once, those whose
+    bounding spheres (``geom_rbound``) are ``d_i`` or more apart; asks
+    ``mj_geomDistance`` for the others with ``distmax = d_i``, so a pair
+    farther than ``d_i`` costs only the query; and gives each pair within it
+    the Jacobians of its witness points (``mj_jac``) and its row. Measured on
+    the iiwa's 42 default pairs at ``d_i`` = 0.05 m: about 13 us a fill, some
+    4 us more per acting row (``scripts/distance_rows_cost.py``). The model's
+    fixed planes are read once, when the rows are made. The arrays below are
+    the evaluator's own, rewritten by each fill: copy what you keep. Row
+    ``i`` is pair ``i``; ``k = len(pairs)``, ``n`` the arm's joints.
 
     Attributes:
         pairs: The pairs, in row order.
@@ -372,15 +460,19 @@ class DistanceRows:
             (int(model.geom_type[p.geom1]) == _PLANE, int(model.geom_type[p.geom2]) == _PLANE) for p in pairs
         ]
         self._scale = self.gain_m / (self.detect_m - self.safety_m)
+        self._witness_rows = [self.witness[i] for i in range(k)]
+        self._acting: list[int] = []
+        self._bounds = _BoundingSpheres(model, pairs, self.detect_m)
         dofs = np.asarray(arm.dof_adr)
         # The arm's joints are the model's only dofs: rows are then written straight into coeffs.
         self._direct = nv == n and bool(np.array_equal(dofs, np.arange(n)))
         self._dofs = dofs
-        self._jac_a = np.zeros((3, nv))
-        self._jac_b = np.zeros((3, nv))
-        self._jac_ab = np.zeros((3, nv))
+        # Rows 0-2: J_a, rows 3-5: J_b; the row is (-n, n) . that, a static side's n zeroed.
+        self._jac = np.zeros((6, nv))
+        self._jac_a, self._jac_b = self._jac[:3], self._jac[3:]
+        self._n6 = np.zeros(6)
         self._row_nv = np.zeros(nv)
-        self._is_active = [False] * k
+        self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
 
     @property
     def minima(self) -> ClassMinima:
@@ -402,24 +494,29 @@ class DistanceRows:
         model = self._model
         geom_distance = mujoco.mj_geomDistance
         detect = self.detect_m
+        candidates = self._bounds.near(data)
         minima = self._minima
         minima[:] = self._minima_start
         distance = self.distance
-        is_active = self._is_active
-        count = 0
-        for i, (g1, g2) in enumerate(self._geoms):
-            fromto = self.witness[i]
-            d = geom_distance(model, data, g1, g2, detect, fromto)
+        distance.fill(detect)
+        if self._acting:
+            near = set(candidates)
+            for i in self._acting:
+                if i not in near:
+                    self._clear(i)
+        acting = []
+        for i in candidates:
+            g1, g2 = self._geoms[i]
+            d = geom_distance(model, data, g1, g2, detect, self._witness_rows[i])
+            if d >= detect:
+                if self.active[i]:
+                    self._clear(i)
+                continue
             distance[i] = d
             kind = self._kind[i]
             if d < minima[kind]:
                 minima[kind] = d
-            if d >= detect:
-                if is_active[i]:
-                    self._clear(i)
-                continue
-            count += 1
-            is_active[i] = True
+            acting.append(i)
             self.active[i] = True
             if self._set_normal(i, data, d):
                 self._set_row(i, data)
@@ -429,10 +526,10 @@ class DistanceRows:
                 self.lower[i] = -np.inf
                 self.unresolved += 1
                 logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
-        return count
+        self._acting = acting
+        return len(acting)
 
     def _clear(self, i: int) -> None:
-        self._is_active[i] = False
         self.active[i] = False
         self.coeffs[i] = 0.0
         self.lower[i] = -np.inf
@@ -467,22 +564,17 @@ class DistanceRows:
         model = self._model
         body1, body2 = self._bodies[i]
         moves1, moves2 = self._moves[i]
-        fromto = self.witness[i]
+        point_a, point_b = self._points[i]
+        nx, ny, nz = self.normal[i].tolist()
+        self._n6[:] = (-nx, -ny, -nz, nx, ny, nz) if moves1 else (0.0, 0.0, 0.0, nx, ny, nz)
+        if not moves2:
+            self._n6[3:] = 0.0
         if moves1:
-            mujoco.mj_jac(model, data, self._jac_a, None, fromto[:3], body1)
+            mujoco.mj_jac(model, data, self._jac_a, None, point_a, body1)
         if moves2:
-            mujoco.mj_jac(model, data, self._jac_b, None, fromto[3:], body2)
-        if moves1 and moves2:
-            jac = np.subtract(self._jac_b, self._jac_a, out=self._jac_ab)
-        elif moves2:
-            jac = self._jac_b
-        elif moves1:
-            jac = np.negative(self._jac_a, out=self._jac_ab)
-        else:  # two bodies no joint moves: the distance cannot change
-            self.coeffs[i] = 0.0
-            return
+            mujoco.mj_jac(model, data, self._jac_b, None, point_b, body2)
         if self._direct:
-            np.dot(self.normal[i], jac, out=self.coeffs[i])
+            np.dot(self._n6, self._jac, out=self.coeffs[i])
         else:
-            np.dot(self.normal[i], jac, out=self._row_nv)
+            np.dot(self._n6, self._jac, out=self._row_nv)
             np.take(self._row_nv, self._dofs, out=self.coeffs[i])

@@ -243,6 +243,24 @@ def test_acting_rows_hold_the_damper_bound_and_a_unit_normal(arm: ArmModel) -> N
     assert acting >= 300
 
 
+def test_fill_reads_for_every_pair_what_mj_geomDistance_reads(arm: ArmModel, tmp_path: Path) -> None:
+    """The pairs a bounding-sphere test skips read d_i, as mj_geomDistance would: distances equal its, bit for bit."""
+    toy = _toy_arm(tmp_path)
+    for model_arm, pairs, q_all in (
+        (arm, default_pairs(arm), _random_q(arm, 300, seed=12)),
+        (toy, default_pairs(toy) + obstacle_pairs(toy, (toy.model.geom("ball").id,)), _random_q(toy, 300, seed=12)),
+    ):
+        for detect_m in (0.05, 0.2):
+            rows = DistanceRows(model_arm, pairs, safety_m=SAFETY_M, detect_m=detect_m, gain_m=GAIN_M)
+            data = mujoco.MjData(model_arm.model)
+            expected = pair_distances(model_arm, pairs, q_all, detect_m)
+            for q, reference in zip(q_all, expected, strict=True):
+                _fill_at(rows, model_arm, data, q)
+                np.testing.assert_array_equal(rows.distance, reference)
+                np.testing.assert_array_equal(rows.active, reference < detect_m)
+            assert 0 < (expected < detect_m).mean() < 1
+
+
 def test_rows_beyond_detection_are_zero_with_no_bound_also_after_acting(arm: ArmModel) -> None:
     """Every pair at least d_i apart has an all-zero row, bound -inf, zero normal; a row that acted is cleared."""
     rows = DistanceRows(arm, default_pairs(arm), safety_m=SAFETY_M, detect_m=DETECT_M, gain_m=GAIN_M)
