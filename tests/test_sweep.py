@@ -7,6 +7,7 @@ import csv
 import io
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -260,13 +261,14 @@ def test_a_worker_killed_mid_run_loses_nothing(tmp_path: Path, small_table: byte
 
 def test_sigint_stops_a_sweep_and_the_rerun_completes_it(tmp_path: Path, small_table: bytes) -> None:
     """Ctrl-C (SIGINT) exits 130 with its finished rows in the journal; the same command again completes the table."""
+    out = tmp_path / "out"
     command = [
         sys.executable,
         "-m",
         "iiwa_mj.cli",
         "sweep",
         "--out",
-        str(tmp_path),
+        str(out),
         "--goals-grid",
         *map(str, SMALL["goals_grid"]),
         "--r",
@@ -280,13 +282,20 @@ def test_sigint_stops_a_sweep_and_the_rerun_completes_it(tmp_path: Path, small_t
         "1",
         "--no-progress",
     ]
-    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    journal = tmp_path / JOURNAL_FILE
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (journal.exists() and journal.read_text().count("\n") >= 2):
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=60)
+    journal = out / JOURNAL_FILE
+    for _ in range(3):
+        # The 8 runs take about half a second: on a loaded machine the whole
+        # sweep may end before the signal lands, and then there is nothing to
+        # interrupt; such a try starts afresh.
+        shutil.rmtree(out, ignore_errors=True)
+        proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (journal.exists() and journal.read_text().count("\n") >= 2):
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+        if not (proc.returncode == 0 and (out / RESULTS_FILE).exists()):
+            break
     assert proc.returncode == 130, stderr
     assert "interrupted" in stderr and "Traceback" not in stderr
     kept = journal.read_text().count("\n")
@@ -294,7 +303,7 @@ def test_sigint_stops_a_sweep_and_the_rerun_completes_it(tmp_path: Path, small_t
     done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert f"({8 - kept} run now, {kept} already in the journal)" in done.stdout
-    assert (tmp_path / RESULTS_FILE).read_bytes() == small_table
+    assert (out / RESULTS_FILE).read_bytes() == small_table
 
 
 def test_batches_adapt_to_about_a_second_of_work() -> None:
