@@ -578,3 +578,130 @@ class DistanceRows:
         else:
             np.dot(self._n6, self._jac, out=self._row_nv)
             np.take(self._row_nv, self._dofs, out=self.coeffs[i])
+
+
+DEFAULT_SAFETY_M = 0.01
+"""``d_s``: the distance the controller keeps every pair at [m]."""
+
+DEFAULT_DETECT_M = 0.05
+"""``d_i``: the distance at which a pair's row starts to act [m]."""
+
+DEFAULT_APPROACH_SPEED = 0.5
+"""The fastest a pair may close at ``d_i`` [m/s]: ``xi = DEFAULT_APPROACH_SPEED * dt`` a tick
+(the tip speed cap's own figure, so that a move toward a pair is not slowed before its rows act)."""
+
+DISTANCE_SLOTS = 8
+"""Distance rows the QP takes in a tick: the nearest acting pairs, where more act."""
+
+BLOCKED_MARGIN_M = 2e-3
+"""A run that stalls with a pair within ``d_s`` plus this [m] ends ``blocked``."""
+
+
+class CollisionGuard:
+    """The loop's collision rows: measures the pairs each tick and sets the QP's distance rows.
+
+    Each :meth:`update` fills the pairs' rows (:class:`DistanceRows`), takes
+    the nearest acting ones (at most the problem's slots) and writes them into
+    the problem with their bounds taken where the arm is headed: the servos
+    lag the command by ``tau`` (``servo_lag_s``), so a pair closing at
+    ``ddot = n . (J_b - J_a) qdot`` is, in effect, ``tau ddot`` nearer than it
+    is, and the bound is ``-xi (d + tau ddot - d_s) / (d_i - d_s)``, as the
+    fixture takes the tip where it is headed.
+
+    It also keeps the run's figures: the smallest distance of each kind, the
+    ticks a row acted, and the ticks a commanded answer broke a row (its
+    slack gave, :meth:`count`).
+
+    Args:
+        arm: The loaded arm (its model holds any obstacles).
+        pairs: The pairs to keep apart.
+        problem: The increment problem whose distance slots are written.
+        dt: The control period [s].
+        safety_m, detect_m, approach_speed: ``d_s`` [m], ``d_i`` [m], and the
+            closing speed allowed at ``d_i`` [m/s].
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        pairs: tuple[CollisionPair, ...],
+        problem: object,
+        dt: float,
+        *,
+        safety_m: float = DEFAULT_SAFETY_M,
+        detect_m: float = DEFAULT_DETECT_M,
+        approach_speed: float = DEFAULT_APPROACH_SPEED,
+    ) -> None:
+        approach_speed = finite_number(approach_speed, "approach_speed", minimum=0.0, strict=True, unit="m/s")
+        self.rows = DistanceRows(arm, pairs, safety_m=safety_m, detect_m=detect_m, gain_m=approach_speed * dt)
+        self.problem = problem
+        slots = int(problem.distance_slots)  # type: ignore[attr-defined]
+        n = arm.nq
+        self._slots = slots
+        self._lag = float(arm.servo_lag_s)
+        self._coeffs = np.zeros((slots, n))
+        self._lower = np.zeros(slots)
+        self._rate = np.zeros(slots)
+        self._dist = np.zeros(slots)
+        self._scale = self.rows._scale
+        self._safety = self.rows.safety_m
+        self.min_m = [math.inf] * len(PAIR_KINDS)
+        """The smallest distance of each kind over the run [m] (``PAIR_KINDS`` order; ``d_i`` where never nearer)."""
+        self.active_ticks = 0
+        """Ticks at which a distance row acted."""
+        self.relaxed_ticks = 0
+        """Ticks whose commanded answer broke a distance row (its slack gave)."""
+        self.nearest_now_m = math.inf
+        """The smallest distance of any pair at the last update [m]."""
+        self._kinds_present = {p.kind for p in pairs}
+
+    def update(self, data: mujoco.MjData, qdot: np.ndarray) -> int:
+        """Measures the pairs in ``data`` and writes this tick's distance rows; returns how many were set."""
+        rows = self.rows
+        acting = rows.fill(data)
+        minima = rows._minima
+        best = self.min_m
+        for k in range(len(best)):
+            if minima[k] < best[k]:
+                best[k] = minima[k]
+        problem = self.problem
+        if acting == 0:
+            self.nearest_now_m = rows.detect_m
+            problem.set_distance_rows(self._coeffs[:0], self._lower[:0])  # type: ignore[attr-defined]
+            return 0
+        self.active_ticks += 1
+        chosen = rows._acting
+        if acting > self._slots:
+            distance = rows.distance
+            chosen = sorted(chosen, key=distance.__getitem__)[: self._slots]
+        count = len(chosen)
+        coeffs, dist = self._coeffs, self._dist
+        for j, i in enumerate(chosen):
+            coeffs[j] = rows.coeffs[i]
+            dist[j] = rows.distance[i]
+        self.nearest_now_m = float(min(dist[:count]))
+        # d + tau ddot: where the arm is headed; the bound -xi (that - d_s) / (d_i - d_s).
+        rate = np.dot(coeffs[:count], qdot, out=self._rate[:count])
+        lower = self._lower[:count]
+        np.multiply(rate, self._lag, out=lower)
+        lower += dist[:count]
+        np.subtract(self._safety, lower, out=lower)
+        lower *= self._scale
+        problem.set_distance_rows(coeffs[:count], lower)  # type: ignore[attr-defined]
+        return count
+
+    def count(self, relaxed: bool) -> None:
+        """Counts a tick's commanded answer (``Solution.distance_relaxed``)."""
+        if relaxed:
+            self.relaxed_ticks += 1
+
+    @property
+    def blocked(self) -> bool:
+        """Whether a pair is now within ``d_s + BLOCKED_MARGIN_M`` (a stall here is the geometry's doing)."""
+        return self.nearest_now_m <= self._safety + BLOCKED_MARGIN_M
+
+    def minima(self) -> dict[str, float | None]:
+        """The run's smallest distance of each kind [m]; None for a kind with no pairs."""
+        return {
+            kind: (self.min_m[k] if kind in self._kinds_present else None) for k, kind in enumerate(PAIR_KINDS)
+        }

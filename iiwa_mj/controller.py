@@ -80,6 +80,8 @@ class Controller:
         solver_fault: For fault-injection tests: a replacement of OSQP's raw
             answer each tick (:data:`iiwa_mj.solver.AnswerFault`); None in use.
         secondary_fault: The same for stage 2's raw answers.
+        distance_rows: Distance-row slots of the QP (:mod:`iiwa_mj.collision`,
+            set each tick by a :class:`~iiwa_mj.collision.CollisionGuard`); 0: none.
         command_law: 'integrated' (``q_cmd += dq``) or 'measured'
             (``q_cmd = q_measured + dq``, the QP's position limits then taken
             from the measured angles).
@@ -103,6 +105,7 @@ class Controller:
         solver_fault: AnswerFault | None = None,
         command_law: str = "integrated",
         secondary_fault: AnswerFault | None = None,
+        distance_rows: int = 0,
     ) -> None:
         if command_law not in COMMAND_LAWS:
             raise InvalidInputError("command_law", f"{command_law!r}; accepted: one of {list(COMMAND_LAWS)}")
@@ -117,7 +120,9 @@ class Controller:
         self._q_cmd = q_cmd0.copy()
         self._q_cmd_view = self._q_cmd.view()
         self._q_cmd_view.setflags(write=False)
-        self.problem = IncrementProblem(arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s)
+        self.problem = IncrementProblem(
+            arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s, distance_rows
+        )
         self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
         self._base = self._q_cmd  # what the increment is added to: the command, or the measured angles
         self.build(first)
@@ -199,8 +204,10 @@ class Controller:
             if error > TRANSFER_HANDOVER_M:
                 # Where the tip is headed: the servos' lag carries it tau Jp qdot further.
                 ahead = (meas.jac_pos @ meas.qdot) * self.problem.servo_lag_s + meas.tip
-                return self._transfer_step(math.dist(ahead.tolist(), goal))
-            self._end_transfer()  # inside the fixture's sphere: the QP (and its fixture) take over now
+                solution = self._transfer_step(math.dist(ahead.tolist(), goal))
+                if solution is not None:
+                    return solution
+            self._end_transfer()  # inside the fixture's sphere, or at a distance row: the QP takes over now
         self.build(meas)
         return self.apply(self.solver.solve())
 
@@ -225,7 +232,8 @@ class Controller:
         self._transfer = None
         self.problem.forget_box()  # the command moved without builds
 
-    def _transfer_step(self, error_m: float) -> Solution:
+    def _transfer_step(self, error_m: float) -> Solution | None:
+        """The transfer's next command; None (nothing commanded) where it would break a distance row."""
         target = self._transfer
         assert target is not None
         q_cmd = self._q_cmd
@@ -239,6 +247,9 @@ class Controller:
             dq *= speed / ratio  # every joint arrives together; the fastest moves speed steps
         else:
             self._end_transfer()  # there: the next tick builds the QP afresh
+        problem = self.problem
+        if problem.distance_count and problem.distance_excess(dq / self._step_max) > 0.0:
+            return None  # the line runs into a pair the collision rows keep apart: the QP goes round
         q_cmd += dq
         _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
         self.transfer_ticks += 1

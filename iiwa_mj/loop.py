@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Protocol
 import mujoco
 import numpy as np
 
+from iiwa_mj.collision import DISTANCE_SLOTS, CollisionGuard, default_pairs, obstacle_pairs
 from iiwa_mj.controller import TRANSFER_RAMP_S, Controller
 from iiwa_mj.errors import InvalidInputError, SimulationError
 from iiwa_mj.measurement import Measurement, Sensor
@@ -235,6 +236,8 @@ class ClosedLoop:
         self.q_cmd0: np.ndarray | None = None
         self.stall: StallWatch | None = None
         self.recovery_watch: StallWatch | None = None
+        self.guard: CollisionGuard | None = None
+        """The run's collision rows (:mod:`iiwa_mj.collision`), once it runs with collisions on."""
         self.end: LoopEnd | None = None
         self._poses: GoalPoses | None = None
         # The arm's actuators in ctrl: a view when they are contiguous (one copy a tick), else indices.
@@ -273,9 +276,13 @@ class ClosedLoop:
             push_wrench[:3] = push.force
         clock = self.phase_clock
 
+        guard: CollisionGuard | None = None
+
         def measure() -> Measurement:
             # The controller sees the tip through the noise; the record keeps the truth.
             meas = sensor.read(data)
+            if guard is not None:
+                guard.update(data, meas.qdot)
             true_tip[:] = meas.tip
             if noise > 0.0:
                 meas.tip[:] += rng.normal(scale=noise, size=3)
@@ -310,8 +317,21 @@ class ClosedLoop:
                 config.fixture_polytope(),
                 solver_fault=self._solver_fault,
                 command_law=config.command_law,
+                distance_rows=DISTANCE_SLOTS if config.collisions else 0,
             )
             self.controller, self.meas = controller, meas
+            if config.collisions:
+                pairs = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms)
+                guard = CollisionGuard(
+                    arm,
+                    pairs,
+                    controller.problem,
+                    self.dt,
+                    safety_m=config.safety_distance_m,
+                    detect_m=config.detect_distance_m,
+                )
+                guard.update(data, meas.qdot)
+            self.guard = guard
             goal = controller.goal  # the controller's copy: moved in place with the source
             # The arm's actuators in ctrl: a view when contiguous, else indices; views made once.
             ctrl_all, q_cmd = data.ctrl, controller.q_cmd
@@ -365,7 +385,7 @@ class ClosedLoop:
                     if error < best_error:
                         best_error = error
                     if k == stall.next_check and not controller.transferring and stall.stalled(error):
-                        status = stall_status(arm, goal, controller.q_cmd)
+                        status = stall_status(arm, goal, controller.q_cmd, blocked=guard is not None and guard.blocked)
                         break
                     if k == watch.next_check and not controller.transferring and watch.stalled(error):
                         if recoveries < MAX_RECOVERIES and best_error > CAPTURE_RADIUS_M and self._recover(goal):
@@ -375,6 +395,8 @@ class ClosedLoop:
                     ctrl_view[:] = q_cmd
                 else:
                     ctrl_all[ctrl_adr] = q_cmd
+                if guard is not None:
+                    guard.count(solution.distance_relaxed)
                 for obs in observers:
                     obs.tick(self, k, solution)
                 ticks = k + 1
@@ -439,11 +461,15 @@ class ClosedLoop:
         stamps = [0] * len(out)
         clock = time.perf_counter_ns
 
+        guard = self.guard
+
         def measure() -> Measurement:
             t0 = clock()
             meas = sensor.read_state(data)
             t1 = clock()
             sensor.read_jacobians(data)
+            if guard is not None:
+                guard.update(data, meas.qdot)
             t2 = clock()
             stamps[0], stamps[1], stamps[2] = t0, t1, t2
             true_tip[:] = meas.tip

@@ -490,7 +490,7 @@ def write_run_media(
         GLBackendError: If no off-screen OpenGL backend works.
     """
     record, config, title = load_run(run_dir)
-    arm = load_arm(config.arm, config.tip_offset)
+    arm = config.load_arm()
     start_gl_probe()  # on another core, while write_media imports matplotlib
     return write_media(
         out_dir if out_dir is not None else run_dir, record, arm, options=options, title=title, progress=progress

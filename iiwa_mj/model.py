@@ -27,6 +27,7 @@ import numpy as np
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.kinematics import ScrewChain, revolute_screw
+from iiwa_mj.obstacles import OBSTACLE_GEOM_PREFIX, Obstacle, add_to_spec, parse_obstacles
 from iiwa_mj.validation import finite_vector, joint_limits, positive_vector
 
 logger = logging.getLogger(__name__)
@@ -278,6 +279,8 @@ class ArmModel:
     keyframe: int | None = None
     camera: str | None = None
     spec: ArmSpec = BUILTIN_ARM
+    obstacles: tuple[Obstacle, ...] = ()
+    obstacle_geoms: tuple[int, ...] = ()
     _variants: dict[float, ArmModel] = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -335,6 +338,7 @@ class ArmModel:
 def load_model(
     tip_offset: object = DEFAULT_TIP_OFFSET,
     scene: bool = True,
+    obstacles: tuple[Obstacle, ...] = (),
 ) -> ArmModel:
     """Compiles the built-in iiwa 14 with its tool tip at ``tip_offset`` from the flange.
 
@@ -364,12 +368,13 @@ def load_model(
         tool.fromto = np.concatenate([flange.pos, tip_pos])
     else:
         spec.delete(tool)  # visual only (contype 0, link7 has its own inertial)
+    add_to_spec(spec, obstacles)
     model = spec.compile()
 
     goal_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, GOAL_BODY) if scene else -1
     tip_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TIP_SITE)
     joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES]
-    return _arm_model(
+    arm = _arm_model(
         model,
         BUILTIN_ARM,
         offset,
@@ -384,9 +389,21 @@ def load_model(
         keyframe=None,
         camera=WORKSPACE_CAMERA if scene else None,
     )
+    return _with_obstacles(arm, obstacles)
 
 
-def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None) -> ArmModel:
+def _with_obstacles(arm: ArmModel, obstacles: tuple[Obstacle, ...]) -> ArmModel:
+    """``arm`` knowing the obstacles its model was compiled with, and their geom ids."""
+    if not obstacles:
+        return arm
+    geoms = tuple(
+        mujoco.mj_name2id(arm.model, mujoco.mjtObj.mjOBJ_GEOM, f"{OBSTACLE_GEOM_PREFIX}{i}")
+        for i in range(len(obstacles))
+    )
+    return dataclasses.replace(arm, obstacles=tuple(obstacles), obstacle_geoms=geoms, _variants={})
+
+
+def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None, obstacles: object = ()) -> ArmModel:
     """Compiles the arm ``spec`` names, with its tool tip at ``tip_offset`` in the control site's frame.
 
     Args:
@@ -406,13 +423,14 @@ def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None) -> ArmModel
             From a profile, the error names the profile ('arm').
     """
     offset = check_tip_offset(spec.default_tip_offset() if tip_offset is None else tip_offset)
+    obstacles = parse_obstacles(obstacles)
     if spec.builtin:
-        arm = load_model(offset)
+        arm = load_model(offset, obstacles=obstacles)
         if spec != BUILTIN_ARM:
             arm = _customised_builtin(arm, spec)
         return arm
     try:
-        return _load_file_arm(spec, offset)
+        return _load_file_arm(spec, offset, obstacles)
     except InvalidInputError as err:
         if spec.profile is None:
             raise
@@ -450,7 +468,7 @@ def _shown(path: str) -> str:
         return path
 
 
-def _load_file_arm(spec: ArmSpec, offset: np.ndarray) -> ArmModel:
+def _load_file_arm(spec: ArmSpec, offset: np.ndarray, obstacles: tuple[Obstacle, ...] = ()) -> ArmModel:
     path = _shown(str(spec.model))
     try:
         mj_spec = mujoco.MjSpec.from_file(str(spec.model))
@@ -499,6 +517,7 @@ def _load_file_arm(spec: ArmSpec, offset: np.ndarray) -> ArmModel:
     goal.add_geom(
         type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.003, 0, 0], rgba=[0.1, 0.8, 0.2, 0.3], contype=0, conaffinity=0
     )
+    add_to_spec(mj_spec, obstacles)
     try:
         model = mj_spec.compile()
     except ValueError as err:
@@ -511,7 +530,7 @@ def _load_file_arm(spec: ArmSpec, offset: np.ndarray) -> ArmModel:
     qpos = model.key_qpos[0] if keyframe is not None else model.qpos0
     q_start = np.array([qpos[model.jnt_qposadr[j]] for j in joint_ids]) if spec.q0 is None else np.array(spec.q0)
     cameras = [model.camera(i).name for i in range(model.ncam)]
-    return _arm_model(
+    arm = _arm_model(
         model,
         spec,
         offset,
@@ -526,6 +545,7 @@ def _load_file_arm(spec: ArmSpec, offset: np.ndarray) -> ArmModel:
         keyframe=keyframe,
         camera=cameras[0] if cameras and cameras[0] else None,
     )
+    return _with_obstacles(arm, obstacles)
 
 
 def _one_line(err: Exception) -> str:

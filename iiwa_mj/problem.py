@@ -140,7 +140,7 @@ import scipy.sparse as sp
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import SphereFixture
 from iiwa_mj.model import MAX_JOINT_SPEED, MIN_JOINT_SPEED
-from iiwa_mj.validation import finite_number, joint_limits, positive_vector
+from iiwa_mj.validation import finite_number, joint_limits, positive_vector, whole_number
 
 DEFAULT_GAIN_PER_S = 2.5
 """Default position gain [1/s]: the per-tick gain is ``gain * dt``."""
@@ -206,6 +206,13 @@ box (rounding in ``q / s`` is some 1e-13 steps)."""
 
 _OFF, _APPROACH, _CAPTURED = 0, 1, 2  # the fixture's rows this tick
 _max = np.maximum.reduce
+
+MAX_DISTANCE_ROWS = 32
+"""Most distance-row slots a problem accepts (the full QP's extra rows)."""
+
+DISTANCE_SLACK_WEIGHT = 1e8
+"""Cost of the distance rows' shared slack ``tau`` (as ``SLACK_WEIGHT``): a
+distance row gives only where the joint limits leave it no other way."""
 
 SLACK_WEIGHT = 1e8
 """Cost ``W`` of the fixture's slack (``W sigma^2 / 2`` in the scaled objective,
@@ -329,6 +336,7 @@ class IncrementProblem:
         weights: ObjectiveWeights,
         fixture: SphereFixture | None = None,
         servo_lag_s: float = 0.0,
+        distance_rows: int = 0,
     ) -> None:
         n = int(np.size(q_lower))
         if n < 1:
@@ -357,11 +365,21 @@ class IncrementProblem:
 
         has_slack = fixture is not None
         k = 0 if fixture is None else fixture.rows
-        self.nx = n + 3 + int(has_slack)
+        slots = whole_number(distance_rows, "distance_rows", minimum=0, maximum=MAX_DISTANCE_ROWS)
+        has_tau = slots > 0
+        self.distance_slots = slots
+        """Distance-row slots of the full QP (module docstring, "Distance rows"); 0: none."""
+        self.has_full = has_slack or has_tau
+        """Whether there is a full QP beside the free one (a fixture, or distance rows)."""
+        self.nx = n + 3 + int(has_slack) + int(has_tau)
         self.slack_index = n + 3 if has_slack else -1
         """Index of the slack in ``x`` (-1 without a fixture)."""
-        self.m = n + 3 + (1 + k if has_slack else 0)
+        self.tau_index = n + 3 + int(has_slack) if has_tau else -1
+        """Index of the distance rows' slack ``tau`` in ``x`` (-1 without distance rows)."""
+        self.m = n + 3 + (1 + k if has_slack else 0) + (1 + slots if has_tau else 0)
         self._face_row0 = n + 4  # first face row, with a fixture
+        self._tau_row = n + 3 + (1 + k if has_slack else 0)  # tau's bound row
+        self._dist_row0 = self._tau_row + 1  # first distance row
 
         # --- P: the z block's diagonal D^2 (constant), I for y, W for sigma.
         damping = weights.damping * self._col_scale**2  # diagonal of D^2
@@ -372,19 +390,26 @@ class IncrementProblem:
         self.P_data[:n] = damping
         self.P_data[n : n + 3] = 1.0
         if has_slack:
-            self.P_data[-1] = SLACK_WEIGHT
+            self.P_data[self.slack_index] = SLACK_WEIGHT
+        if has_tau:
+            self.P_data[self.tau_index] = DISTANCE_SLACK_WEIGHT
 
         # --- A, column by column (CSC): z_j: box row j, tip-step rows n..n+2;
         # y_i: its tip-step row, the faces; sigma: its bound row, the faces.
+        # z_j also has an entry in each distance row; tau: its bound row, the distance rows.
         face_rows = np.arange(self._face_row0, self._face_row0 + k)
-        indices = [np.array([j, n, n + 1, n + 2]) for j in range(n)]
-        data = [np.array([1.0, 0.0, 0.0, 0.0]) for _ in range(n)]
+        dist_rows = np.arange(self._dist_row0, self._dist_row0 + slots)
+        indices = [np.concatenate([[j, n, n + 1, n + 2], dist_rows]) for j in range(n)]
+        data = [np.concatenate([[1.0, 0.0, 0.0, 0.0], np.zeros(slots)]) for _ in range(n)]
         for i in range(3):
             indices.append(np.concatenate([[n + i], face_rows]))
             data.append(np.concatenate([[-1.0], fixture.directions[:, i] if fixture is not None else []]))
         if has_slack:
             indices.append(np.concatenate([[n + 3], face_rows]))
             data.append(np.concatenate([[1.0], -np.ones(k)]))
+        if has_tau:
+            indices.append(np.concatenate([[self._tau_row], dist_rows]))
+            data.append(np.concatenate([[1.0], np.ones(slots)]))
         self.A_indices = np.concatenate(indices).astype(np.int32)
         self.A_indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])]).astype(np.int32)
         self.A_data = np.concatenate(data)
@@ -396,9 +421,14 @@ class IncrementProblem:
         free_cols = [np.array([j, n, n + 1, n + 2]) for j in range(n)] + [np.array([n + i]) for i in range(3)]
         self.free_A_indices = np.concatenate(free_cols).astype(np.int32)
         self.free_A_indptr = np.concatenate([[0], np.cumsum([len(c) for c in free_cols])]).astype(np.int32)
-        self.free_A_data = self.A_data if fixture is None else np.concatenate([self.A_data[: 4 * n], -np.ones(3)])
-        self._A_z_block = self.A_data[: 4 * n]
-        self._free_A_z_block = self.free_A_data[: 4 * n]
+        self.free_A_data = (
+            np.concatenate([np.tile([1.0, 0.0, 0.0, 0.0], n), -np.ones(3)]) if self.has_full else self.A_data
+        )
+        z_block = self.A_data[: (4 + slots) * n].reshape(n, 4 + slots)
+        self._A_z_block = z_block[:, :4]  # the full A's box and tip-step entries of the z columns
+        self._A_dist_t = z_block[:, 4:]  # its distance-row entries, (n, slots): (C S / f)'
+        self._free_A_z_flat = self.free_A_data[: 4 * n]
+        self._free_A_z_block = self._free_A_z_flat.reshape(n, 4)
         # The tip-step entries Jp S / f of the z columns, as a (n, 3) view: G'.
         self._A_step_t = self.free_A_data[: 4 * n].reshape(n, 4)[:, 1:]
 
@@ -425,9 +455,20 @@ class IncrementProblem:
         self.free_upper = self.upper[: self.free_nx]
         """Upper bounds of the joint box and tip-step rows (a view)."""
         self._inv_f = 1.0 / self._f
+        # Distance rows (tau >= 0; a slot without a row: no bound), and their buffers in z.
+        self.distance_count = 0
+        """Distance rows set this tick (:meth:`set_distance_rows`); slots past it have no bound."""
+        if has_tau:
+            self.upper[self._tau_row] = INFINITY
+            self.lower[self._dist_row0 :] = -INFINITY
+            self.upper[self._dist_row0 :] = INFINITY
+        self._dist_lower = self.lower[self._dist_row0 : self._dist_row0 + slots]
+        self._dist_rows = np.zeros((slots, n))  # C S / f, row by row (a copy of A's entries, for the checks)
+        self._dist_bound = np.zeros(slots)  # the rows' bounds / f, set rows first
+        self._dist_value = np.zeros(slots)
         if has_slack:
-            self.lower[self._face_row0 :] = -INFINITY
-            self._fix_upper = self.upper[self._face_row0 :]
+            self.lower[self._face_row0 : self._face_row0 + k] = -INFINITY
+            self._fix_upper = self.upper[self._face_row0 : self._face_row0 + k]
             self._dirs = fixture.directions.copy()  # (k, 3)
             self._approach_radius_sq = (APPROACH_ZONE * fixture.radius) ** 2
             # d / f, where the tip is headed in units of f, as floats; the
@@ -759,7 +800,7 @@ class IncrementProblem:
         """
         n = self.n
         y0, y1_, y2 = np.dot(self._G_pos, z1, out=self._sec_step).tolist()
-        self._sec_A_z[:] = self._free_A_z_block
+        self._sec_A_z[:] = self._free_A_z_flat
         self._sec_A_alpha[:] = (-y0, -y1_, -y2)
         # alpha's cost: Part B's position term on the ray alpha y1, 1/2 ||alpha y1 + c_y||^2.
         cx, cy, cz = self._c_y.tolist()
@@ -788,10 +829,56 @@ class IncrementProblem:
         return self.fixture is not None and self._face_state != _OFF
 
     def sync_full(self) -> None:
-        """Completes the full QP of this tick: the tip-step entries of A and the face bounds (no-op without fixture)."""
-        if self.fixture is not None:
+        """Completes the full QP of this tick: the tip-step entries of A and the face bounds (no-op without one)."""
+        if self.has_full:
             np.copyto(self._A_z_block, self._free_A_z_block)
-            self.face_bounds()
+            if self.fixture is not None:
+                self.face_bounds()
+
+    @property
+    def distance_on(self) -> bool:
+        """Whether distance rows are set this tick (:meth:`set_distance_rows`)."""
+        return self.distance_count > 0
+
+    def set_distance_rows(self, coeffs: np.ndarray, lower_m: np.ndarray) -> None:
+        """Sets this tick's distance rows ``coeffs @ dq >= lower_m`` in the full QP's first slots.
+
+        Args:
+            coeffs: The rows ``n . (J_b - J_a)`` [m/rad], (count, n), count
+                at most :attr:`distance_slots`.
+            lower_m: Their bounds [m], (count,).
+
+        The slots past ``count`` get no bound (and zero entries), so the full
+        QP keeps its sparsity whichever rows act.
+        """
+        count, before = len(lower_m), self.distance_count
+        if count > self.distance_slots:
+            raise ValueError(f"{count} distance rows for {self.distance_slots} slots")
+        if count == 0 and before == 0:
+            return
+        rows = self._dist_rows
+        np.multiply(coeffs, self._col_scale, out=rows[:count])  # c S / f: per unit of z, in units of f
+        bound = self._dist_bound
+        np.multiply(lower_m, self._inv_f, out=bound[:count])
+        self._dist_lower[:count] = bound[:count]
+        if before > count:
+            rows[count:before] = 0.0
+            self._dist_lower[count:before] = -INFINITY
+        self._A_dist_t[:] = rows.T
+        self.distance_count = count
+
+    def distance_excess(self, z: np.ndarray) -> float:
+        """How far the joint step ``z`` (scaled, (n,)) breaks the worst distance row, in units of ``f``.
+
+        > 0: the worst row's shortfall; <= 0: every row holds (its margin);
+        ``-inf`` with no rows set.
+        """
+        count = self.distance_count
+        if count == 0:
+            return -math.inf
+        value = np.dot(self._dist_rows[:count], z, out=self._dist_value[:count])
+        np.subtract(self._dist_bound[:count], value, out=value)
+        return float(_max(value))
 
     def P_matrix(self, free: bool = False) -> sp.csc_matrix:
         """The current ``P`` (upper triangle) as a new CSC matrix; ``free``: without the slack."""

@@ -36,6 +36,9 @@ the fixture's capture forbidding the tip to leave) ends:
 
 - ``unreachable`` when the goal lies beyond the reach sphere
   (``|goal - shoulder| > reach``, ``ArmModel.reach_m``);
+- ``blocked`` when, inside it, a pair the collision rows keep apart is at
+  the safety distance (:mod:`iiwa_mj.collision`: the goal lies under the
+  floor, inside the arm or an obstacle, or behind one);
 - ``joint_limits`` when, inside it, commanded joints are on their limits (the
   limits keep the tip away from this start; the summary names them, with the
   best error of the run);
@@ -68,6 +71,7 @@ REST_JOINT_SPEED_RAD_S = 1e-2
 """Every joint counts as at rest below this speed [rad/s] (for convergence)."""
 
 UNREACHABLE = "unreachable"
+BLOCKED = "blocked"
 JOINT_LIMITS = "joint_limits"
 LOCAL_MINIMUM = "local_minimum"
 
@@ -91,15 +95,19 @@ def joints_on_limits(arm: ArmModel, q_cmd: np.ndarray) -> tuple[str, ...]:
     return tuple(name for name, on in zip(arm.joint_names, near.tolist(), strict=True) if on)
 
 
-def stall_status(arm: ArmModel, goal: np.ndarray, q_cmd: np.ndarray | None = None) -> str:
+def stall_status(arm: ArmModel, goal: np.ndarray, q_cmd: np.ndarray | None = None, blocked: bool = False) -> str:
     """How a stalled run toward ``goal`` ends (module docstring).
 
-    ``'unreachable'`` beyond the reach sphere; inside it ``'joint_limits'``
-    when a commanded joint of ``q_cmd`` is on a limit, else ``'local_minimum'``
-    (also when ``q_cmd`` is not given).
+    ``'unreachable'`` beyond the reach sphere; inside it ``'blocked'`` when
+    the collision rows hold a pair at the safety distance (``blocked``: the
+    floor, the arm itself or an obstacle keeps the tip away), else
+    ``'joint_limits'`` when a commanded joint of ``q_cmd`` is on a limit,
+    else ``'local_minimum'`` (also when ``q_cmd`` is not given).
     """
     if distance_beyond_reach(arm, goal) > 0.0:
         return UNREACHABLE
+    if blocked:
+        return BLOCKED
     if q_cmd is not None and joints_on_limits(arm, q_cmd):
         return JOINT_LIMITS
     return LOCAL_MINIMUM

@@ -25,7 +25,7 @@ from iiwa_mj.solver import (
 if TYPE_CHECKING:
     from iiwa_mj.loop import ClosedLoop
 
-RUN_STATUSES = ("converged", "unreachable", "joint_limits", "local_minimum", "time_limit")
+RUN_STATUSES = ("converged", "unreachable", "blocked", "joint_limits", "local_minimum", "time_limit")
 """How a run can end (``RunSummary.status``); only 'converged' is converged."""
 
 _OSQP_SOLVED = next(code for code, name in OSQP_STATUS_NAMES.items() if name == "solved")
@@ -197,6 +197,14 @@ class RunSummary:
         limited_joints: The joints commanded on a limit (within
             ``progress.ON_LIMIT_RAD``) at the end.
         recoveries: Recoveries started (transfers to a goal pose after a stall).
+        min_distance_floor_m: Smallest distance of a floor pair over the run
+            [m] (:mod:`iiwa_mj.collision`; the detection distance where none
+            came nearer); None with collisions off or no such pair.
+        min_distance_self_m: The same for the arm's own pairs.
+        min_distance_obstacle_m: The same for the obstacles' pairs.
+        distance_active_ticks: Ticks at which a distance row acted.
+        distance_relaxed_ticks: Ticks whose commanded answer broke a distance
+            row (its slack gave way to the joint limits).
     """
 
     status: str
@@ -220,6 +228,11 @@ class RunSummary:
     best_error_m: float = math.inf
     limited_joints: tuple[str, ...] = ()
     recoveries: int = 0
+    min_distance_floor_m: float | None = None
+    min_distance_self_m: float | None = None
+    min_distance_obstacle_m: float | None = None
+    distance_active_ticks: int = 0
+    distance_relaxed_ticks: int = 0
 
     def to_dict(self) -> dict[str, object]:
         """The summary as JSON-ready builtins."""
@@ -309,8 +322,12 @@ class SummaryAccumulator:
         fixture: SphereFixture | None = None,
         limited_joints: tuple[str, ...] = (),
         recoveries: int = 0,
+        collisions: dict[str, object] | None = None,
     ) -> RunSummary:
         """The summary of the ticks folded so far and the state after the last.
+
+        ``collisions``: the collision figures, ``RunSummary``'s ``min_distance_*``
+        and ``distance_*_ticks`` keys (none with collisions off).
 
         Raises:
             ValueError: If ``status`` is not one of :data:`RUN_STATUSES`.
@@ -344,6 +361,7 @@ class SummaryAccumulator:
             best_error_m=min(self._best_error, float(final_error_m)),
             limited_joints=tuple(limited_joints),
             recoveries=int(recoveries),
+            **(collisions or {}),  # type: ignore[arg-type]
         )
 
 

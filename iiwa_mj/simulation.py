@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from iiwa_mj.collision import DEFAULT_DETECT_M, DEFAULT_SAFETY_M
 from iiwa_mj.controller import COMMAND_LAWS
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M, SphereFixture, check_fixture_parameters, sphere_fixture
@@ -38,6 +39,7 @@ from iiwa_mj.model import (
     check_tip_offset,
     load_arm,
 )
+from iiwa_mj.obstacles import Obstacle, parse_obstacles
 from iiwa_mj.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED, ObjectiveWeights
 from iiwa_mj.progress import distance_beyond_reach
 from iiwa_mj.record import Recorder, RunRecord, RunSummary
@@ -60,6 +62,13 @@ none (``record_every``), or loop over ``ClosedLoop`` themselves, as
 ``scripts/soak.py`` does."""
 MAX_NOISE_M = 0.01
 """Largest accepted measurement noise [m] (1 cm standard deviation)."""
+
+MAX_SAFETY_DISTANCE_M = 0.1
+"""Largest accepted safety distance ``d_s`` [m]."""
+
+MAX_DETECT_DISTANCE_M = 0.5
+"""Largest accepted detection distance ``d_i`` [m]."""
+
 MAX_RECORD_EVERY = 1_000_000
 """Largest accepted ``record_every``."""
 
@@ -138,6 +147,12 @@ class RunConfig:
         record_every: Which ticks the record keeps: 1 every tick, k every
             k-th, 0 none (summary only); the summary covers every tick.
         command_law: 'integrated' (``q_cmd += dq``) or 'measured'.
+        collisions: Keep the floor, the arm's own links and the obstacles
+            apart (:mod:`iiwa_mj.collision`); False for the bare controller.
+        obstacles: Spheres and boxes added to the scene
+            (:class:`~iiwa_mj.obstacles.Obstacle`).
+        safety_distance_m: ``d_s``, the distance every pair is kept at [m].
+        detect_distance_m: ``d_i``, the distance at which a pair's row acts [m].
 
     Every field is checked here, so that bad input fails before any work,
     naming the field and its accepted values:
@@ -166,6 +181,11 @@ class RunConfig:
     arm              an :class:`~iiwa_mj.model.ArmSpec` that loads
     record_every     a whole number in [0, 1e6]
     command_law      'integrated' or 'measured'
+    collisions       True or False
+    obstacles        at most 16 :class:`~iiwa_mj.obstacles.Obstacle` (or their
+                     command-line words, or dicts)
+    safety_distance  [0, 0.1] m
+    detect_distance  (safety_distance_m, 0.5] m
     ===============  ==========================================================
 
     Raises:
@@ -193,6 +213,10 @@ class RunConfig:
     arm: ArmSpec = BUILTIN_ARM
     record_every: int = 1
     command_law: str = "integrated"
+    collisions: bool = True
+    obstacles: tuple[Obstacle, ...] = ()
+    safety_distance_m: float = DEFAULT_SAFETY_M
+    detect_distance_m: float = DEFAULT_DETECT_M
 
     def __post_init__(self) -> None:
         put = functools.partial(object.__setattr__, self)
@@ -257,6 +281,28 @@ class RunConfig:
                     f"accepted: [0, {max_time:g}) s",
                 )
         self._check_limits(limits.joint_names, np.array(limits.q_lower), np.array(limits.q_upper))
+        if not isinstance(self.collisions, bool):
+            raise InvalidInputError("collisions", f"{self.collisions!r}; accepted: True or False")
+        put("obstacles", parse_obstacles(self.obstacles))
+        safety = finite_number(
+            self.safety_distance_m, "safety_distance_m", minimum=0.0, maximum=MAX_SAFETY_DISTANCE_M, unit="m"
+        )
+        put("safety_distance_m", safety)
+        put(
+            "detect_distance_m",
+            finite_number(
+                self.detect_distance_m,
+                "detect_distance_m",
+                minimum=safety,
+                strict=True,
+                maximum=MAX_DETECT_DISTANCE_M,
+                unit="m",
+            ),
+        )
+
+    def load_arm(self) -> ArmModel:
+        """Loads this run's arm: its spec, tip offset and obstacles."""
+        return load_arm(self.arm, self.tip_offset, self.obstacles)
 
     def _check_limits(self, names: tuple[str, ...], model_lower: np.ndarray, model_upper: np.ndarray) -> None:
         if self.q_lower is not None or self.q_upper is not None:
@@ -313,6 +359,7 @@ class RunConfig:
         """The config as JSON-ready builtins."""
         out = _builtins(dataclasses.asdict(self))
         out["arm"] = self.arm.to_dict()  # type: ignore[index]
+        out["obstacles"] = [o.to_dict() for o in self.obstacles]  # type: ignore[index]
         return out  # type: ignore[return-value]
 
     @classmethod
@@ -325,7 +372,7 @@ class RunConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         fields = {k: v for k, v in values.items() if k in known}
         for key, value in list(fields.items()):
-            if isinstance(value, list):
+            if isinstance(value, list) and key != "obstacles":
                 fields[key] = tuple(value)
         if isinstance(fields.get("arm"), dict):
             fields["arm"] = ArmSpec.from_dict(fields["arm"])  # type: ignore[arg-type]
@@ -335,6 +382,21 @@ class RunConfig:
         if "fixture_grid" in fields:
             fields["fixture_grid"] = tuple(fields["fixture_grid"])  # type: ignore[arg-type]
         return cls(**fields)  # type: ignore[arg-type]
+
+
+def _collision_figures(loop: ClosedLoop) -> dict[str, object] | None:
+    """The run's collision figures for its summary (``RunSummary.min_distance_*``), or None with collisions off."""
+    guard = loop.guard
+    if guard is None:
+        return None
+    minima = guard.minima()
+    return {
+        "min_distance_floor_m": minima["floor"],
+        "min_distance_self_m": minima["self"],
+        "min_distance_obstacle_m": minima["obstacle"],
+        "distance_active_ticks": guard.active_ticks,
+        "distance_relaxed_ticks": guard.relaxed_ticks,
+    }
 
 
 def _builtins(obj: object) -> object:
@@ -437,7 +499,11 @@ def simulate(
             state was not finite; the message names the warning and the time.
     """
     if arm is None:
-        arm = load_arm(config.arm, config.tip_offset)
+        arm = config.load_arm()
+    elif arm.obstacles != config.obstacles:
+        raise InvalidInputError(
+            "arm", f"loaded with {len(arm.obstacles)} obstacles; accepted: the config's {len(config.obstacles)}"
+        )
     elif arm.spec != config.arm:
         raise InvalidInputError("arm", f"loaded as {arm.spec.name!r}; accepted: the config's arm {config.arm.name!r}")
     elif not np.allclose(arm.tip_offset, config.tip_offset):
@@ -479,6 +545,7 @@ def simulate(
         config.fixture_polytope(),
         end.limited_joints,
         end.recoveries,
+        _collision_figures(loop),
     )
     logger.info(
         "run %s after %d ticks, %.3f s: error %.3g m",

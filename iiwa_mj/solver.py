@@ -43,6 +43,10 @@ times a face row's unit ``f`` (1e-6 * 1.8e-2 m at 100 Hz, plus the relative
 term): breaches up to a few 1e-8 m are the solver's accuracy, not the fixture
 yielding; 0.1 um is still 30000 times inside the 3 mm."""
 
+DISTANCE_TOLERANCE_M = 1e-7
+"""A commanded answer that breaks a distance row by more than this [m] counts as
+a tick where the row was relaxed (its slack took it up), as for the fixture."""
+
 TIP_STEP_TOLERANCE_M = 1e-7
 """Largest difference [m] (in any coordinate) between the tip steps of stage 2's
 answer and stage 1's for stage 2's to be commanded. OSQP holds the equality
@@ -171,7 +175,7 @@ class Secondary(enum.IntEnum):
     """Run, but its answer failed a check: stage 1's answer was commanded."""
 
 
-_COMMANDED, _REJECTED = Secondary.COMMANDED, Secondary.REJECTED
+_SKIPPED, _COMMANDED, _REJECTED = Secondary.SKIPPED, Secondary.COMMANDED, Secondary.REJECTED
 
 
 class Solution(NamedTuple):
@@ -203,6 +207,12 @@ class Solution(NamedTuple):
     fixture_excess_m: float = 0.0
     osqp_code: int = int(_SOLVED)
     secondary: Secondary = Secondary.SKIPPED
+    distance_excess_m: float = -math.inf
+
+    @property
+    def distance_relaxed(self) -> bool:
+        """True when a commanded answer broke a distance row beyond DISTANCE_TOLERANCE_M (its slack gave)."""
+        return self.distance_excess_m > DISTANCE_TOLERANCE_M
 
     @property
     def fixture_gave(self) -> bool:
@@ -261,7 +271,7 @@ class IncrementSolver:
         )
         self._osqp_full = (
             self._setup(problem.P_matrix(), problem.c, problem.A_matrix(), problem.lower, problem.upper)
-            if self._has_fixture
+            if problem.has_full
             else None
         )
         # The wrapper's update() and solve() spend most of a 7-variable solve in
@@ -311,6 +321,7 @@ class IncrementSolver:
         self._other = np.zeros(n)
         if self._has_fixture:
             self._face_tol = FIXTURE_TOLERANCE_M / problem.fixture_scale
+        self._dist_tol = DISTANCE_TOLERANCE_M / problem.fixture_scale
         self._f = problem.fixture_scale
         # The free QP's data, views made once: (P's data or None when P is constant, A's data, c, l, u).
         self._free_data = (
@@ -391,11 +402,17 @@ class IncrementSolver:
         status_val = info.status_val
         self._faces_checked = False
         self._full_ran = False
-        if self._has_fixture and status_val == _SOLVED and not self.problem.faces_on:
+        p = self.problem
+        solved = status_val == _SOLVED
+        if self._has_fixture and solved and not p.faces_on:
             # No face acts this tick: the free QP is the whole of it.
             self._face_excess, self._faces_checked = -math.inf, True
-        elif self._has_fixture and not (status_val == _SOLVED and self._faces_hold(x)):
-            p = self.problem
+            faces_hold = True
+        else:
+            faces_hold = not self._has_fixture or (solved and self._faces_hold(x))
+        # Distance rows, like the faces: the full QP only when the free answer breaks one.
+        rows_hold = p.distance_count == 0 or (solved and p.distance_excess(x[: self._n]) <= self._dist_tol)
+        if p.has_full and not (solved and faces_hold and rows_hold):
             p.sync_full()
             full, core = self._osqp_full, self._core_full
             start = _clock()
@@ -481,8 +498,13 @@ class IncrementSolver:
             excess = p.face_excess(z) * self._f
         if p.secondary_active and not self._full_ran:
             return self._secondary(z, excess, iterations, solve_time)
+        distance = p.distance_excess(z) * self._f if p.distance_count else -math.inf
         z *= self._scale
-        return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
+        if distance == -math.inf:
+            return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
+        return Solution(
+            _SOLVED_TICK, z, status_text, iterations, solve_time, "", excess, int(_SOLVED), _SKIPPED, distance
+        )
 
     def _secondary(self, z1: np.ndarray, excess1: float, iterations: int, solve_time: float) -> Solution:
         """Solves stage 2 for stage 1's checked answer ``z1`` and commands its answer if it passes every check.
@@ -513,11 +535,17 @@ class IncrementSolver:
             logger.debug("stage 2 rejected: stage 1's answer commanded")
             sec.warm_start(x=np.zeros(p.sec_nx), y=np.zeros(p.sec_m))
             sec.update_settings(rho=self._rho)
+            distance = p.distance_excess(z1) * self._f if p.distance_count else -math.inf
             z1 *= self._scale
-            return Solution(_SOLVED_TICK, z1, "solved", iterations, solve_time, "", excess1, int(_SOLVED), _REJECTED)
+            return Solution(
+                _SOLVED_TICK, z1, "solved", iterations, solve_time, "", excess1, int(_SOLVED), _REJECTED, distance
+            )
         dq = x[: p.n]
+        distance = p.distance_excess(dq) * self._f if p.distance_count else -math.inf
         dq *= self._scale
-        return Solution(_SOLVED_TICK, dq, "solved", iterations, solve_time, "", excess, int(_SOLVED), _COMMANDED)
+        return Solution(
+            _SOLVED_TICK, dq, "solved", iterations, solve_time, "", excess, int(_SOLVED), _COMMANDED, distance
+        )
 
     def _checked_secondary(
         self, status_val: int, z: np.ndarray, excess1: float, fixed: tuple[float, float, float, float]
@@ -555,10 +583,17 @@ class IncrementSolver:
         sx, sy, sz = self._tip_step(dz, self._step_z).tolist()
         if not (abs(sx - alpha * fx) <= tol and abs(sy - alpha * fy) <= tol and abs(sz - alpha * fz) <= tol):
             return None
+        if not self._rows_hold(dz):
+            return None  # stage 1's answer kept every distance row (else the full QP had run): stage 2's must too
         if not self._has_fixture:
             return 0.0
         excess = p.face_excess(dz) * self._f
         return excess if excess <= max(excess1, 0.0) + FIXTURE_TOLERANCE_M else None
+
+    def _rows_hold(self, z: np.ndarray) -> bool:
+        """Whether the joint step ``z`` keeps every distance row set this tick (to DISTANCE_TOLERANCE_M)."""
+        p = self.problem
+        return p.distance_count == 0 or p.distance_excess(z) <= self._dist_tol
 
     def solve(self) -> Solution:
         """Updates OSQP from the problem's buffers, solves and checks the answer (see :meth:`check`)."""

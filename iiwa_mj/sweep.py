@@ -57,7 +57,7 @@ PARQUET_FILE = "results.parquet"
 SPEC_FILE = "sweep.json"
 LOCK_FILE = ".lock"
 
-SWEEP_VERSION = 2
+SWEEP_VERSION = 3
 """Bumped when a row's meaning changes: a folder of another version is another sweep."""
 
 PARAMS: dict[str, tuple[str, str]] = {
@@ -664,15 +664,15 @@ def load_sweep_file(path: str | Path) -> dict[str, object]:
 # --- a batch of runs, in a worker -------------------------------------------------------------------
 
 
-_ARMS: dict[tuple[ArmSpec, tuple[float, ...]], ArmModel] = {}
-"""Arms loaded in this process, by spec and tip: a worker loads each model once."""
+_ARMS: dict[tuple[object, ...], ArmModel] = {}
+"""Arms loaded in this process, by spec, tip and obstacles: a worker loads each model once."""
 
 
 def _arm_for(config: RunConfig) -> ArmModel:
-    key = (config.arm, tuple(config.tip_offset))
+    key = (config.arm, tuple(config.tip_offset), config.obstacles)
     arm = _ARMS.get(key)
     if arm is None:
-        arm = _ARMS[key] = load_arm(config.arm, config.tip_offset)
+        arm = _ARMS[key] = config.load_arm()
     return arm
 
 

@@ -41,12 +41,21 @@ PLOTS_DIR = "plots"
 
 DPI = 120
 
-OUTCOMES: tuple[str, ...] = ("converged", "time_limit", "joint_limits", "local_minimum", "unreachable", "error")
+OUTCOMES: tuple[str, ...] = (
+    "converged",
+    "time_limit",
+    "blocked",
+    "joint_limits",
+    "local_minimum",
+    "unreachable",
+    "error",
+)
 """How a row can end, best first: a run's status, or 'error' for a run that raised."""
 
 OUTCOME_COLORS: dict[str, str] = {
     "converged": "#1a9850",
     "time_limit": "#fdae61",
+    "blocked": "#4575b4",
     "joint_limits": "#d73027",
     "local_minimum": "#fc8d59",
     "unreachable": "#7b3294",

@@ -124,7 +124,7 @@ def test_goal_straight_up_from_the_singular_pose_ends_unreachable_without_moving
     ("goal", "kwargs"),
     [
         ((0.05, 0.0, 0.40), {}),  # beside the shoulder: the elbow's limit keeps the arm from folding that far
-        ((0.5, 0.0, -0.3), {}),  # under the floor
+        ((0.5, 0.0, -0.3), {"collisions": False}),  # under the floor, the bare controller (else 'blocked')
         ((0.0, 0.6, 0.5), {"q_lower": (-0.1, -2, -2.9, -2, -2.9, -2, -3), "q_upper": (0.1, 2, 2.9, 2, 2.9, 2, 3)}),
     ],
     ids=["beside-shoulder", "under-floor", "base-held-by-software-limits"],
