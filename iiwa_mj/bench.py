@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from iiwa_mj.collision import default_pairs, obstacle_pairs
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.loop import ClosedLoop, PhaseClock, SteppedGoal
 from iiwa_mj.model import BUILTIN_ARM, ArmModel, ArmSpec, load_arm
@@ -150,6 +151,9 @@ class BenchResult:
         osqp_direct: Whether OSQP was called through its compiled solver
             object (True) or its Python wrapper.
         tracking: Tracking quality over the four scenarios at this rate, or None.
+        distance_alone_us: With collision rows: ``mj_geomDistance`` and
+            ``mj_jac`` of the tick's pairs alone [us] (part of the floor).
+        distance_rows_p50: Median distance rows set a tick.
     """
 
     rate_hz: int
@@ -167,6 +171,8 @@ class BenchResult:
     holds: int
     osqp_direct: bool
     tracking: Tracking | None = None
+    distance_alone_us: Percentiles | None = None
+    distance_rows_p50: float = 0.0
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready builtins."""
@@ -237,10 +243,12 @@ class _TickTimer:
         self.ticks = ticks
         self.times = np.zeros((len(PHASES), ticks), dtype=np.int64)
         self.jac_alone = np.zeros(ticks, dtype=np.int64)
+        self.dist_alone = np.zeros(ticks, dtype=np.int64)
         self.osqp_calls = np.zeros(ticks, dtype=np.int64)
         self.fk_alone = np.zeros(ticks, dtype=np.int64)
         self.osqp_internal = np.zeros(ticks)
         self.iterations = np.zeros(ticks)
+        self.rows_set = np.zeros(ticks)
         self.q_rows = np.zeros((ticks, n))
         self.goal_rows = np.zeros((ticks, 3))
         self.holds = 0
@@ -260,6 +268,7 @@ class _TickTimer:
         self._fk_data = mujoco.MjData(loop.model)
         self._solver = loop.controller.solver  # type: ignore[union-attr]
         self._goal = loop.controller.goal  # type: ignore[union-attr]
+        self._rows = loop.guard.rows if loop.guard is not None else None
         gc.collect()
 
     def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
@@ -278,6 +287,10 @@ class _TickTimer:
             j0 = clock()
             mujoco.mj_jacSite(self._model, self._data, self._jacp, self._jacr, self._site)
             self.jac_alone[i] = clock() - j0
+            if self._rows is not None:
+                d0 = clock()
+                self._rows.queries_alone(self._data)
+                self.dist_alone[i] = clock() - d0
             self.osqp_calls[i] = (s[4] - s[3]) + self._solver.solve_calls_ns
             self._fk_data.qpos[:] = self._data.qpos
             f0 = clock()
@@ -286,6 +299,8 @@ class _TickTimer:
             self.fk_alone[i] = clock() - f0
             self.osqp_internal[i] = self._solver.osqp_time_s * 1e6
             self.iterations[i] = solution.iterations
+            if self._rows is not None:
+                self.rows_set[i] = self._loop.controller.problem.distance_count  # type: ignore[union-attr]
             self.q_rows[i] = loop.meas.q  # type: ignore[union-attr]
             self.goal_rows[i] = self._goal
             if self._after is not None and ((i + 1) % PEER_STRETCH_TICKS == 0 or i + 1 == self.ticks):
@@ -312,6 +327,7 @@ def bench_rate(
     fixture_grid: tuple[int, int] = (8, 8),
     goal_period_s: float = DEFAULT_GOAL_PERIOD_S,
     after_stretch: Callable[[np.ndarray, np.ndarray], None] | None = None,
+    collisions: bool = False,
 ) -> tuple[BenchResult, np.ndarray, np.ndarray]:
     """Times ``ticks`` control ticks at ``rate_hz`` after ``warmup`` untimed ones.
 
@@ -331,6 +347,7 @@ def bench_rate(
         after_stretch: Called with the measured joint angles and goals of each
             :data:`PEER_STRETCH_TICKS` timed ticks as soon as they are timed
             (a peer replays them), outside every timing and the loop's wall time.
+        collisions: With the collision rows (off by default, as in a run).
 
     Returns:
         The result, and the measured joint angles and goals of the timed ticks,
@@ -341,7 +358,7 @@ def bench_rate(
     """
     goals = bench_goals(arm)
     # The rate first: the default window is counted in its ticks.
-    config = _arm_config(arm, goals[0], r, rate_hz, fixture, fixture_grid)
+    config = _arm_config(arm, goals[0], r, rate_hz, fixture, fixture_grid, collisions)
     ticks, warmup = check_window(*ticks_for(rate_hz, ticks, warmup))
     total = warmup + ticks
     period_ticks = max(1, int(round(goal_period_s * rate_hz)))
@@ -353,12 +370,14 @@ def bench_rate(
     recorder = Recorder(1, total, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
     loop = ClosedLoop(config, arm, goal, (recorder, timer), stop=False, ticks=total, phase_clock=clock)
     loop.run()
-    wall_s = (timer.wall_end - timer.wall_start - timer.fk_alone.sum() - timer.jac_alone.sum() - timer.outside_ns) / 1e9
+    alone = timer.fk_alone.sum() + timer.jac_alone.sum() + timer.dist_alone.sum()
+    wall_s = (timer.wall_end - timer.wall_start - alone - timer.outside_ns) / 1e9
 
     us = timer.times / 1e3
     tick = us[: len(TICK_PHASES)].sum(axis=0)
     jac_us = timer.jac_alone / 1e3
-    floor = jac_us + timer.osqp_calls / 1e3
+    dist_us = timer.dist_alone / 1e3
+    floor = jac_us + dist_us + timer.osqp_calls / 1e3
     result = BenchResult(
         rate_hz=rate_hz,
         ticks=ticks,
@@ -374,12 +393,20 @@ def bench_rate(
         realtime_factor=float((ticks / rate_hz) / wall_s),
         holds=int(timer.holds),
         osqp_direct=loop.controller.solver.direct,  # type: ignore[union-attr]
+        distance_alone_us=Percentiles.of(dist_us) if loop.guard is not None else None,
+        distance_rows_p50=float(np.median(timer.rows_set)) if loop.guard is not None else 0.0,
     )
     return result, timer.q_rows, timer.goal_rows
 
 
 def _arm_config(
-    arm: ArmModel, goal: tuple[float, float, float], r: float, rate_hz: int, fixture: str, grid: tuple[int, int]
+    arm: ArmModel,
+    goal: tuple[float, float, float],
+    r: float,
+    rate_hz: int,
+    fixture: str,
+    grid: tuple[int, int],
+    collisions: bool = False,
 ) -> RunConfig:
     """A run of ``arm`` (its spec and tip) to ``goal``."""
     return RunConfig(
@@ -390,6 +417,7 @@ def _arm_config(
         fixture_grid=grid,
         arm=arm.spec,
         tip_offset=tuple(arm.tip_offset.tolist()),
+        collisions=collisions,
     )
 
 
@@ -407,11 +435,13 @@ def tracking_runs(arm: ArmModel) -> tuple[tuple[str, tuple[float, float, float],
     )
 
 
-def tracking_at(arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[int, int]) -> Tracking:
+def tracking_at(
+    arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[int, int], collisions: bool = False
+) -> Tracking:
     """Runs :func:`tracking_runs` at ``rate_hz`` and sums up how they went."""
     ticks, final, after, limits, capture, slack, holds, converged = {}, 0.0, 0.0, 0, 0, 0, 0, 0
     for name, goal, r in tracking_runs(arm):
-        result = simulate(_arm_config(arm, goal, r, rate_hz, fixture, fixture_grid), arm)
+        result = simulate(_arm_config(arm, goal, r, rate_hz, fixture, fixture_grid, collisions), arm)
         rec, summary = result.record, result.summary
         assert rec is not None  # every tick kept
         ticks[name] = summary.ticks
@@ -429,16 +459,22 @@ def tracking_at(arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[i
     return Tracking(converged, ticks, final, after, limits, capture, slack, holds)
 
 
-def peer_timers(arm: ArmModel, rate_hz: int, ticks: int, warmup: int) -> dict[str, StretchTimer]:
+def peer_timers(
+    arm: ArmModel, rate_hz: int, ticks: int, warmup: int, collisions: bool = False
+) -> dict[str, StretchTimer]:
     """mink's ``solve_ik`` (osqp and daqp backends), each ready to be timed a stretch of our run at a time.
+
+    With ``collisions``, each gets mink's ``CollisionAvoidanceLimit`` on the pairs our run keeps apart.
 
     Raises:
         iiwa_mj.peer_mink.PeerUnavailableError: If mink is not installed.
     """
     from iiwa_mj.peer_mink import PEER_SOLVERS, MinkPeer, StretchTimer
 
+    pairs = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms) if collisions else ()
     return {
-        f"mink_{solver}": StretchTimer(MinkPeer(arm, 1.0 / rate_hz, solver), ticks, warmup) for solver in PEER_SOLVERS
+        f"mink_{solver}": StretchTimer(MinkPeer(arm, 1.0 / rate_hz, solver, collision_pairs=pairs), ticks, warmup)
+        for solver in PEER_SOLVERS
     }
 
 
@@ -482,6 +518,7 @@ def run_benchmark(
     tracking: bool = True,
     progress: ProgressFn | None = None,
     arm: ArmSpec = BUILTIN_ARM,
+    collisions: bool = False,
 ) -> dict[str, object]:
     """The whole benchmark as one JSON-ready object.
 
@@ -500,6 +537,8 @@ def run_benchmark(
         tracking: Also run the four scenarios (:func:`tracking_runs`) at each rate.
         progress: Called with a line of text as each part finishes.
         arm: The arm; the built-in iiwa 14 by default.
+        collisions: With the collision rows (off by default, as in a run); the
+            mink peer then gets ``CollisionAvoidanceLimit`` on the same pairs.
 
     Returns:
         The benchmark record.
@@ -520,18 +559,28 @@ def run_benchmark(
     for i, rate in enumerate(rates):
         timers: dict[str, StretchTimer] = {}
         if peer is not None and i == 0:
-            timers = peer_timers(arm_model, rate, *ticks_for(rate, ticks, warmup))
+            timers = peer_timers(arm_model, rate, *ticks_for(rate, ticks, warmup), collisions=collisions)
 
         def each_stretch(q_rows: np.ndarray, goal_rows: np.ndarray, timers: dict[str, StretchTimer] = timers) -> None:
             for timer in timers.values():
                 timer(q_rows, goal_rows)
 
         result, _, _ = bench_rate(
-            arm_model, rate, ticks, warmup, r, fixture, fixture_grid, after_stretch=each_stretch if timers else None
+            arm_model,
+            rate,
+            ticks,
+            warmup,
+            r,
+            fixture,
+            fixture_grid,
+            after_stretch=each_stretch if timers else None,
+            collisions=collisions,
         )
         report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us" + (", mink timed beside it" if timers else ""))
         if tracking:
-            result = dataclasses.replace(result, tracking=tracking_at(arm_model, rate, fixture, fixture_grid))
+            result = dataclasses.replace(
+                result, tracking=tracking_at(arm_model, rate, fixture, fixture_grid, collisions)
+            )
             report(f"{rate} Hz: scenarios run")
         if timers:
             peers = peer_results(timers)
@@ -554,6 +603,7 @@ def run_benchmark(
             "r": r,
             "fixture": fixture,
             "fixture_grid": list(fixture_grid) if fixture != "none" else None,
+            "collisions": collisions,
             "goal_period_s": DEFAULT_GOAL_PERIOD_S,
             "goals": [list(g) for g in bench_goals(arm_model)],
             "osqp": {**OSQP_SETTINGS, "direct_calls": first.osqp_direct},
@@ -597,7 +647,8 @@ def format_report(result: dict[str, object]) -> str:
     lines = [
         f"iiwa-mj bench: {settings.get('arm', 'iiwa14')}, {window_text(settings)}, "  # type: ignore[union-attr, arg-type]
         f"r = {settings['r']}, fixture {settings['fixture']}"  # type: ignore[index]
-        + (f" {settings['fixture_grid'][0]}x{settings['fixture_grid'][1]}" if settings["fixture_grid"] else ""),  # type: ignore[index]
+        + (f" {settings['fixture_grid'][0]}x{settings['fixture_grid'][1]}" if settings["fixture_grid"] else "")  # type: ignore[index]
+        + (", collision rows on" if settings.get("collisions") else ", collision rows off"),  # type: ignore[union-attr]
         f"cpu: {result['cpu']} ({result['cores']} cores); "
         + ", ".join(f"{k} {v}" for k, v in result["versions"].items()),  # type: ignore[union-attr]
     ]
@@ -610,8 +661,11 @@ def format_report(result: dict[str, object]) -> str:
             tag = "" if name in TICK_PHASES else "  (not in tick)"
             lines.append(_row(name + tag, p))
         lines.append(_row("tick", rate["tick_us"]))
-        lines.append(_row("floor: jacSite + OSQP", rate["floor_us"]))
+        distance = rate.get("distance_alone_us")
+        lines.append(_row("floor: jacSite + OSQP" + (" + dist." if distance else ""), rate["floor_us"]))
         lines.append(_row("  mj_jacSite alone", rate["jacobian_alone_us"]))
+        if distance:
+            lines.append(_row("  distance queries alone", distance))
         lines.append(_row("  OSQP's own timers", rate["osqp_internal_us"]))
         lines.append(_row("OSQP iterations", rate["osqp_iterations"]))
         tick, floor = rate["tick_us"], rate["floor_us"]

@@ -19,6 +19,7 @@ from typing import NoReturn
 
 from iiwa_mj import __version__
 from iiwa_mj.bench import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S, format_comparison, format_report, run_benchmark
+from iiwa_mj.collision import DEFAULT_DETECT_M, DEFAULT_SAFETY_M, SELF_DETECT_M
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError
 from iiwa_mj.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
 from iiwa_mj.media import MEDIA_FILES, MediaOptions, write_demo, write_run_media
@@ -74,6 +75,11 @@ FIELD_FLAGS: dict[str, str] = {
     "push.start_s": "--push T0",
     "push.duration_s": "--push DURATION",
     "seed": "--seed",
+    "collisions": "--collisions",
+    "obstacle": "--obstacle",
+    "obstacles": "--obstacle",
+    "safety_distance_m": "--safety-distance",
+    "detect_distance_m": "--detect-distance",
     "out": "--out",
     "run_dir": "RUN_DIR",
     "ticks": "--ticks",
@@ -252,6 +258,27 @@ def _add_controller_options(parser: argparse.ArgumentParser) -> None:
         help=f"fixture sphere radius [m] (default {DEFAULT_RADIUS_M:g})",
     )
     _add_fixture_grid(parser)
+    parser.add_argument(
+        "--collisions",
+        action="store_true",
+        help="keep the floor, the arm's own links and the obstacles at the safety distance with distance rows "
+        "in the QP (off by default for now: a tick costs about three times as much)",
+    )
+    parser.add_argument(
+        "--safety-distance",
+        type=float,
+        default=DEFAULT_SAFETY_M,
+        metavar="M",
+        help=f"distance d_s every collision pair is kept at [m] (default {DEFAULT_SAFETY_M:g})",
+    )
+    parser.add_argument(
+        "--detect-distance",
+        type=float,
+        default=DEFAULT_DETECT_M,
+        metavar="M",
+        help=f"distance d_i at which a floor or obstacle pair's row starts to act [m]; the arm's own pairs act "
+        f"from the smaller of this and {SELF_DETECT_M:g} m (default {DEFAULT_DETECT_M:g})",
+    )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
 
 
@@ -320,6 +347,15 @@ def _parser() -> argparse.ArgumentParser:
         help="force [N] on the last link from T0 for DURATION [s]; the run goes on to --max-time",
     )
     run.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
+    run.add_argument(
+        "--obstacle",
+        nargs="+",
+        action="append",
+        default=None,
+        metavar="WORD",
+        help="an obstacle in the world, kept at the safety distance: 'sphere X Y Z R' or "
+        "'box X Y Z HX HY HZ' [m]; repeatable",
+    )
     _add_controller_options(run)
     _add_arm_options(run)
 
@@ -394,6 +430,12 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--peer", choices=["mink"], default=None, help="also time mink's solve_ik (osqp, daqp)")
     bench.add_argument(
         "--no-tracking", action="store_true", help="skip running the four scenarios at each rate (timing only)"
+    )
+    bench.add_argument(
+        "--collisions",
+        action="store_true",
+        help="time the tick with the collision rows (the mink peer then with CollisionAvoidanceLimit on the same "
+        "pairs)",
     )
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
     bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
@@ -564,7 +606,23 @@ def _controller_overrides(args: argparse.Namespace) -> dict[str, object]:
         "fixture": args.fixture,
         "fixture_radius": args.fixture_radius,
         "fixture_grid": tuple(args.fixture_grid),
+        "collisions": args.collisions or bool(getattr(args, "obstacle", None)),
+        "safety_distance_m": args.safety_distance,
+        "detect_distance_m": args.detect_distance,
     }
+
+
+def _obstacle_words(words: list[str]) -> list[object]:
+    """``--obstacle`` words: the kind, then numbers (argparse gives strings)."""
+    out: list[object] = [words[0]]
+    for word in words[1:]:
+        try:
+            out.append(float(word))
+        except ValueError:
+            raise InvalidInputError(
+                "obstacle", f"{word!r} is not a number; accepted: 'sphere X Y Z R' or 'box X Y Z HX HY HZ' [m]"
+            ) from None
+    return out
 
 
 def _fmt_mm(value: float | None, digits: int = 4) -> str:
@@ -603,6 +661,22 @@ def _print_summary(summary: RunSummary) -> None:
         ("fixture gave way", f"{summary.fixture_slack_ticks} ticks"),
         ("mean OSQP iterations", f"{summary.mean_iterations:.1f}"),
     ]
+    if summary.min_distance_floor_m is not None or summary.min_distance_self_m is not None:
+        nearest = ", ".join(
+            f"{kind} {_fmt_mm(value, 1)} mm"
+            for kind, value in (
+                ("floor", summary.min_distance_floor_m),
+                ("self", summary.min_distance_self_m),
+                ("obstacle", summary.min_distance_obstacle_m),
+            )
+            if value is not None
+        )
+        rows.append(("nearest pairs", nearest))
+        rows.append(
+            ("distance rows", f"acted {summary.distance_active_ticks} ticks, gave way {summary.distance_relaxed_ticks}")
+        )
+    if summary.best_error_m < summary.final_error_m:
+        rows.insert(4, ("best error", f"{_fmt_mm(summary.best_error_m)} mm"))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
@@ -719,6 +793,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         fields["q_upper"] = tuple(args.q_upper)
     fields["noise_m"] = args.noise
     fields["seed"] = args.seed
+    if args.obstacle is not None:
+        fields["obstacles"] = tuple(_obstacle_words(words) for words in args.obstacle)
     config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
     _check_out_dir(args.out, args.overwrite)
     result = simulate(config)
@@ -804,6 +880,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         peer=args.peer,
         tracking=not args.no_tracking,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
+        collisions=args.collisions,
     )
     print(format_report(result))
     if baseline is not None:

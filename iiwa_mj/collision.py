@@ -295,7 +295,7 @@ class _BoundingSpheres:
     with a height field, or a plane that moves, are always asked.
     """
 
-    def __init__(self, model: mujoco.MjModel, pairs: tuple[CollisionPair, ...], detect_m: float) -> None:
+    def __init__(self, model: mujoco.MjModel, pairs: tuple[CollisionPair, ...], detect_m: np.ndarray) -> None:
         types = model.geom_type
         rbound = model.geom_rbound
         data = mujoco.MjData(model)
@@ -327,7 +327,7 @@ class _BoundingSpheres:
         self._sq = np.zeros(ns)
         self._ones = np.ones(3)
         self._sphere_rows = np.array([i for i, _, _ in spheres], dtype=int)
-        reach = detect_m + rbound[g1] + rbound[g2] + BOUND_SLACK_M
+        reach = detect_m[[i for i, _, _ in spheres]] + rbound[g1] + rbound[g2] + BOUND_SLACK_M
         self._sphere_reach_sq = reach * reach
         self._planes = []  # (centres over it, its normal, heights out, reach, rows)
         start = 2 * ns
@@ -342,14 +342,14 @@ class _BoundingSpheres:
                     view,
                     normal,
                     np.zeros(len(group)),
-                    offset + rbound[other] + detect_m + BOUND_SLACK_M,
+                    offset + rbound[other] + detect_m[[i for i, _ in group]] + BOUND_SLACK_M,
                     np.array([i for i, _ in group], dtype=int),
                 )
             )
 
     def near(self, data: mujoco.MjData) -> list[int]:
         """The rows whose pairs may be closer than ``d_i``, ascending."""
-        np.take(data.geom_xpos, self._gather, axis=0, out=self._centres)
+        data.geom_xpos.take(self._gather, axis=0, out=self._centres, mode="clip")  # the method: no Python layer
         diff = np.subtract(self._c2, self._c1, out=self._diff)
         np.multiply(diff, diff, out=diff)
         np.dot(diff, self._ones, out=self._sq)
@@ -416,10 +416,18 @@ class DistanceRows:
         safety_m: float,
         detect_m: float,
         gain_m: float,
+        self_detect_m: float | None = None,
     ) -> None:
         self.safety_m = finite_number(safety_m, "safety_m", minimum=0.0, unit="m")
         self.detect_m = finite_number(
             detect_m, "detect_m", minimum=self.safety_m, maximum=MAX_DETECT_M, strict=True, unit="m"
+        )
+        self.self_detect_m = (
+            self.detect_m
+            if self_detect_m is None
+            else finite_number(
+                self_detect_m, "self_detect_m", minimum=self.safety_m, maximum=MAX_DETECT_M, strict=True, unit="m"
+            )
         )
         self.gain_m = finite_number(gain_m, "gain_m", minimum=0.0, strict=True, unit="m")
         model = arm.model
@@ -441,14 +449,21 @@ class DistanceRows:
         k, n, nv = len(pairs), arm.nq, model.nv
         self.coeffs = np.zeros((k, n))
         self.lower = np.full(k, -np.inf)
-        self.distance = np.full(k, self.detect_m)
+        # d_i of each pair: the self pairs' own, the others' detect_m.
+        self._detect = [self.self_detect_m if p.kind == "self" else self.detect_m for p in pairs]
+        self._detect_arr = np.array(self._detect, dtype=float)
+        self.distance = self._detect_arr.copy()
         self.active = np.zeros(k, dtype=bool)
         self.normal = np.zeros((k, 3))
         self.witness = np.zeros((k, 6))
         self.unresolved = 0
         self._minima = [math.inf] * len(PAIR_KINDS)
         # A fill starts each kind at d_i (what 'farther' reads), a kind without pairs at inf.
-        self._minima_start = [self.detect_m if kind in {p.kind for p in pairs} else math.inf for kind in PAIR_KINDS]
+        kinds = {p.kind for p in pairs}
+        self._minima_start = [
+            (self.self_detect_m if kind == "self" else self.detect_m) if kind in kinds else math.inf
+            for kind in PAIR_KINDS
+        ]
 
         # Per pair, as plain Python values for the loop.
         self._geoms = [(p.geom1, p.geom2) for p in pairs]
@@ -459,10 +474,11 @@ class DistanceRows:
         self._planes = [
             (int(model.geom_type[p.geom1]) == _PLANE, int(model.geom_type[p.geom2]) == _PLANE) for p in pairs
         ]
-        self._scale = self.gain_m / (self.detect_m - self.safety_m)
+        self.scale = self.gain_m / (self._detect_arr - self.safety_m)
+        """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
         self._witness_rows = [self.witness[i] for i in range(k)]
         self._acting: list[int] = []
-        self._bounds = _BoundingSpheres(model, pairs, self.detect_m)
+        self._bounds = _BoundingSpheres(model, pairs, self._detect_arr)
         dofs = np.asarray(arm.dof_adr)
         # The arm's joints are the model's only dofs: rows are then written straight into coeffs.
         self._direct = nv == n and bool(np.array_equal(dofs, np.arange(n)))
@@ -473,6 +489,30 @@ class DistanceRows:
         self._n6 = np.zeros(6)
         self._row_nv = np.zeros(nv)
         self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
+        self._candidates: list[int] = []
+        self._scratch_witness = np.zeros(6)
+        self._scratch_jac = np.zeros((3, nv))
+
+    def queries_alone(self, data: mujoco.MjData) -> None:
+        """MuJoCo's own work of the last :meth:`fill`, again, into scratch buffers (the benchmark's floor).
+
+        One ``mj_geomDistance`` for each pair the bounding spheres let through
+        and one ``mj_jac`` for each moving side of each acting pair: what no
+        implementation of these rows can avoid; the rest of a fill is ours.
+        """
+        model = self._model
+        geom_distance, jac = mujoco.mj_geomDistance, mujoco.mj_jac
+        detect, witness, scratch = self._detect, self._scratch_witness, self._scratch_jac
+        for i in self._candidates:
+            g1, g2 = self._geoms[i]
+            geom_distance(model, data, g1, g2, detect[i], witness)
+        for i in self._acting:
+            (body1, body2), (moves1, moves2) = self._bodies[i], self._moves[i]
+            point_a, point_b = self._points[i]
+            if moves1:
+                jac(model, data, scratch, None, point_a, body1)
+            if moves2:
+                jac(model, data, scratch, None, point_b, body2)
 
     @property
     def minima(self) -> ClassMinima:
@@ -493,12 +533,13 @@ class DistanceRows:
         """
         model = self._model
         geom_distance = mujoco.mj_geomDistance
-        detect = self.detect_m
+        detect = self._detect
         candidates = self._bounds.near(data)
+        self._candidates = candidates
         minima = self._minima
         minima[:] = self._minima_start
         distance = self.distance
-        distance.fill(detect)
+        np.copyto(distance, self._detect_arr)
         if self._acting:
             near = set(candidates)
             for i in self._acting:
@@ -507,8 +548,9 @@ class DistanceRows:
         acting = []
         for i in candidates:
             g1, g2 = self._geoms[i]
-            d = geom_distance(model, data, g1, g2, detect, self._witness_rows[i])
-            if d >= detect:
+            detect_i = detect[i]
+            d = geom_distance(model, data, g1, g2, detect_i, self._witness_rows[i])
+            if d >= detect_i:
                 if self.active[i]:
                     self._clear(i)
                 continue
@@ -520,7 +562,7 @@ class DistanceRows:
             self.active[i] = True
             if self._set_normal(i, data, d):
                 self._set_row(i, data)
-                self.lower[i] = self._scale * (self.safety_m - d)
+                self.lower[i] = self.scale[i] * (self.safety_m - d)
             else:
                 self.coeffs[i] = 0.0
                 self.lower[i] = -np.inf
@@ -583,8 +625,18 @@ class DistanceRows:
 DEFAULT_SAFETY_M = 0.01
 """``d_s``: the distance the controller keeps every pair at [m]."""
 
-DEFAULT_DETECT_M = 0.05
-"""``d_i``: the distance at which a pair's row starts to act [m]."""
+DEFAULT_DETECT_M = 0.12
+"""``d_i``: the distance at which a floor or obstacle pair's row starts to act [m].
+
+The servos lag their command by ``tau`` (about 0.1 s on the iiwa): a geom
+closing at the tip speed cap, 0.5 m/s, covers some 50 mm after its command
+stops; the rows must act before that, from ``d_s + 50 mm`` and a margin on.
+"""
+
+SELF_DETECT_M = 0.05
+"""``d_i`` of the arm's own pairs [m] (at most ``detect_m``): two links close on each other more slowly than
+a link closes on the floor, and the links next but one to each other are always within some 0.1 m (the wrist's
+two capsules 15 to 45 mm apart): a larger ``d_i`` would keep their rows acting all the time for nothing."""
 
 DEFAULT_APPROACH_SPEED = 0.5
 """The fastest a pair may close at ``d_i`` [m/s]: ``xi = DEFAULT_APPROACH_SPEED * dt`` a tick
@@ -633,7 +685,14 @@ class CollisionGuard:
         approach_speed: float = DEFAULT_APPROACH_SPEED,
     ) -> None:
         approach_speed = finite_number(approach_speed, "approach_speed", minimum=0.0, strict=True, unit="m/s")
-        self.rows = DistanceRows(arm, pairs, safety_m=safety_m, detect_m=detect_m, gain_m=approach_speed * dt)
+        self.rows = DistanceRows(
+            arm,
+            pairs,
+            safety_m=safety_m,
+            detect_m=detect_m,
+            gain_m=approach_speed * dt,
+            self_detect_m=min(detect_m, SELF_DETECT_M),
+        )
         self.problem = problem
         slots = int(problem.distance_slots)  # type: ignore[attr-defined]
         n = arm.nq
@@ -643,7 +702,7 @@ class CollisionGuard:
         self._lower = np.zeros(slots)
         self._rate = np.zeros(slots)
         self._dist = np.zeros(slots)
-        self._scale = self.rows._scale
+        self._scale = np.zeros(slots)
         self._safety = self.rows.safety_m
         self.min_m = [math.inf] * len(PAIR_KINDS)
         """The smallest distance of each kind over the run [m] (``PAIR_KINDS`` order; ``d_i`` where never nearer)."""
@@ -676,17 +735,17 @@ class CollisionGuard:
             chosen = sorted(chosen, key=distance.__getitem__)[: self._slots]
         count = len(chosen)
         coeffs, dist = self._coeffs, self._dist
-        for j, i in enumerate(chosen):
-            coeffs[j] = rows.coeffs[i]
-            dist[j] = rows.distance[i]
-        self.nearest_now_m = float(min(dist[:count]))
+        rows.coeffs.take(chosen, axis=0, out=coeffs[:count], mode="clip")
+        rows.distance.take(chosen, out=dist[:count], mode="clip")
+        rows.scale.take(chosen, out=self._scale[:count], mode="clip")
+        self.nearest_now_m = float(dist[:count].min())
         # d + tau ddot: where the arm is headed; the bound -xi (that - d_s) / (d_i - d_s).
         rate = np.dot(coeffs[:count], qdot, out=self._rate[:count])
         lower = self._lower[:count]
         np.multiply(rate, self._lag, out=lower)
         lower += dist[:count]
         np.subtract(self._safety, lower, out=lower)
-        lower *= self._scale
+        lower *= self._scale[:count]
         problem.set_distance_rows(coeffs[:count], lower)  # type: ignore[attr-defined]
         return count
 
@@ -702,6 +761,4 @@ class CollisionGuard:
 
     def minima(self) -> dict[str, float | None]:
         """The run's smallest distance of each kind [m]; None for a kind with no pairs."""
-        return {
-            kind: (self.min_m[k] if kind in self._kinds_present else None) for k, kind in enumerate(PAIR_KINDS)
-        }
+        return {kind: (self.min_m[k] if kind in self._kinds_present else None) for k, kind in enumerate(PAIR_KINDS)}

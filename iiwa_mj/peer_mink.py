@@ -26,16 +26,18 @@ mink, qpsolvers and the QP backends are optional (``pip install
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from types import ModuleType
 
 import mujoco
 import numpy as np
 
+from iiwa_mj.collision import DEFAULT_APPROACH_SPEED, DEFAULT_DETECT_M, DEFAULT_SAFETY_M, CollisionPair
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SolverError
 from iiwa_mj.model import ArmModel
 from iiwa_mj.problem import ObjectiveWeights
@@ -110,6 +112,16 @@ class MinkPeer:
         solver_settings: Backend settings passed through ``solve_ik``; None
             takes :data:`MATCHED_SOLVER_SETTINGS`, ``{}`` the backend's defaults
             (what a mink user gets).
+        collision_pairs: Pairs to keep apart with mink's
+            ``CollisionAvoidanceLimit`` (our :mod:`iiwa_mj.collision` pairs),
+            at ``safety_m`` from ``detect_m`` on, closing at most
+            ``approach_speed`` at ``detect_m``: mink's gain is then
+            ``approach_speed dt / (detect_m - safety_m)``, our velocity
+            damper's slope. mink keeps only pairs whose geoms pass MuJoCo's
+            contype/conaffinity test, and our arm's links do not collide with
+            each other in the physics: the limit gets a copy of the model with
+            both set on the paired geoms, so that it keeps every pair (its
+            ``pairs`` says how many it kept).
 
     Raises:
         InvalidInputError: If ``solver`` is not one of :data:`PEER_SOLVERS`,
@@ -125,6 +137,10 @@ class MinkPeer:
         solver: str,
         weights: ObjectiveWeights | None = None,
         solver_settings: Mapping[str, object] | None = None,
+        collision_pairs: Sequence[CollisionPair] = (),
+        safety_m: float = DEFAULT_SAFETY_M,
+        detect_m: float = DEFAULT_DETECT_M,
+        approach_speed: float = DEFAULT_APPROACH_SPEED,
     ) -> None:
         if solver not in PEER_SOLVERS:
             raise InvalidInputError("solver", f"{solver!r}; accepted: {list(PEER_SOLVERS)}")
@@ -167,6 +183,22 @@ class MinkPeer:
                 model, dict(zip(arm.joint_names, np.asarray(arm.qdot_max, dtype=float).tolist(), strict=True))
             ),
         ]
+        self.pairs = 0
+        """Collision pairs mink's limit kept."""
+        if collision_pairs:
+            paired = copy.copy(model)  # only mink's pair filter reads the copy's contype/conaffinity
+            geoms = sorted({g for pair in collision_pairs for g in (pair.geom1, pair.geom2)})
+            paired.geom_contype[geoms] = 1
+            paired.geom_conaffinity[geoms] = 1
+            limit = mink.CollisionAvoidanceLimit(
+                paired,
+                [([pair.geom1], [pair.geom2]) for pair in collision_pairs],
+                gain=approach_speed * self.dt / (detect_m - safety_m),
+                minimum_distance_from_collisions=safety_m,
+                collision_detection_distance=detect_m,
+            )
+            self.pairs = len(limit.geom_id_pairs)
+            self.limits.append(limit)
         self._site = arm.tip_site_id
         self._qpos_adr = np.asarray(arm.qpos_adr)
         self._dof_adr = np.asarray(arm.dof_adr)

@@ -466,6 +466,8 @@ class IncrementProblem:
         self._dist_rows = np.zeros((slots, n))  # C S / f, row by row (a copy of A's entries, for the checks)
         self._dist_bound = np.zeros(slots)  # the rows' bounds / f, set rows first
         self._dist_value = np.zeros(slots)
+        self._dist_stale = False  # the rows changed since they were last written into A and l
+        self._dist_written = 0  # rows with a bound in l
         if has_slack:
             self.lower[self._face_row0 : self._face_row0 + k] = -INFINITY
             self._fix_upper = self.upper[self._face_row0 : self._face_row0 + k]
@@ -834,6 +836,14 @@ class IncrementProblem:
             np.copyto(self._A_z_block, self._free_A_z_block)
             if self.fixture is not None:
                 self.face_bounds()
+            if self._dist_stale:  # the distance rows, written into A and l only for the full QP
+                count, before = self.distance_count, self._dist_written
+                self._A_dist_t[:] = self._dist_rows.T
+                self._dist_lower[:count] = self._dist_bound[:count]
+                if before > count:
+                    self._dist_lower[count:before] = -INFINITY
+                self._dist_written = count
+                self._dist_stale = False
 
     @property
     def distance_on(self) -> bool:
@@ -858,14 +868,11 @@ class IncrementProblem:
             return
         rows = self._dist_rows
         np.multiply(coeffs, self._col_scale, out=rows[:count])  # c S / f: per unit of z, in units of f
-        bound = self._dist_bound
-        np.multiply(lower_m, self._inv_f, out=bound[:count])
-        self._dist_lower[:count] = bound[:count]
+        np.multiply(lower_m, self._inv_f, out=self._dist_bound[:count])
         if before > count:
             rows[count:before] = 0.0
-            self._dist_lower[count:before] = -INFINITY
-        self._A_dist_t[:] = rows.T
         self.distance_count = count
+        self._dist_stale = True  # A's entries and the bounds follow in sync_full, if the full QP runs
 
     def distance_excess(self, z: np.ndarray) -> float:
         """How far the joint step ``z`` (scaled, (n,)) breaks the worst distance row, in units of ``f``.

@@ -31,7 +31,7 @@ import numpy as np
 from iiwa_mj.engines import LocalEngine
 from iiwa_mj.sweep import RESULTS_FILE, build_spec, run_sweep
 
-STATUSES = ("converged", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
+STATUSES = ("converged", "blocked", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
 LIMIT_TOLERANCE_RAD = 1e-9
 """A margin to a joint limit below minus this [rad], or a speed ratio above 1 plus it, is a violation."""
 FIXTURE_RADIUS_M = 3e-3
