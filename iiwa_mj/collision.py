@@ -638,9 +638,9 @@ SELF_DETECT_M = 0.05
 a link closes on the floor, and the links next but one to each other are always within some 0.1 m (the wrist's
 two capsules 15 to 45 mm apart): a larger ``d_i`` would keep their rows acting all the time for nothing."""
 
-DEFAULT_APPROACH_SPEED = 0.5
-"""The fastest a pair may close at ``d_i`` [m/s]: ``xi = DEFAULT_APPROACH_SPEED * dt`` a tick
-(the tip speed cap's own figure, so that a move toward a pair is not slowed before its rows act)."""
+DEFAULT_APPROACH_SPEED = 0.25
+"""The fastest a pair may close at ``d_i`` [m/s]: ``xi = DEFAULT_APPROACH_SPEED * dt`` a tick, half the
+tip speed cap (at 0.5 m/s, from random starts, the servos' lag carried a geom up to 5.7 mm inside ``d_s``)."""
 
 DISTANCE_SLOTS = 8
 """Distance rows the QP takes in a tick: the nearest acting pairs, where more act."""

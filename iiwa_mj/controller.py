@@ -233,7 +233,12 @@ class Controller:
         self.problem.forget_box()  # the command moved without builds
 
     def _transfer_step(self, error_m: float) -> Solution | None:
-        """The transfer's next command; None (nothing commanded) where it would break a distance row."""
+        """The transfer's next command; None (nothing commanded) once a distance row acts.
+
+        Near a pair the collision rows keep apart the QP, and its rows, take over: the line ignores them.
+        """
+        if self.problem.distance_count:
+            return None
         target = self._transfer
         assert target is not None
         q_cmd = self._q_cmd
@@ -247,9 +252,6 @@ class Controller:
             dq *= speed / ratio  # every joint arrives together; the fastest moves speed steps
         else:
             self._end_transfer()  # there: the next tick builds the QP afresh
-        problem = self.problem
-        if problem.distance_count and problem.distance_excess(dq / self._step_max) > 0.0:
-            return None  # the line runs into a pair the collision rows keep apart: the QP goes round
         q_cmd += dq
         _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
         self.transfer_ticks += 1

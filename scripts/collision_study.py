@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from iiwa_mj.collision import DEFAULT_SAFETY_M, arm_geoms, floor_geoms, obstacle_pairs, pair_distances
+from iiwa_mj.collision import DEFAULT_SAFETY_M, arm_geoms, default_pairs, floor_geoms, obstacle_pairs, pair_distances
 from iiwa_mj.loop import ClosedLoop
 from iiwa_mj.model import BUILTIN_ARM, load_arm
 from iiwa_mj.obstacles import Obstacle
@@ -72,7 +72,7 @@ def draw(goals_per_kind: int, seed: int) -> list[dict[str, object]]:
     arm = load_arm()
     n = goals_per_kind
     reach = goals_reachable(arm, 2 * n, rng)
-    starts = starts_random(arm, 4 * n, rng)
+    starts = _clear_starts(arm, 4 * n, rng)
     q0 = tuple(arm.q_start.tolist())
     runs: list[dict[str, object]] = []
     for kind in KINDS:
@@ -102,6 +102,19 @@ def draw(goals_per_kind: int, seed: int) -> list[dict[str, object]]:
                 {"kind": kind, "goal": tuple(goal), "q0": start, "r": float(i // 2 % 2), "obstacles": obstacles}
             )
     return runs
+
+
+def _clear_starts(arm: object, n: int, rng: np.random.Generator) -> list[tuple[float, ...]]:
+    """``n`` random starts the arm can take: every controlled pair at least d_s + 5 mm apart (no link under the
+    floor, none inside another): a start inside the safety distance is pushed out, not held, and is not this
+    study's case."""
+    pairs = default_pairs(arm)  # type: ignore[arg-type]
+    out: list[tuple[float, ...]] = []
+    while len(out) < n:
+        q = np.asarray(starts_random(arm, 1, rng)[0])  # type: ignore[arg-type]
+        if pair_distances(arm, pairs, q[None], 1.0).min() >= DEFAULT_SAFETY_M + 0.005:  # type: ignore[arg-type]
+            out.append(tuple(q.tolist()))
+    return out
 
 
 def _clearance(obstacles: tuple[Obstacle, ...], q: tuple[float, ...]) -> float:
@@ -173,6 +186,12 @@ def main(argv: list[str] | None = None) -> int:
     worst = min(v for r in results for v in r["minima"].values() if v is not None)  # type: ignore[union-attr]
     print(f"\nsmallest distance of any controlled pair at any tick: {1e3 * worst:.3f} mm "
           f"(d_s - 0.5 mm = {1e3 * (DEFAULT_SAFETY_M - TOLERANCE_M):.1f} mm)")  # fmt: skip
+    for r in results:
+        near = {k: v for k, v in r["minima"].items() if v is not None and v < DEFAULT_SAFETY_M - TOLERANCE_M}
+        if near or r["contact_ticks"]:
+            shown = {k: round(1e3 * v, 2) for k, v in near.items()}
+            print(f"  nearer than d_s - 0.5 mm or touching: {r['kind']} from {r['start']}, r = {r['r']}: "
+                  f"{shown} mm, {r['contact_ticks']} contact ticks")  # fmt: skip
     others = sorted({r["status"] for r in results} - {"converged", "blocked"})
     for status in others:
         print(f"  {status}: " + ", ".join(f"{k} {sum(r['status'] == status and r['kind'] == k for r in results)}"
