@@ -7,7 +7,6 @@ import csv
 import io
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -283,19 +282,22 @@ def test_sigint_stops_a_sweep_and_the_rerun_completes_it(tmp_path: Path, small_t
         "--no-progress",
     ]
     journal = out / JOURNAL_FILE
-    for _ in range(3):
-        # The 8 runs take about half a second: on a loaded machine the whole
-        # sweep may end before the signal lands, and then there is nothing to
-        # interrupt; such a try starts afresh.
-        shutil.rmtree(out, ignore_errors=True)
-        proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (journal.exists() and journal.read_text().count("\n") >= 2):
-            time.sleep(0.01)
-        proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=60)
-        if not (proc.returncode == 0 and (out / RESULTS_FILE).exists()):
-            break
+    # SIGINT back to its default in the child: a shell's background job (and
+    # so a test run started with '&') inherits it ignored, and Python then
+    # never raises KeyboardInterrupt.
+    proc = subprocess.Popen(
+        command,
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (journal.exists() and journal.read_text().count("\n") >= 2):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     assert "interrupted" in stderr and "Traceback" not in stderr
     kept = journal.read_text().count("\n")
