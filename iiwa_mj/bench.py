@@ -6,7 +6,8 @@ A benchmark run drives the simulated arm through the report's goals in turn
 timed by ``time.perf_counter_ns``:
 
 - ``measure``: copy the joint state, tip and tool axis out of ``MjData``;
-- ``jacobian``: ``mj_jacSite`` into the measurement;
+- ``jacobian``: ``mj_jacSite`` into the measurement (and, with collision
+  rows, the pairs' distances and rows, :mod:`iiwa_mj.collision`);
 - ``build``: fill the QP's buffers;
 - ``solve``: push them into OSQP and run it;
 - ``check_command``: check the answer, integrate it, write ``ctrl``;
@@ -16,8 +17,9 @@ timed by ``time.perf_counter_ns``:
 
 The *tick* is the first five. Its *floor* is what no tick can avoid, timed in
 the same run on the same problems: one ``mj_jacSite`` call alone (a second
-call, into scratch buffers) plus the wall time inside the OSQP update and
-solve calls (with a fixture, the face check between the free and the full
+call, into scratch buffers), with collision rows MuJoCo's distance and
+Jacobian calls for them alone (``DistanceRows.queries_alone``), plus the wall
+time inside the OSQP update and solve calls (with a fixture, the face check between the free and the full
 solve is ours and counts in the tick, not the floor). OSQP's own timers
 (``info.update_time`` and ``info.solve_time``) say how much of the floor is
 the solver itself.

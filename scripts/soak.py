@@ -250,6 +250,7 @@ def soak(
     seed: int = 0,
     r: float = 0.0,
     fixture: str = "sphere",
+    collisions: bool = False,
 ) -> SoakReport:
     """Runs the soak (module docstring) on the package's closed loop and returns what it found.
 
@@ -260,6 +261,7 @@ def soak(
         seed: Seed of the goals.
         r: Axis weight.
         fixture: 'sphere' or 'none'.
+        collisions: With the collision rows (README "Collisions").
 
     Returns:
         The report.
@@ -268,7 +270,7 @@ def soak(
         InvalidInputError: If an input is out of range.
         SimulationError: If the physics diverged.
     """
-    config = RunConfig(goal=(-0.5, 0.0, 0.1), r=r, rate_hz=rate_hz, fixture=fixture)
+    config = RunConfig(goal=(-0.5, 0.0, 0.1), r=r, rate_hz=rate_hz, fixture=fixture, collisions=collisions)
     if ticks < 1 or not math.isfinite(goal_period_s) or goal_period_s <= 0.0:
         raise ValueError(f"need ticks >= 1 and goal_period_s > 0, got {ticks} and {goal_period_s}")
     arm = load_model()
@@ -333,9 +335,10 @@ def main(argv: Sequence[str] | None = None) -> SoakReport:
     parser.add_argument("--seed", type=int, default=0, help="seed of the goals (default 0)")
     parser.add_argument("--r", type=float, default=0.0, help="axis weight (default 0)")
     parser.add_argument("--fixture", choices=("sphere", "none"), default="sphere", help="virtual fixture")
+    parser.add_argument("--collisions", action="store_true", help="with the collision rows")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     args = parser.parse_args(argv)
-    report = soak(args.ticks, args.rate, args.goal_period, args.seed, args.r, args.fixture)
+    report = soak(args.ticks, args.rate, args.goal_period, args.seed, args.r, args.fixture, args.collisions)
     if args.json:
         print(json.dumps(dataclasses.asdict(report)))
     else:
