@@ -263,6 +263,9 @@ def pair_distances(arm: ArmModel, pairs: tuple[CollisionPair, ...], q: np.ndarra
 MAX_DETECT_M = 1.0
 """Largest accepted detection distance ``d_i`` [m]: an arm's whole length; beyond it every row always acts."""
 
+INERT_ROW = 1e-9
+"""A row whose every coefficient is below this [m/rad] moves with no joint: it is measured, not set."""
+
 NORMAL_MIN_M = 1e-9
 """Witness points closer than this [m] give no normal of their own: their difference is rounding."""
 
@@ -490,6 +493,7 @@ class DistanceRows:
         self._row_nv = np.zeros(nv)
         self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
         self._candidates: list[int] = []
+        self._marked: list[int] = []  # rows within d_i at the last fill (acting, inert or without a normal)
         self._scratch_witness = np.zeros(6)
         self._scratch_jac = np.zeros((3, nv))
 
@@ -529,7 +533,8 @@ class DistanceRows:
                 needs.
 
         Returns:
-            How many rows act (pairs closer than ``d_i``).
+            How many rows act: pairs closer than ``d_i`` whose distance the
+            arm's joints can change (``INERT_ROW``), with a normal.
         """
         model = self._model
         geom_distance = mujoco.mj_geomDistance
@@ -540,12 +545,13 @@ class DistanceRows:
         minima[:] = self._minima_start
         distance = self.distance
         np.copyto(distance, self._detect_arr)
-        if self._acting:
+        if self._marked:
             near = set(candidates)
-            for i in self._acting:
+            for i in self._marked:
                 if i not in near:
                     self._clear(i)
-        acting = []
+        acting: list[int] = []
+        marked: list[int] = []
         for i in candidates:
             g1, g2 = self._geoms[i]
             detect_i = detect[i]
@@ -558,17 +564,22 @@ class DistanceRows:
             kind = self._kind[i]
             if d < minima[kind]:
                 minima[kind] = d
-            acting.append(i)
             self.active[i] = True
+            marked.append(i)
             if self._set_normal(i, data, d):
                 self._set_row(i, data)
                 self.lower[i] = self.scale[i] * (self.safety_m - d)
+                if max(map(abs, self.coeffs[i].tolist())) >= INERT_ROW:
+                    acting.append(i)
+                # else: no motion of the arm's joints changes this distance (link 1 over the floor: it only
+                # turns about the vertical), so the row is no constraint and takes no slot.
             else:
                 self.coeffs[i] = 0.0
                 self.lower[i] = -np.inf
                 self.unresolved += 1
                 logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
         self._acting = acting
+        self._marked = marked
         return len(acting)
 
     def _clear(self, i: int) -> None:
@@ -691,7 +702,7 @@ class CollisionGuard:
             safety_m=safety_m,
             detect_m=detect_m,
             gain_m=approach_speed * dt,
-            self_detect_m=min(detect_m, SELF_DETECT_M),
+            self_detect_m=min(detect_m, SELF_DETECT_M) if min(detect_m, SELF_DETECT_M) > safety_m else detect_m,
         )
         self.problem = problem
         slots = int(problem.distance_slots)  # type: ignore[attr-defined]

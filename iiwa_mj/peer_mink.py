@@ -116,8 +116,9 @@ class MinkPeer:
             ``CollisionAvoidanceLimit`` (our :mod:`iiwa_mj.collision` pairs),
             at ``safety_m`` from ``detect_m`` on, closing at most
             ``approach_speed`` at ``detect_m``: mink's gain is then
-            ``approach_speed dt / (detect_m - safety_m)``, our velocity
-            damper's slope. mink keeps only pairs whose geoms pass MuJoCo's
+            ``approach_speed dt^2 / (detect_m - safety_m)``, since mink bounds
+            the closing of a step's ``dq`` by ``gain (d - d_min) / dt``: our
+            velocity damper's slope. mink keeps only pairs whose geoms pass MuJoCo's
             contype/conaffinity test, and our arm's links do not collide with
             each other in the physics: the limit gets a copy of the model with
             both set on the paired geoms, so that it keeps every pair (its
@@ -193,7 +194,8 @@ class MinkPeer:
             limit = mink.CollisionAvoidanceLimit(
                 paired,
                 [([pair.geom1], [pair.geom2]) for pair in collision_pairs],
-                gain=approach_speed * self.dt / (detect_m - safety_m),
+                # mink bounds the closing of a step's dq by gain (d - d_min) / dt: dt once more than ours.
+                gain=approach_speed * self.dt * self.dt / (detect_m - safety_m),
                 minimum_distance_from_collisions=safety_m,
                 collision_detection_distance=detect_m,
             )

@@ -127,6 +127,22 @@ cost ``W sigma^2`` (large), ``dq = 0`` with ``sigma`` equal to the
 violation being always feasible, and the tick is counted as one where the
 fixture gave. In OSQP form the rows are ``U y - sigma / f <= (rhs - U d) / f``:
 constant in their entries, with the slack in units of ``f``.
+
+Distance rows (optional, ``distance_rows`` slots, set each tick by
+:class:`iiwa_mj.collision.CollisionGuard`): rows ``c_i . dq >= l_i`` that keep
+a pair of geoms apart (the velocity damper of :mod:`iiwa_mj.collision`), in
+the full QP only, with one shared slack ``tau >= 0`` at the cost
+``DISTANCE_SLACK_WEIGHT``:
+
+    (c_i S / f) z + tau  >=  l_i / f
+
+``z = 0`` with ``tau`` large enough is always feasible, so the joint limits
+win and a row that cannot hold is relaxed, never a failed tick. The slots
+past this tick's rows have zero entries and no bound, so the pattern never
+changes. As for the faces, the free QP leaves them out and the full QP runs
+only when the free answer breaks a row (:meth:`distance_excess`); their
+entries and bounds are written into ``A`` and ``l`` then, in
+:meth:`sync_full`. The full QP exists with a fixture, distance rows, or both.
 """
 
 from __future__ import annotations

@@ -44,7 +44,10 @@ TOLERANCE_M = 0.5e-3
 
 
 class ContactWatch:
-    """Counts ticks with a physics contact between an arm geom and the floor or an obstacle."""
+    """Counts ticks with a physics contact between an arm geom and the floor or an obstacle.
+
+    The tool rod has no physics contacts (contype and conaffinity 0); its distances are in the rows' minima.
+    """
 
     def __init__(self, arm: object) -> None:
         self.arm_geoms = set(arm_geoms(arm))  # type: ignore[arg-type]

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from iiwa_mj.collision import (
+    INERT_ROW,
     NORMAL_MIN_M,
     PAIR_KINDS,
     CollisionPair,
@@ -231,7 +232,9 @@ def test_acting_rows_hold_the_damper_bound_and_a_unit_normal(arm: ArmModel) -> N
     acting = 0
     for q in _random_q(arm, 100, seed=8):
         count = _fill_at(rows, arm, data, q)
-        assert count == int(rows.active.sum())
+        # Every pair within d_i is measured; those no joint can move (inert) take no slot.
+        inert = [i for i in np.flatnonzero(rows.active) if np.abs(rows.coeffs[i]).max() < INERT_ROW]
+        assert count == int(rows.active.sum()) - len(inert)
         for i in np.flatnonzero(rows.active):
             d = rows.distance[i]
             assert d < DETECT_M
@@ -319,7 +322,8 @@ def test_touching_geoms_take_the_planes_normal_or_the_centre_line(tmp_path: Path
     mujoco.mj_kinematics(toy.model, data)
     end = data.site_xpos[toy.tip_site_id] + np.array([0.03 + 0.05, 0.0, 0.0])
     data.geom_xpos[ball] = end
-    assert rows.fill(data) == 2
+    rows.fill(data)
+    assert int(rows.active.sum()) == 2  # both measured (the forearm's row, along x, moves with no joint here)
     # Rounding leaves d and b - a at some 1e-17 m, with no direction: below NORMAL_MIN_M.
     assert abs(rows.distance[0]) < 1e-15
     assert np.linalg.norm(rows.witness[0, 3:] - rows.witness[0, :3]) < NORMAL_MIN_M

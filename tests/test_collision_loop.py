@@ -25,7 +25,11 @@ SPHERE = Obstacle("sphere", (-0.45, 0.02, 0.33), (0.06,))
 
 
 class ContactWatch:
-    """Counts the ticks with a physics contact between an arm geom and the floor or an obstacle."""
+    """Counts the ticks with a physics contact between an arm geom and the floor or an obstacle.
+
+    The tool rod does not collide in the physics (contype and conaffinity 0):
+    its distances are the collision rows' own measurement, checked apart.
+    """
 
     def __init__(self, arm: ArmModel) -> None:
         self.arm_geoms = set(arm_geoms(arm))
@@ -190,3 +194,14 @@ def test_obstacles_are_checked_and_added_to_the_model() -> None:
     assert arm.model.geom_type[box] == mujoco.mjtGeom.mjGEOM_BOX
     np.testing.assert_allclose(arm.model.geom_size[box], [0.1, 0.2, 0.05])
     assert arm.model.geom_conaffinity[box] == 1
+
+
+def test_a_recovery_still_moves_with_the_rows_on(arm: ArmModel) -> None:
+    """The start the base's limit holds back (tests/test_recovery.py) converges through a recovery with the rows
+    on as without them: rows that no joint can move (link 1 over the floor) take no slot and stop no transfer."""
+    from tests.test_recovery import HELD_BY_THE_BASE
+
+    goal, q0 = HELD_BY_THE_BASE
+    s = simulate(RunConfig(goal=goal, q0=q0, collisions=True), arm).summary
+    assert s.status == "converged" and s.recoveries >= 1
+    _assert_kept_apart(s)
