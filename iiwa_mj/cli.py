@@ -612,19 +612,6 @@ def _controller_overrides(args: argparse.Namespace) -> dict[str, object]:
     }
 
 
-def _obstacle_words(words: list[str]) -> list[object]:
-    """``--obstacle`` words: the kind, then numbers (argparse gives strings)."""
-    out: list[object] = [words[0]]
-    for word in words[1:]:
-        try:
-            out.append(float(word))
-        except ValueError:
-            raise InvalidInputError(
-                "obstacle", f"{word!r} is not a number; accepted: 'sphere X Y Z R' or 'box X Y Z HX HY HZ' [m]"
-            ) from None
-    return out
-
-
 def _fmt_mm(value: float | None, digits: int = 4) -> str:
     return "-" if value is None else f"{value * 1e3:.{digits}f}"
 
@@ -794,7 +781,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     fields["noise_m"] = args.noise
     fields["seed"] = args.seed
     if args.obstacle is not None:
-        fields["obstacles"] = tuple(_obstacle_words(words) for words in args.obstacle)
+        fields["obstacles"] = tuple(args.obstacle)  # each the kind and its numbers as typed (Obstacle.parse)
     config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
     _check_out_dir(args.out, args.overwrite)
     result = simulate(config)

@@ -373,9 +373,9 @@ class DistanceRows:
     bounding spheres (``geom_rbound``) are ``d_i`` or more apart; asks
     ``mj_geomDistance`` for the others with ``distmax = d_i``, so a pair
     farther than ``d_i`` costs only the query; and gives each pair within it
-    the Jacobians of its witness points (``mj_jac``) and its row. Measured on
-    the iiwa's 42 default pairs at ``d_i`` = 0.05 m: about 13 us a fill, some
-    4 us more per acting row (``scripts/distance_rows_cost.py``). The model's
+    the Jacobians of its witness points (``mj_jac``) and its row
+    (``scripts/distance_rows_cost.py`` times a fill; README "Collisions" the
+    tick's cost with the rows). The model's
     fixed planes are read once, when the rows are made. The arrays below are
     the evaluator's own, rewritten by each fill: copy what you keep. Row
     ``i`` is pair ``i``; ``k = len(pairs)``, ``n`` the arm's joints.

@@ -15,7 +15,6 @@ import dataclasses
 import math
 
 import mujoco
-import numpy as np
 
 from iiwa_mj.errors import InvalidInputError
 
@@ -94,13 +93,6 @@ class Obstacle:
     def to_dict(self) -> dict[str, object]:
         """As JSON-ready builtins: ``{"kind", "center", "size"}``."""
         return {"kind": self.kind, "center": list(self.center), "size": list(self.size)}
-
-    def contains(self, point: object, margin_m: float = 0.0) -> bool:
-        """Whether ``point`` [m] lies inside the obstacle grown by ``margin_m``."""
-        p = np.asarray(point, dtype=float) - np.asarray(self.center)
-        if self.kind == "sphere":
-            return float(np.linalg.norm(p)) <= self.size[0] + margin_m
-        return bool(np.all(np.abs(p) <= np.asarray(self.size) + margin_m))
 
 
 def _floats(values: object, count: int, what: str) -> tuple[float, ...]:
