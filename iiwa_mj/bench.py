@@ -41,12 +41,13 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from iiwa_mj.collision import default_pairs, obstacle_pairs
+from iiwa_mj.collision import DEFAULT_SAFETY_M
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.loop import ClosedLoop, PhaseClock, SteppedGoal
 from iiwa_mj.model import BUILTIN_ARM, ArmModel, ArmSpec, load_arm
 from iiwa_mj.record import Recorder
 from iiwa_mj.scenarios import CLOSE_GOAL, FAR_GOAL, SCENARIOS
+from iiwa_mj.separation import run_pairs
 from iiwa_mj.simulation import RunConfig, simulate
 from iiwa_mj.solver import FIXTURE_TOLERANCE_M, OSQP_SETTINGS, Solution, TickStatus
 
@@ -473,7 +474,7 @@ def peer_timers(
     """
     from iiwa_mj.peer_mink import PEER_SOLVERS, MinkPeer, StretchTimer
 
-    pairs = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms) if collisions else ()
+    pairs = run_pairs(arm, DEFAULT_SAFETY_M)[0] if collisions else ()
     return {
         f"mink_{solver}": StretchTimer(MinkPeer(arm, 1.0 / rate_hz, solver, collision_pairs=pairs), ticks, warmup)
         for solver in PEER_SOLVERS

@@ -658,6 +658,8 @@ def _print_summary(summary: RunSummary) -> None:
             )
             if value is not None
         )
+        if summary.separated_pairs:
+            nearest += f" ({summary.separated_pairs} pairs proven apart, not watched)"
         rows.append(("nearest pairs", nearest))
         rows.append(
             ("distance rows", f"acted {summary.distance_active_ticks} ticks, gave way {summary.distance_relaxed_ticks}")

@@ -51,6 +51,7 @@ without a bound and counted (``DistanceRows.unresolved``).
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import logging
 import math
 from typing import NamedTuple
@@ -68,6 +69,7 @@ PAIR_KINDS: tuple[str, ...] = ("floor", "self", "obstacle")
 """The kinds of collision pair, in the order summaries list them."""
 
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -260,6 +262,10 @@ def pair_distances(arm: ArmModel, pairs: tuple[CollisionPair, ...], q: np.ndarra
     return out
 
 
+FAR_M = 1.0
+"""How far a pair's distance is measured [m] (``distmax``): a pair farther reads this; the farther a pair is
+known to be, the longer the motion bound lets it go unasked."""
+
 MAX_DETECT_M = 1.0
 """Largest accepted detection distance ``d_i`` [m]: an arm's whole length; beyond it every row always acts."""
 
@@ -282,103 +288,97 @@ class ClassMinima(NamedTuple):
     obstacle_m: float
 
 
-_HFIELD = int(mujoco.mjtGeom.mjGEOM_HFIELD)
+class PairMotion(NamedTuple):
+    """How fast the arm's joints can change a pair's distance: a Lipschitz bound per joint.
 
-BOUND_SLACK_M = 1e-9
-"""Added to the bounding-sphere reach [m], so that rounding never rules out a pair closer than ``d_i``."""
+    Only the joints that move one geom of the pair and not the other change
+    its distance (those that move both move them rigidly together). For a
+    hinge ``j`` of them, a point ``p`` of the geom it moves moves at
+    ``|omega_j x (p - A_j)| <= |p - A_j|`` per unit of ``q_j``, ``A_j`` its
+    anchor; successive hinge anchors keep their distance whatever the joints
+    do (each is fixed in the previous joint's body, ``model._reach``), so
+    the chain of anchors to the geom's centre plus its ``geom_rbound`` bounds
+    ``|p - A_j|`` in every pose. With ``L_j`` that bound, along the straight
+    joint-space line between any two configurations:
 
+        |d(q) - d(q')|  <=  sum_j L_j |q_j - q'_j|
 
-class _BoundingSpheres:
-    """Rules out, all pairs at once, those whose bounding spheres are at least ``d_i`` apart.
-
-    A geom lies within ``geom_rbound`` of its centre, so two geoms are at
-    least ``|c2 - c1| - r1 - r2`` apart, and a geom at least ``h - r`` from a
-    plane its centre is ``h`` above. Such a pair would read ``d_i`` from
-    ``mj_geomDistance``: the query is skipped, with the same result. Pairs
-    with a height field, or a plane that moves, are always asked.
+    Attributes:
+        joints: Arm joint indices (into ``ArmModel.joint_ids``) that change the distance.
+        lipschitz: ``L_j`` of each [m/rad].
+        reason: Why no bound holds ('' when it does): a geom moved by something
+            other than the arm's hinges (a slide, a free body, a mocap body).
     """
 
-    def __init__(self, model: mujoco.MjModel, pairs: tuple[CollisionPair, ...], detect_m: np.ndarray) -> None:
-        types = model.geom_type
-        rbound = model.geom_rbound
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)  # where the fixed planes are
-        spheres: list[tuple[int, int, int]] = []
-        planes: dict[int, list[tuple[int, int]]] = {}  # plane geom -> (row, other geom)
-        self._always: list[int] = []
-        for i, p in enumerate(pairs):
-            t1, t2 = int(types[p.geom1]), int(types[p.geom2])
-            if _HFIELD in (t1, t2) or (t1 == _PLANE and t2 == _PLANE):
-                self._always.append(i)
-            elif _PLANE in (t1, t2):
-                plane, other = (p.geom1, p.geom2) if t1 == _PLANE else (p.geom2, p.geom1)
-                if model.body_weldid[model.geom_bodyid[plane]] == 0:
-                    planes.setdefault(plane, []).append((i, other))
-                else:
-                    self._always.append(i)
-            else:
-                spheres.append((i, p.geom1, p.geom2))
-        ns = len(spheres)
-        g1 = [g for _, g, _ in spheres]
-        g2 = [g for _, _, g in spheres]
-        others = [o for group in planes.values() for _, o in group]
-        # One gather of every centre the test needs: geom 1s, geom 2s, then the geoms over planes.
-        self._gather = np.array(g1 + g2 + others, dtype=int)
-        self._centres = np.zeros((len(self._gather), 3))
-        self._c1, self._c2 = self._centres[:ns], self._centres[ns : 2 * ns]
-        self._diff = np.zeros((ns, 3))
-        self._sq = np.zeros(ns)
-        self._ones = np.ones(3)
-        self._sphere_rows = np.array([i for i, _, _ in spheres], dtype=int)
-        reach = detect_m[[i for i, _, _ in spheres]] + rbound[g1] + rbound[g2] + BOUND_SLACK_M
-        self._sphere_reach_sq = reach * reach
-        self._planes = []  # (centres over it, its normal, heights out, reach, rows)
-        start = 2 * ns
-        for plane, group in planes.items():
-            normal = data.geom_xmat[plane][2::3].copy()
-            offset = float(normal @ data.geom_xpos[plane])
-            other = [o for _, o in group]
-            view = self._centres[start : start + len(group)]
-            start += len(group)
-            self._planes.append(
-                (
-                    view,
-                    normal,
-                    np.zeros(len(group)),
-                    offset + rbound[other] + detect_m[[i for i, _ in group]] + BOUND_SLACK_M,
-                    np.array([i for i, _ in group], dtype=int),
-                )
-            )
+    joints: tuple[int, ...]
+    lipschitz: tuple[float, ...]
+    reason: str = ""
 
-    def near(self, data: mujoco.MjData) -> list[int]:
-        """The rows whose pairs may be closer than ``d_i``, ascending."""
-        data.geom_xpos.take(self._gather, axis=0, out=self._centres, mode="clip")  # the method: no Python layer
-        diff = np.subtract(self._c2, self._c1, out=self._diff)
-        np.multiply(diff, diff, out=diff)
-        np.dot(diff, self._ones, out=self._sq)
-        rows = self._sphere_rows[self._sq < self._sphere_reach_sq].tolist()
-        for centres, normal, height, reach, plane_rows in self._planes:
-            np.dot(centres, normal, out=height)
-            rows += plane_rows[height < reach].tolist()
-        if self._always:
-            rows += self._always
-        rows.sort()
-        return rows
+
+def _moving_joints(model: mujoco.MjModel, body: int) -> list[int]:
+    """Every joint that moves ``body``, base first (its own and its ancestors')."""
+    joints: list[int] = []
+    while body > 0:
+        start, count = int(model.body_jntadr[body]), int(model.body_jntnum[body])
+        joints[:0] = range(start, start + count)
+        body = int(model.body_parentid[body])
+    return joints
+
+
+def _on_mocap(model: mujoco.MjModel, body: int) -> bool:
+    while body > 0:
+        if int(model.body_mocapid[body]) >= 0:
+            return True
+        body = int(model.body_parentid[body])
+    return False
+
+
+def pair_motion(arm: ArmModel, pair: CollisionPair) -> PairMotion:
+    """The joints that change ``pair``'s distance, with a bound on how fast each can (:class:`PairMotion`)."""
+    model = arm.model
+    bodies = [int(model.geom_bodyid[pair.geom1]), int(model.geom_bodyid[pair.geom2])]
+    if any(_on_mocap(model, b) for b in bodies):
+        return PairMotion((), (), "a geom on a mocap body")
+    moving = [_moving_joints(model, b) for b in bodies]
+    shared = set(moving[0]) & set(moving[1])
+    own = [[j for j in m if j not in shared] for m in moving]
+    arm_index = {int(j): i for i, j in enumerate(arm.joint_ids)}
+    for j in own[0] + own[1]:
+        if j not in arm_index or int(model.jnt_type[j]) != _HINGE:
+            return PairMotion((), (), f"joint {model.joint(j).name or j} is not one of the arm's hinges")
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    joints: list[int] = []
+    lipschitz: list[float] = []
+    for chain, geom in zip(own, (pair.geom1, pair.geom2), strict=True):
+        # Anchor to anchor, then the last anchor to the geom's centre: constants; then the geom's reach.
+        points = [data.xanchor[j] for j in chain] + [data.geom_xpos[geom]]
+        steps = [float(np.linalg.norm(b - a)) for a, b in zip(points[:-1], points[1:], strict=True)]
+        for k, j in enumerate(chain):
+            joints.append(arm_index[j])
+            lipschitz.append(sum(steps[k:]) + float(model.geom_rbound[geom]))
+    return PairMotion(tuple(joints), tuple(lipschitz))
 
 
 class DistanceRows:
     """The velocity-damper rows of a fixed list of pairs, preallocated and refilled in place (module docstring).
 
-    Each :meth:`fill` first rules out, all pairs at once, those whose
-    bounding spheres (``geom_rbound``) are ``d_i`` or more apart; asks
-    ``mj_geomDistance`` for the others with ``distmax = d_i``, so a pair
-    farther than ``d_i`` costs only the query; and gives each pair within it
-    the Jacobians of its witness points (``mj_jac``) and its row
-    (``scripts/distance_rows_cost.py`` times a fill; README "Collisions" the
-    tick's cost with the rows). The model's
-    fixed planes are read once, when the rows are made. The arrays below are
-    the evaluator's own, rewritten by each fill: copy what you keep. Row
-    ``i`` is pair ``i``; ``k = len(pairs)``, ``n`` the arm's joints.
+    Each :meth:`fill` asks ``mj_geomDistance`` only for the pairs that may be
+    within ``d_i``, and gives each pair within it the Jacobians of its
+    witness points (``mj_jac``) and its row. Which pairs may be: a pair's
+    distance changes by at most ``sum_j L_j |dq_j|`` when the joints move by
+    ``dq`` (:class:`PairMotion`), so with ``L_j`` the largest over the pairs,
+    a pair measured at ``d >= d_i`` cannot be within ``d_i`` until the joints
+    have travelled ``sum_j L_j |dq_j| >= d - d_i`` (summed over fills) since.
+    Until then it reads ``d_i``, as ``mj_geomDistance`` with ``distmax = d_i``
+    would read it; a pair within ``d_i`` is asked at every fill, and a pair
+    that something besides the arm's hinges moves (``PairMotion.reason``) too.
+    Distances are asked up to ``FAR_M``. A fill where no pair can be within
+    ``d_i`` costs one product of ``L`` with the step (``scripts/
+    distance_rows_cost.py`` times fills; README "Collisions" the tick's cost
+    with the rows). The arrays below are the evaluator's own, rewritten by
+    each fill: copy what you keep. Row ``i`` is pair ``i``; ``k =
+    len(pairs)``, ``n`` the arm's joints.
 
     Attributes:
         pairs: The pairs, in row order.
@@ -481,7 +481,28 @@ class DistanceRows:
         """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
         self._witness_rows = [self.witness[i] for i in range(k)]
         self._acting: list[int] = []
-        self._bounds = _BoundingSpheres(model, pairs, self._detect_arr)
+        # The motion bound (class docstring): L_j of each joint, the largest over the pairs it bounds.
+        self._always = [False] * k
+        self._lipschitz = np.zeros(n)
+        for i, pair in enumerate(pairs):
+            motion = pair_motion(arm, pair)
+            if motion.reason:
+                self._always[i] = True
+                continue
+            for j, bound in zip(motion.joints, motion.lipschitz, strict=True):
+                self._lipschitz[j] = max(self._lipschitz[j], bound)
+        # (travel at which it may be within d_i, row) of each pair known farther than d_i; the others are asked.
+        self._schedule: list[tuple[float, int]] = []
+        self._asked = list(range(k))  # the pairs the next fill asks whatever the travel: within d_i, or always
+        self._travel = 0.0
+        adr = np.asarray(arm.qpos_adr)
+        contiguous = bool(np.array_equal(adr, np.arange(adr[0], adr[0] + n))) if n else True
+        self._q_slice = slice(int(adr[0]), int(adr[0]) + n) if contiguous and n else None
+        self._qpos_adr = adr
+        self._lipschitz_list = self._lipschitz.tolist()
+        self._q_last: list[float] | None = None
+        self._data: mujoco.MjData | None = None
+        self._q_view: np.ndarray | None = None
         dofs = np.asarray(arm.dof_adr)
         # The arm's joints are the model's only dofs: rows are then written straight into coeffs.
         self._direct = nv == n and bool(np.array_equal(dofs, np.arange(n)))
@@ -493,23 +514,22 @@ class DistanceRows:
         self._row_nv = np.zeros(nv)
         self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
         self._candidates: list[int] = []
-        self._marked: list[int] = []  # rows within d_i at the last fill (acting, inert or without a normal)
         self._scratch_witness = np.zeros(6)
         self._scratch_jac = np.zeros((3, nv))
 
     def queries_alone(self, data: mujoco.MjData) -> None:
         """MuJoCo's own work of the last :meth:`fill`, again, into scratch buffers (the benchmark's floor).
 
-        One ``mj_geomDistance`` for each pair the bounding spheres let through
-        and one ``mj_jac`` for each moving side of each acting pair: what no
+        One ``mj_geomDistance`` for each pair the motion bound left to ask and
+        one ``mj_jac`` for each moving side of each acting pair: what no
         implementation of these rows can avoid; the rest of a fill is ours.
         """
         model = self._model
         geom_distance, jac = mujoco.mj_geomDistance, mujoco.mj_jac
-        detect, witness, scratch = self._detect, self._scratch_witness, self._scratch_jac
+        witness, scratch = self._scratch_witness, self._scratch_jac
         for i in self._candidates:
             g1, g2 = self._geoms[i]
-            geom_distance(model, data, g1, g2, detect[i], witness)
+            geom_distance(model, data, g1, g2, FAR_M, witness)
         for i in self._acting:
             (body1, body2), (moves1, moves2) = self._bodies[i], self._moves[i]
             point_a, point_b = self._points[i]
@@ -524,7 +544,7 @@ class DistanceRows:
         return ClassMinima(*self._minima)
 
     def fill(self, data: mujoco.MjData) -> int:
-        """Measures every pair in ``data`` and rewrites the rows in place.
+        """Measures the pairs in ``data`` that may be within ``d_i`` and rewrites their rows in place.
 
         Args:
             data: The model's data, its positions current: ``mj_kinematics``
@@ -536,36 +556,56 @@ class DistanceRows:
             How many rows act: pairs closer than ``d_i`` whose distance the
             arm's joints can change (``INERT_ROW``), with a normal.
         """
+        if data is not self._data:  # a view of the arm's qpos, made once per data
+            self._data = data
+            self._q_view = data.qpos[self._q_slice] if self._q_slice is not None else None
+        view = self._q_view
+        q = (view if view is not None else data.qpos[self._qpos_adr]).tolist()
+        last = self._q_last
+        if last is not None:  # Python floats: cheaper than numpy's calls for a few joints
+            travel = self._travel
+            for now, before, bound in zip(q, last, self._lipschitz_list, strict=True):
+                travel += bound * abs(now - before)
+            self._travel = travel
+        self._q_last = q
+        travel = self._travel
+        schedule, asked = self._schedule, self._asked
+        if not asked and (not schedule or travel < schedule[0][0]):  # no pair can be within d_i yet
+            self._candidates = asked
+            return 0
         model = self._model
         geom_distance = mujoco.mj_geomDistance
-        detect = self._detect
-        candidates = self._bounds.near(data)
+        detect, always = self._detect, self._always
+        candidates = asked
+        while schedule and schedule[0][0] <= travel:
+            candidates.append(heapq.heappop(schedule)[1])
         self._candidates = candidates
+        asked = self._asked = []
         minima = self._minima
         minima[:] = self._minima_start
-        distance = self.distance
-        np.copyto(distance, self._detect_arr)
-        if self._marked:
-            near = set(candidates)
-            for i in self._marked:
-                if i not in near:
-                    self._clear(i)
+        distance, active = self.distance, self.active
         acting: list[int] = []
-        marked: list[int] = []
         for i in candidates:
             g1, g2 = self._geoms[i]
             detect_i = detect[i]
-            d = geom_distance(model, data, g1, g2, detect_i, self._witness_rows[i])
+            witness = self._witness_rows[i]
+            d = geom_distance(model, data, g1, g2, FAR_M, witness)
             if d >= detect_i:
-                if self.active[i]:
+                if always[i]:
+                    asked.append(i)
+                else:  # the joints must travel d - d_i before it can be within d_i
+                    heapq.heappush(schedule, (travel + (d - detect_i), i))
+                if active[i]:
                     self._clear(i)
+                else:
+                    witness.fill(0.0)
                 continue
+            asked.append(i)
             distance[i] = d
             kind = self._kind[i]
             if d < minima[kind]:
                 minima[kind] = d
-            self.active[i] = True
-            marked.append(i)
+            active[i] = True
             if self._set_normal(i, data, d):
                 self._set_row(i, data)
                 self.lower[i] = self.scale[i] * (self.safety_m - d)
@@ -579,11 +619,11 @@ class DistanceRows:
                 self.unresolved += 1
                 logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
         self._acting = acting
-        self._marked = marked
         return len(acting)
 
     def _clear(self, i: int) -> None:
         self.active[i] = False
+        self.distance[i] = self._detect[i]
         self.coeffs[i] = 0.0
         self.lower[i] = -np.inf
         self.normal[i] = 0.0
@@ -682,6 +722,8 @@ class CollisionGuard:
         dt: The control period [s].
         safety_m, detect_m, approach_speed: ``d_s`` [m], ``d_i`` [m], and the
             closing speed allowed at ``d_i`` [m/s].
+        separated: The proofs of the pairs left out of ``pairs``
+            (``separation.run_pairs``), kept for the run's figures.
     """
 
     def __init__(
@@ -694,7 +736,10 @@ class CollisionGuard:
         safety_m: float = DEFAULT_SAFETY_M,
         detect_m: float = DEFAULT_DETECT_M,
         approach_speed: float = DEFAULT_APPROACH_SPEED,
+        separated: tuple[object, ...] = (),
     ) -> None:
+        self.separated = tuple(separated)
+        """The pairs left out because they are proven to stay ``d_s`` apart (:mod:`iiwa_mj.separation`)."""
         approach_speed = finite_number(approach_speed, "approach_speed", minimum=0.0, strict=True, unit="m/s")
         self.rows = DistanceRows(
             arm,
@@ -729,15 +774,17 @@ class CollisionGuard:
         """Measures the pairs in ``data`` and writes this tick's distance rows; returns how many were set."""
         rows = self.rows
         acting = rows.fill(data)
-        minima = rows._minima
-        best = self.min_m
-        for k in range(len(best)):
-            if minima[k] < best[k]:
-                best[k] = minima[k]
+        if rows._candidates:  # else nothing was measured: the minima are d_i's, as at the last fill
+            minima = rows._minima
+            best = self.min_m
+            for k in range(len(best)):
+                if minima[k] < best[k]:
+                    best[k] = minima[k]
         problem = self.problem
         if acting == 0:
             self.nearest_now_m = rows.detect_m
-            problem.set_distance_rows(self._coeffs[:0], self._lower[:0])  # type: ignore[attr-defined]
+            if problem.distance_count:  # type: ignore[attr-defined]
+                problem.set_distance_rows(self._coeffs[:0], self._lower[:0])  # type: ignore[attr-defined]
             return 0
         self.active_ticks += 1
         chosen = rows._acting

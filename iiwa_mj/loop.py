@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Protocol
 import mujoco
 import numpy as np
 
-from iiwa_mj.collision import DISTANCE_SLOTS, CollisionGuard, default_pairs, obstacle_pairs
+from iiwa_mj.collision import DISTANCE_SLOTS, CollisionGuard
 from iiwa_mj.controller import TRANSFER_RAMP_S, Controller
 from iiwa_mj.errors import InvalidInputError, SimulationError
 from iiwa_mj.measurement import Measurement, Sensor
@@ -44,6 +44,7 @@ from iiwa_mj.model import ArmModel
 from iiwa_mj.progress import REST_JOINT_SPEED_RAD_S, StallWatch, distance_beyond_reach, joints_on_limits, stall_status
 from iiwa_mj.record import CAPTURE_RADIUS_M
 from iiwa_mj.recovery import MAX_RECOVERIES, RECOVERY_PROGRESS_RATIO, RECOVERY_WINDOW_S, GoalPoses
+from iiwa_mj.separation import run_pairs
 from iiwa_mj.solver import AnswerFault, Solution
 from iiwa_mj.validation import finite_vector, within_limits
 
@@ -321,7 +322,7 @@ class ClosedLoop:
             )
             self.controller, self.meas = controller, meas
             if config.collisions:
-                pairs = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms)
+                pairs, separated = run_pairs(arm, config.safety_distance_m)
                 guard = CollisionGuard(
                     arm,
                     pairs,
@@ -329,6 +330,7 @@ class ClosedLoop:
                     self.dt,
                     safety_m=config.safety_distance_m,
                     detect_m=config.detect_distance_m,
+                    separated=separated,
                 )
                 guard.update(data, meas.qdot)
             self.guard = guard

@@ -205,6 +205,9 @@ class RunSummary:
         distance_active_ticks: Ticks at which a distance row acted.
         distance_relaxed_ticks: Ticks whose commanded answer broke a distance
             row (its slack gave way to the joint limits).
+        separated_pairs: Pairs left unwatched because they are proven to stay
+            at least the safety distance apart anywhere in the joint ranges
+            (:mod:`iiwa_mj.separation`); the minima above are over the others.
     """
 
     status: str
@@ -233,6 +236,7 @@ class RunSummary:
     min_distance_obstacle_m: float | None = None
     distance_active_ticks: int = 0
     distance_relaxed_ticks: int = 0
+    separated_pairs: int = 0
 
     def to_dict(self) -> dict[str, object]:
         """The summary as JSON-ready builtins."""

@@ -398,6 +398,7 @@ def _collision_figures(loop: ClosedLoop) -> dict[str, object] | None:
         "min_distance_obstacle_m": minima["obstacle"],
         "distance_active_ticks": guard.active_ticks,
         "distance_relaxed_ticks": guard.relaxed_ticks,
+        "separated_pairs": len(guard.separated),
     }
 
 

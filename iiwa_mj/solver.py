@@ -347,6 +347,8 @@ class IncrementSolver:
         """Wall time of the OSQP solve (and, when needed, full update + solve) calls of the last run [ns]."""
         self._faces_checked = False
         self._full_ran = False
+        self._dist_excess = -math.inf  # the free answer's worst distance row, in units of f (run)
+        self._sec_dist_excess = -math.inf  # stage 2's (_rows_hold)
         self._face_excess = 0.0
         self._rho = float(self.settings.get("rho", 0.1))  # type: ignore[arg-type]
         self._fault = fault
@@ -411,7 +413,8 @@ class IncrementSolver:
         else:
             faces_hold = not self._has_fixture or (solved and self._faces_hold(x))
         # Distance rows, like the faces: the full QP only when the free answer breaks one.
-        rows_hold = p.distance_count == 0 or (solved and p.distance_excess(x[: self._n]) <= self._dist_tol)
+        self._dist_excess = p.distance_excess(x[: self._n]) if solved and p.distance_count else -math.inf
+        rows_hold = p.distance_count == 0 or (solved and self._dist_excess <= self._dist_tol)
         if p.has_full and not (solved and faces_hold and rows_hold):
             p.sync_full()
             full, core = self._osqp_full, self._core_full
@@ -498,7 +501,12 @@ class IncrementSolver:
             excess = p.face_excess(z) * self._f
         if p.secondary_active and not self._full_ran:
             return self._secondary(z, excess, iterations, solve_time)
-        distance = p.distance_excess(z) * self._f if p.distance_count else -math.inf
+        if not p.distance_count:
+            distance = -math.inf
+        elif clipped or self._full_ran:
+            distance = p.distance_excess(z) * self._f
+        else:
+            distance = self._dist_excess * self._f  # the answer run() measured, unchanged
         z *= self._scale
         if distance == -math.inf:
             return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
@@ -541,7 +549,7 @@ class IncrementSolver:
                 _SOLVED_TICK, z1, "solved", iterations, solve_time, "", excess1, int(_SOLVED), _REJECTED, distance
             )
         dq = x[: p.n]
-        distance = p.distance_excess(dq) * self._f if p.distance_count else -math.inf
+        distance = self._sec_dist_excess * self._f  # measured by _rows_hold on this answer, as commanded
         dq *= self._scale
         return Solution(
             _SOLVED_TICK, dq, "solved", iterations, solve_time, "", excess, int(_SOLVED), _COMMANDED, distance
@@ -593,7 +601,8 @@ class IncrementSolver:
     def _rows_hold(self, z: np.ndarray) -> bool:
         """Whether the joint step ``z`` keeps every distance row set this tick (to DISTANCE_TOLERANCE_M)."""
         p = self.problem
-        return p.distance_count == 0 or p.distance_excess(z) <= self._dist_tol
+        self._sec_dist_excess = p.distance_excess(z) if p.distance_count else -math.inf
+        return self._sec_dist_excess <= self._dist_tol
 
     def solve(self) -> Solution:
         """Updates OSQP from the problem's buffers, solves and checks the answer (see :meth:`check`)."""

@@ -57,7 +57,7 @@ PARQUET_FILE = "results.parquet"
 SPEC_FILE = "sweep.json"
 LOCK_FILE = ".lock"
 
-SWEEP_VERSION = 3
+SWEEP_VERSION = 4
 """Bumped when a row's meaning changes: a folder of another version is another sweep."""
 
 PARAMS: dict[str, tuple[str, str]] = {

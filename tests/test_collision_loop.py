@@ -105,14 +105,21 @@ def test_the_tip_goes_round_a_sphere_across_its_path_and_converges() -> None:
     assert watch.ticks == 0
 
 
-@pytest.mark.parametrize(("goal", "r"), [((-0.5, 0.0, 0.1), 0.0), ((0.3, 0.5, 0.7), 1.0)])
-def test_scenarios_are_unchanged_where_no_row_binds(arm: ArmModel, goal: tuple, r: float) -> None:
-    """A-close and B-far with the collision rows on move bit for bit as without them (rows act, none binds)."""
+@pytest.mark.parametrize(("goal", "r", "acts"), [((-0.5, 0.0, 0.1), 0.0, True), ((0.3, 0.5, 0.7), 1.0, False)])
+def test_scenarios_are_unchanged_where_no_row_binds(arm: ArmModel, goal: tuple, r: float, acts: bool) -> None:
+    """A-close and B-far with the collision rows on move bit for bit as without them.
+
+    At A-close's goal the tool is within d_i of the floor: its row acts and
+    never binds. B-far's only near pairs are the wrist's, proven apart
+    (``separation``): no row acts at all.
+    """
     on = simulate(RunConfig(goal=goal, r=r, collisions=True), arm)
-    off = simulate(RunConfig(goal=goal, r=r), arm)
+    off = simulate(RunConfig(goal=goal, r=r, collisions=False), arm)
     for field in ("t", "q", "q_cmd", "dq", "tip", "error"):
         np.testing.assert_array_equal(getattr(on.record, field), getattr(off.record, field))
-    assert on.summary.distance_active_ticks > 0 and on.summary.distance_relaxed_ticks == 0
+    assert (on.summary.distance_active_ticks > 0) == acts
+    assert on.summary.distance_relaxed_ticks == 0
+    assert on.summary.separated_pairs > 0
 
 
 def test_random_goals_and_starts_never_bring_a_pair_closer_than_the_safety_distance(arm: ArmModel) -> None:
