@@ -80,7 +80,8 @@ of order one too. In stage 1 the tip's step gets a variable of its own,
 equality rows; the per-tick Jacobian then sits in those 21 entries of ``A``
 only, the position term has the constant Hessian ``I`` in ``y``, and the
 fixture's faces (below) are constant rows in ``y``. In OSQP form (``min
-1/2 x'Px + c'x  s.t.  l <= A x <= u``), stage 1 in ``x = (z, y[, sigma])``:
+1/2 x'Px + c'x  s.t.  l <= A x <= u``), stage 1 in ``x = (z, y[, sigma])``
+(and the distance rows' slacks, below):
 
     P = blockdiag(D^2,  I  [, W])                 D = sqrt(lambda) S / f
     c = (0,  g' (t - p) / f  [, 0])               g' = g, or less: see max_tip_speed
@@ -131,18 +132,32 @@ constant in their entries, with the slack in units of ``f``.
 Distance rows (optional, ``distance_rows`` slots, set each tick by
 :class:`iiwa_mj.collision.CollisionGuard`): rows ``c_i . dq >= l_i`` that keep
 a pair of geoms apart (the velocity damper of :mod:`iiwa_mj.collision`), in
-the full QP only, with one shared slack ``tau >= 0`` at the cost
-``DISTANCE_SLACK_WEIGHT``:
+the full QP only, each slot ``i`` with a slack ``tau_i`` [m] of its own
+(``x`` holds ``tau_i / f``) at the cost ``V (tau_i / f)^2 / 2`` (``V =
+DISTANCE_SLACK_WEIGHT``):
 
-    (c_i S / f) z + tau  >=  l_i / f
+    x    = (z,  y  [, sigma],  tau_1 / f, ..., tau_K / f)        (K slots)
+    P    = blockdiag(D^2,  I  [, W],  V I_K)
+    c    = (0,  g' (t - p) / f  [, 0],  0)
+    rows   (c_i S / f) z + tau_i / f  >=  l_i / f                (slot i)
 
-``z = 0`` with ``tau`` large enough is always feasible, so the joint limits
-win and a row that cannot hold is relaxed, never a failed tick. The slots
-past this tick's rows have zero entries and no bound, so the pattern never
-changes. As for the faces, the free QP leaves them out and the full QP runs
-only when the free answer breaks a row (:meth:`distance_excess`); their
-entries and bounds are written into ``A`` and ``l`` then, in
-:meth:`sync_full`. The full QP exists with a fixture, distance rows, or both.
+``z = 0`` with each ``tau_i`` large enough is always feasible, so the joint
+limits win and a row that cannot hold is relaxed, never a failed tick; and it
+is relaxed alone: a slack shared by every row would, once one row needed it,
+let every other row break by as much for nothing. The slacks have no bound
+row: a negative ``tau_i`` only tightens its row and costs, so at the optimum
+``tau_i >= 0`` without one. With one (``tau_i`` in ``[0, inf)``, as the shared
+slack had), OSQP solved none of 100 random ticks where a row could not hold
+within its iteration limit; without, it solved all 100, in some 200 iterations
+from a cold start. On a row that binds and holds, ``tau_i = mu_i / V``
+(``mu_i`` the row's multiplier): below 1e-10 ``f`` on random ticks, far inside
+``DISTANCE_TOLERANCE_M``. The slots past this tick's rows have zero entries in
+``z`` and no bound, their slack's weight holds it at 0, and the pattern never
+changes. As for the faces, the free QP leaves them
+out and the full QP runs only when the free answer breaks a row
+(:meth:`distance_excess`); their entries and bounds are written into ``A``
+and ``l`` then, in :meth:`sync_full`. The full QP exists with a fixture,
+distance rows, or both.
 """
 
 from __future__ import annotations
@@ -227,7 +242,7 @@ MAX_DISTANCE_ROWS = 32
 """Most distance-row slots a problem accepts (the full QP's extra rows)."""
 
 DISTANCE_SLACK_WEIGHT = 1e8
-"""Cost of the distance rows' shared slack ``tau`` (as ``SLACK_WEIGHT``): a
+"""Cost ``V`` of each distance row's slack ``tau_i`` (as ``SLACK_WEIGHT``): a
 distance row gives only where the joint limits leave it no other way."""
 
 SLACK_WEIGHT = 1e8
@@ -279,9 +294,10 @@ class ObjectiveWeights:
 
 @dataclasses.dataclass(frozen=True)
 class QuadraticProgram:
-    """One tick's QP in OSQP form: stage 1 in ``x = (dq / s, y[, sigma / f])``, stage 2 in ``x = (dq / s, alpha)``.
+    """One tick's QP in OSQP form: stage 1 in ``(dq / s, y[, sigma / f][, tau / f])``, stage 2 in ``(dq / s, alpha)``.
 
-    :meth:`variables` and :meth:`objective` are stage 1's.
+    :meth:`variables` and :meth:`objective` are stage 1's; their ``slack`` is
+    ``x``'s first slack (the fixture's, or else the first distance slot's).
 
     Copies, safe to keep: for inspection and tests.
 
@@ -289,7 +305,8 @@ class QuadraticProgram:
         P: Objective Hessian, upper triangle, (nx, nx) CSC.
         c: Objective linear term, (nx,).
         A: Constraint matrix, (m, nx) CSC: the joint box, the tip-step rows,
-            then (with a fixture) the slack's bound and the faces.
+            then (with a fixture) the slack's bound and the faces, then
+            (with distance slots) one row a slot.
         lower: Constraint lower bounds, (m,).
         upper: Constraint upper bounds, (m,).
         scale: ``s``, the increment per unit of ``z`` [rad], (n,).
@@ -382,20 +399,18 @@ class IncrementProblem:
         has_slack = fixture is not None
         k = 0 if fixture is None else fixture.rows
         slots = whole_number(distance_rows, "distance_rows", minimum=0, maximum=MAX_DISTANCE_ROWS)
-        has_tau = slots > 0
         self.distance_slots = slots
         """Distance-row slots of the full QP (module docstring, "Distance rows"); 0: none."""
-        self.has_full = has_slack or has_tau
+        self.has_full = has_slack or slots > 0
         """Whether there is a full QP beside the free one (a fixture, or distance rows)."""
-        self.nx = n + 3 + int(has_slack) + int(has_tau)
+        self.nx = n + 3 + int(has_slack) + slots
         self.slack_index = n + 3 if has_slack else -1
         """Index of the slack in ``x`` (-1 without a fixture)."""
-        self.tau_index = n + 3 + int(has_slack) if has_tau else -1
-        """Index of the distance rows' slack ``tau`` in ``x`` (-1 without distance rows)."""
-        self.m = n + 3 + (1 + k if has_slack else 0) + (1 + slots if has_tau else 0)
+        self.tau_index = n + 3 + int(has_slack) if slots else -1
+        """Index in ``x`` of the first slot's slack; slot ``k``'s (from 0) is ``tau_index + k`` (-1 without slots)."""
+        self.m = n + 3 + (1 + k if has_slack else 0) + slots
         self._face_row0 = n + 4  # first face row, with a fixture
-        self._tau_row = n + 3 + (1 + k if has_slack else 0)  # tau's bound row
-        self._dist_row0 = self._tau_row + 1  # first distance row
+        self._dist_row0 = n + 3 + (1 + k if has_slack else 0)  # first distance row
 
         # --- P: the z block's diagonal D^2 (constant), I for y, W for sigma.
         damping = weights.damping * self._col_scale**2  # diagonal of D^2
@@ -407,12 +422,12 @@ class IncrementProblem:
         self.P_data[n : n + 3] = 1.0
         if has_slack:
             self.P_data[self.slack_index] = SLACK_WEIGHT
-        if has_tau:
-            self.P_data[self.tau_index] = DISTANCE_SLACK_WEIGHT
+        if slots:
+            self.P_data[self.tau_index :] = DISTANCE_SLACK_WEIGHT
 
         # --- A, column by column (CSC): z_j: box row j, tip-step rows n..n+2;
         # y_i: its tip-step row, the faces; sigma: its bound row, the faces.
-        # z_j also has an entry in each distance row; tau: its bound row, the distance rows.
+        # z_j also has an entry in each distance row; tau_i: its distance row alone.
         face_rows = np.arange(self._face_row0, self._face_row0 + k)
         dist_rows = np.arange(self._dist_row0, self._dist_row0 + slots)
         indices = [np.concatenate([[j, n, n + 1, n + 2], dist_rows]) for j in range(n)]
@@ -423,9 +438,9 @@ class IncrementProblem:
         if has_slack:
             indices.append(np.concatenate([[n + 3], face_rows]))
             data.append(np.concatenate([[1.0], -np.ones(k)]))
-        if has_tau:
-            indices.append(np.concatenate([[self._tau_row], dist_rows]))
-            data.append(np.concatenate([[1.0], np.ones(slots)]))
+        for row in dist_rows:
+            indices.append(np.array([row]))
+            data.append(np.ones(1))
         self.A_indices = np.concatenate(indices).astype(np.int32)
         self.A_indptr = np.concatenate([[0], np.cumsum([len(i) for i in indices])]).astype(np.int32)
         self.A_data = np.concatenate(data)
@@ -471,11 +486,10 @@ class IncrementProblem:
         self.free_upper = self.upper[: self.free_nx]
         """Upper bounds of the joint box and tip-step rows (a view)."""
         self._inv_f = 1.0 / self._f
-        # Distance rows (tau >= 0; a slot without a row: no bound), and their buffers in z.
+        # Distance rows (a slot without a row: no bound), and their buffers in z.
         self.distance_count = 0
         """Distance rows set this tick (:meth:`set_distance_rows`); slots past it have no bound."""
-        if has_tau:
-            self.upper[self._tau_row] = INFINITY
+        if slots:
             self.lower[self._dist_row0 :] = -INFINITY
             self.upper[self._dist_row0 :] = INFINITY
         self._dist_lower = self.lower[self._dist_row0 : self._dist_row0 + slots]

@@ -144,7 +144,7 @@ class RawAnswer(NamedTuple):
 
     Attributes:
         status_val: OSQP's status value (``osqp.SolverStatus``).
-        x: The primal answer, ``(z, y[, sigma])``, (nx,).
+        x: The primal answer, ``(z, y[, sigma][, tau])``, (nx,).
         iterations: ADMM iterations taken.
         solve_time_s: OSQP's internal solve time [s].
     """

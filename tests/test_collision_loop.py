@@ -187,6 +187,35 @@ def test_the_full_qp_answer_keeps_every_distance_row() -> None:
         )
 
 
+def test_a_row_the_joint_box_cannot_keep_is_relaxed_alone() -> None:
+    """Of two distance rows, one asking joint 1 for more than its box allows and one the box allows (and the free
+    step breaks): the commanded answer keeps the second to DISTANCE_TOLERANCE_M, and breaks the first alone, by no
+    more than the box forces (joint 1 at its edge). A slack shared by the rows would let the second break as much."""
+    rng = np.random.default_rng(9)
+    step = QDOT_MAX / 500
+    for _ in range(10):
+        tick = random_tick(rng)
+        problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(), None, 0.1, distance_rows=4)
+        problem.build(tick["tip"], tick["tool_axis"], tick["jac_pos"], tick["jac_rot"], tick["goal"], tick["q_cmd"])
+        solver = IncrementSolver(problem)
+        free = solver.solve()
+        room = problem.upper[0] * step[0]  # the most joint 1 may turn this tick [rad]
+        impossible = np.zeros(7)
+        impossible[0] = 0.3
+        possible = rng.normal(size=7) * 0.3
+        possible[0] = 0.0  # joint 1's place is taken: the box, not this row, decides it
+        possible *= -np.sign(possible @ free.dq)
+        coeffs = np.array([impossible, possible])
+        bound = np.array([0.3 * (room + 2 * step[0]), 0.5 * (possible @ free.dq)])  # two steps past the box; half
+        problem.set_distance_rows(coeffs, bound)
+        answer = solver.solve()
+        assert answer.ok and answer.distance_relaxed
+        rows = coeffs @ answer.dq
+        assert rows[1] >= bound[1] - DISTANCE_TOLERANCE_M  # the row that can hold holds
+        assert answer.dq[0] == pytest.approx(room, rel=1e-6)  # the other is broken only by what the box refuses
+        assert answer.distance_excess_m == pytest.approx(bound[0] - rows[0], rel=1e-9)
+
+
 def test_obstacles_are_checked_and_added_to_the_model() -> None:
     """Bad obstacles name the field and the accepted forms; good ones become world geoms the physics sees."""
     with pytest.raises(InvalidInputError, match="obstacle.*accepted: 'sphere X Y Z R'"):
