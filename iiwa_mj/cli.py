@@ -96,6 +96,7 @@ FIELD_FLAGS: dict[str, str] = {
     "site": "--site",
     "qdot_max": "--qdot-max",
     "joints": "--joints",
+    "scene_obstacles": "--scene-obstacles",
     "file": "--file",
     "goals": "--goal",
     "goals_csv": "--goals-csv",
@@ -167,6 +168,15 @@ def _add_arm_options(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="with --model: the arm joints (default: the hinge and slide joints from the world to the site)",
     )
+    group.add_argument(
+        "--scene-obstacles",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="geoms of the model's scene to keep the arm from as obstacles, by name, or 'all' (every colliding "
+        "geom not on the arm, the floor planes and the goal marker left out); replaces a profile's obstacles; "
+        "on 'run' it turns --collisions on",
+    )
 
 
 def _arm_spec(args: argparse.Namespace) -> ArmSpec:
@@ -185,10 +195,12 @@ def _arm_spec(args: argparse.Namespace) -> ArmSpec:
         raise InvalidInputError(
             "model", f"{model_flags[0]} needs --model; accepted: --model PATH --site NAME --qdot-max V1..Vn"
         )
+    scene = None if args.scene_obstacles is None else tuple(args.scene_obstacles)
     if args.arm is not None:
-        return load_profile(args.arm)
+        spec = load_profile(args.arm)
+        return spec if scene is None else dataclasses.replace(spec, scene_obstacles=scene)
     if args.model is None:
-        return BUILTIN_ARM
+        return BUILTIN_ARM if scene is None else dataclasses.replace(BUILTIN_ARM, scene_obstacles=scene)
     if args.site is None:
         raise InvalidInputError("site", "required with --model; accepted: the name of a site of the model")
     spec = ArmSpec(
@@ -199,6 +211,7 @@ def _arm_spec(args: argparse.Namespace) -> ArmSpec:
         q_lower=None if getattr(args, "q_lower", None) is None else tuple(args.q_lower),
         q_upper=None if getattr(args, "q_upper", None) is None else tuple(args.q_upper),
         name=Path(args.model).stem,
+        scene_obstacles=scene,
     )
     if hasattr(args, "q_lower"):
         args.q_lower = args.q_upper = None
@@ -784,7 +797,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     fields["seed"] = args.seed
     if args.obstacle is not None:
         fields["obstacles"] = tuple(args.obstacle)  # each the kind and its numbers as typed (Obstacle.parse)
-    config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
+    overrides = _controller_overrides(args)
+    if arm.scene_obstacles:  # as an --obstacle does: obstacles are named to be kept from
+        overrides["collisions"] = True
+    config = RunConfig(**fields, **overrides)  # type: ignore[arg-type]
     _check_out_dir(args.out, args.overwrite)
     result = simulate(config)
     if args.out is not None:

@@ -78,6 +78,9 @@ ADDED_GOAL_BODY = "iiwa_mj_goal"
 
 BUILTIN_NAME = "iiwa14"
 
+SCENE_OBSTACLES_ALL = "all"
+"""``ArmSpec.scene_obstacles`` naming every colliding geom of the scene off the arm (:func:`scene_obstacle_geoms`)."""
+
 _JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 _SERVO_HELP = (
     "accepted: a <position> actuator on the joint, or a <general> one with gaintype fixed, "
@@ -96,6 +99,37 @@ def models_dir() -> Path:
         if (candidate / "scene.xml").is_file():
             return candidate
     raise FileNotFoundError(f"iiwa_mj models not found next to {here}")
+
+
+_SCENE_ACCEPTED = (
+    f"accepted: {SCENE_OBSTACLES_ALL!r} (every colliding geom off the arm but the floor), "
+    "or a list of geom names of the model"
+)
+
+
+def _scene_selection(value: object) -> tuple[str, ...] | str | None:
+    """``scene_obstacles`` checked and normalised: None for none (an empty list too), ``'all'``, or a tuple of names."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value == SCENE_OBSTACLES_ALL:
+            return value
+        raise InvalidInputError("scene_obstacles", f"{value!r}; {_SCENE_ACCEPTED} (one name: a list of one)")
+    if not isinstance(value, list | tuple) or not all(isinstance(v, str) and v for v in value):
+        raise InvalidInputError("scene_obstacles", f"{value!r}; {_SCENE_ACCEPTED}")
+    names = tuple(value)
+    if not names:
+        return None
+    if SCENE_OBSTACLES_ALL in names:
+        if len(names) == 1:
+            return SCENE_OBSTACLES_ALL
+        raise InvalidInputError(
+            "scene_obstacles", f"{list(names)}: {SCENE_OBSTACLES_ALL!r} with other names; {_SCENE_ACCEPTED}"
+        )
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InvalidInputError("scene_obstacles", f"{twice[0]!r} is named twice; accepted: each geom once")
+    return names
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,11 +155,16 @@ class ArmSpec:
         q_upper: Software upper joint limits [rad], likewise.
         name: A short name for tables and captions.
         profile: The profile file this came from, to name it in errors.
+        scene_obstacles: Geoms of the model's scene the collision rows keep
+            the arm from, as ``--obstacle`` ones: their names, or ``'all'``
+            (:data:`SCENE_OBSTACLES_ALL`: every colliding geom off the arm but
+            the fixed planes, :func:`scene_obstacle_geoms`); None: none.
 
     Raises:
         InvalidInputError: Naming 'model', 'site', 'joints', 'qdot_max',
-            'q0', 'tip_offset', 'q_lower' or 'q_upper' when one is malformed
-            (counts are checked against the model when it is loaded).
+            'q0', 'tip_offset', 'q_lower', 'q_upper' or 'scene_obstacles' when
+            one is malformed (counts and geom names are checked against the
+            model when it is loaded).
     """
 
     model: str | None = None
@@ -138,6 +177,7 @@ class ArmSpec:
     q_upper: tuple[float, ...] | None = None
     name: str = BUILTIN_NAME
     profile: str | None = None
+    scene_obstacles: tuple[str, ...] | str | None = None
 
     def __post_init__(self) -> None:
         put = functools.partial(object.__setattr__, self)
@@ -170,6 +210,7 @@ class ArmSpec:
             positive_vector(self.qdot_max, "qdot_max", len(self.qdot_max), "rad/s", MAX_JOINT_SPEED, MIN_JOINT_SPEED)
         if self.tip_offset is not None:
             put("tip_offset", tuple(float(x) for x in check_tip_offset(self.tip_offset)))
+        put("scene_obstacles", _scene_selection(self.scene_obstacles))
 
     @property
     def builtin(self) -> bool:
@@ -248,6 +289,10 @@ class ArmModel:
         camera: The model camera that frames the workspace, or None (then
             renders frame the model from its extent).
         spec: What was loaded.
+        obstacles: The obstacles added to the scene (``--obstacle``).
+        obstacle_geoms: The geoms the collision rows keep the arm from as
+            obstacles: the added ones' (in order), then the scene's own that
+            ``spec.scene_obstacles`` names (:func:`scene_obstacle_geoms`).
 
     Raises:
         InvalidInputError: If the limits are malformed: not ``n`` finite
@@ -408,6 +453,115 @@ def _with_obstacles(arm: ArmModel, obstacles: tuple[Obstacle, ...]) -> ArmModel:
     return dataclasses.replace(arm, obstacles=tuple(obstacles), obstacle_geoms=geoms, _variants={})
 
 
+_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
+
+
+def _hanging_from(model: mujoco.MjModel, roots: set[int]) -> set[int]:
+    """The bodies in ``roots`` and every body below one of them."""
+    below: set[int] = set()
+    for body in range(1, model.nbody):  # a parent's id is always below its children's
+        if body in roots or int(model.body_parentid[body]) in below:
+            below.add(body)
+    return below
+
+
+def scene_obstacle_geoms(
+    model: mujoco.MjModel,
+    tip_site_id: int,
+    goal_body_id: int,
+    selection: tuple[str, ...] | str | None,
+    added: tuple[int, ...] = (),
+    where: str = "the model",
+) -> tuple[int, ...]:
+    """The geom ids of the scene obstacles ``selection`` names, in the compiled ``model``.
+
+    A scene geom is one that is not on the arm (the bodies from the world to
+    the tip's body, and every body hanging from them: a gripper's fingers
+    ride with the arm), not on the goal marker's body, not a plane welded to
+    the world (the floor rows keep the arm from those already) and not an
+    obstacle iiwa_mj added (``added``). Such a geom may move (a mocap body, a
+    free or jointed body): the collision rows then measure its pairs every
+    tick (``collision.pair_motion``).
+
+    Args:
+        model: The compiled model, the iiwa_mj additions in: ids are read
+            from it, so they are right however the additions shifted them.
+        tip_site_id: The tool tip's site.
+        goal_body_id: The goal marker's body (-1: none).
+        selection: ``'all'`` (every scene geom that collides: ``contype`` or
+            ``conaffinity`` nonzero), geom names (any scene geom, a
+            visual-only one too: the user marked it), or None (none).
+        added: Geom ids of the obstacles iiwa_mj added.
+        where: How errors name the model.
+
+    Returns:
+        Geom ids, in the model's order for ``'all'``, in the given order for names.
+
+    Raises:
+        InvalidInputError: Naming 'scene_obstacles' and the accepted names
+            when a name is not a geom of the model, or names a geom on the
+            arm, on the goal marker or a fixed plane.
+    """
+    if not selection:
+        return ()
+    tip_body = int(model.site_bodyid[tip_site_id])
+    path = set()
+    body = tip_body
+    while body > 0:
+        path.add(body)
+        body = int(model.body_parentid[body])
+    on_arm = _hanging_from(model, path)
+    on_goal = _hanging_from(model, {goal_body_id}) if goal_body_id > 0 else set()
+    skip = set(added)
+
+    def why_not(geom: int) -> str:
+        body = int(model.geom_bodyid[geom])
+        name = repr(model.body(body).name or body)
+        if body in path:
+            return f"is on the arm (its body {name})"
+        if body in on_arm:
+            return f"rides on the arm (body {name} hangs from it)"
+        if body in on_goal:
+            return "is on the goal marker"
+        if int(model.geom_type[geom]) == _PLANE and int(model.body_weldid[body]) == 0:
+            return "is a fixed plane (the floor rows keep the arm from it already)"
+        if geom in skip:
+            return "is an obstacle iiwa_mj added (--obstacle)"
+        return ""
+
+    scene = [g for g in range(model.ngeom) if not why_not(g)]
+    if selection == SCENE_OBSTACLES_ALL:
+        found = tuple(g for g in scene if model.geom_contype[g] or model.geom_conaffinity[g])
+        logger.debug("scene obstacles 'all': %d geoms", len(found))
+        return found
+    names = [model.geom(g).name for g in scene if model.geom(g).name]
+    accepted = (
+        f"accepted: {SCENE_OBSTACLES_ALL!r}, or geoms of the scene off the arm: {names}"
+        if names
+        else f"accepted: {SCENE_OBSTACLES_ALL!r} (the scene has no named geom off the arm)"
+    )
+    geoms = []
+    for name in selection:
+        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if geom < 0:
+            raise InvalidInputError("scene_obstacles", f"no geom {name!r} in {where}; {accepted}")
+        reason = why_not(geom)
+        if reason:
+            raise InvalidInputError("scene_obstacles", f"geom {name!r} {reason}; {accepted}")
+        geoms.append(geom)
+    return tuple(geoms)
+
+
+def _with_scene_obstacles(arm: ArmModel, where: str) -> ArmModel:
+    """``arm`` with the scene obstacles its spec names joined to its ``obstacle_geoms``."""
+    geoms = scene_obstacle_geoms(
+        arm.model, arm.tip_site_id, arm.goal_body_id, arm.spec.scene_obstacles, arm.obstacle_geoms, where
+    )
+    if not geoms:
+        return arm
+    return dataclasses.replace(arm, obstacle_geoms=arm.obstacle_geoms + geoms, _variants={})
+
+
 def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None, obstacles: object = ()) -> ArmModel:
     """Compiles the arm ``spec`` names, with its tool tip at ``tip_offset`` in the control site's frame.
 
@@ -424,8 +578,10 @@ def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None, obstacles: 
             message kept), the site does not exist (the sites that do are
             listed), a named joint does not exist or does not move the site, a
             joint is not hinge or slide, has no position servo or no range
-            (and no software limits), or a count does not match the joints.
-            From a profile, the error names the profile ('arm').
+            (and no software limits), a count does not match the joints, or
+            a scene obstacle is not a geom of the scene ('scene_obstacles',
+            :func:`scene_obstacle_geoms`). From a profile, the error names
+            the profile ('arm').
     """
     offset = check_tip_offset(spec.default_tip_offset() if tip_offset is None else tip_offset)
     obstacles = parse_obstacles(obstacles)
@@ -433,7 +589,7 @@ def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None, obstacles: 
         arm = load_model(offset, obstacles=obstacles)
         if spec != BUILTIN_ARM:
             arm = _customised_builtin(arm, spec)
-        return arm
+        return _with_scene_obstacles(arm, "the built-in iiwa 14's scene")
     try:
         return _load_file_arm(spec, offset, obstacles)
     except InvalidInputError as err:
@@ -550,7 +706,7 @@ def _load_file_arm(spec: ArmSpec, offset: np.ndarray, obstacles: tuple[Obstacle,
         keyframe=keyframe,
         camera=cameras[0] if cameras and cameras[0] else None,
     )
-    return _with_obstacles(arm, obstacles)
+    return _with_scene_obstacles(_with_obstacles(arm, obstacles), path)
 
 
 def _one_line(err: Exception) -> str:

@@ -11,6 +11,7 @@
     tip = [0.0, 0.0, 0.1]           # optional: tool tip in the site's frame [m]
     q_lower = [...]                 # optional: software limits [rad] (needed for unlimited joints)
     q_upper = [...]
+    obstacles = ["table", "post"]   # optional: scene geoms to keep the arm from, or "all"
 
 The built-in iiwa 14 ships as ``models/iiwa14.toml`` and is what every command
 drives when given no arm.
@@ -25,7 +26,7 @@ from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.model import ArmSpec, models_dir
 
 REQUIRED_KEYS = ("model", "site", "qdot_max")
-OPTIONAL_KEYS = ("name", "joints", "q0", "tip", "q_lower", "q_upper")
+OPTIONAL_KEYS = ("name", "joints", "q0", "tip", "q_lower", "q_upper", "obstacles")
 BUILTIN_PROFILE = "iiwa14.toml"
 """The built-in arm's profile, in :func:`iiwa_mj.model.models_dir`."""
 
@@ -94,6 +95,13 @@ def load_profile(path: str | Path) -> ArmSpec:
             if not isinstance(values[key], list):
                 raise InvalidInputError("arm", f"{path}: {key} = {values[key]!r}; accepted: a list")
             fields[key] = tuple(values[key])
+    if "obstacles" in values:
+        obstacles = values["obstacles"]
+        if not isinstance(obstacles, list | str):
+            raise InvalidInputError(
+                "arm", f'{path}: obstacles = {obstacles!r}; accepted: a list of geom names, or "all"'
+            )
+        fields["scene_obstacles"] = obstacles if isinstance(obstacles, str) else tuple(obstacles)
     try:
         return ArmSpec(**fields)  # type: ignore[arg-type]
     except InvalidInputError as err:

@@ -172,6 +172,8 @@ def arm_identity(spec: ArmSpec) -> str:
 @functools.lru_cache(maxsize=64)
 def _arm_identity(spec: ArmSpec, stamp: tuple[int, int] | None) -> str:
     values = {k: v for k, v in spec.to_dict().items() if k not in ("model", "profile", "name")}
+    if values.get("scene_obstacles") is None:  # a later field: without it, an arm keeps the identity it had before
+        values.pop("scene_obstacles", None)
     digest = hashlib.sha256(json.dumps(values, sort_keys=True).encode())
     if not spec.builtin:
         arm = load_arm(spec)

@@ -352,6 +352,20 @@ CASES: tuple[BadInput, ...] = (
         "--joints",
     ),
     BadInput(
+        "scene obstacle not a geom of the model",
+        _load(TWO_LINK, scene_obstacles=("table",)),
+        "scene_obstacles",
+        _model_run(TWO_LINK, "--scene-obstacles", "table"),
+        "--scene-obstacles",
+    ),
+    BadInput(
+        "scene obstacles 'all' and a name",
+        _load(TWO_LINK, scene_obstacles=("all", "table")),
+        "scene_obstacles",
+        _model_run(TWO_LINK, "--scene-obstacles", "all", "table"),
+        "--scene-obstacles",
+    ),
+    BadInput(
         "speed limits of the wrong count",
         _load(TWO_LINK, qdot_max=(1.0, 1.0, 1.0)),
         "qdot_max",
