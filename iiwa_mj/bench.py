@@ -157,6 +157,9 @@ class BenchResult:
         distance_alone_us: With collision rows: ``mj_geomDistance`` and
             ``mj_jac`` of the tick's pairs alone [us] (part of the floor).
         distance_rows_p50: Median distance rows set a tick.
+        tick_without_rows_us: With collision rows: the tick of the same motion
+            timed with the rows off just before [us] (what the rows cost).
+        floor_without_rows_us: Its floor [us].
     """
 
     rate_hz: int
@@ -176,6 +179,8 @@ class BenchResult:
     tracking: Tracking | None = None
     distance_alone_us: Percentiles | None = None
     distance_rows_p50: float = 0.0
+    tick_without_rows_us: Percentiles | None = None
+    floor_without_rows_us: Percentiles | None = None
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready builtins."""
@@ -330,7 +335,7 @@ def bench_rate(
     fixture_grid: tuple[int, int] = (8, 8),
     goal_period_s: float = DEFAULT_GOAL_PERIOD_S,
     after_stretch: Callable[[np.ndarray, np.ndarray], None] | None = None,
-    collisions: bool = False,
+    collisions: bool = True,
 ) -> tuple[BenchResult, np.ndarray, np.ndarray]:
     """Times ``ticks`` control ticks at ``rate_hz`` after ``warmup`` untimed ones.
 
@@ -350,7 +355,7 @@ def bench_rate(
         after_stretch: Called with the measured joint angles and goals of each
             :data:`PEER_STRETCH_TICKS` timed ticks as soon as they are timed
             (a peer replays them), outside every timing and the loop's wall time.
-        collisions: With the collision rows (off by default, as in a run).
+        collisions: With the collision rows (on by default, as in a run).
 
     Returns:
         The result, and the measured joint angles and goals of the timed ticks,
@@ -409,7 +414,7 @@ def _arm_config(
     rate_hz: int,
     fixture: str,
     grid: tuple[int, int],
-    collisions: bool = False,
+    collisions: bool = True,
 ) -> RunConfig:
     """A run of ``arm`` (its spec and tip) to ``goal``."""
     return RunConfig(
@@ -439,7 +444,7 @@ def tracking_runs(arm: ArmModel) -> tuple[tuple[str, tuple[float, float, float],
 
 
 def tracking_at(
-    arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[int, int], collisions: bool = False
+    arm: ArmModel, rate_hz: int, fixture: str, fixture_grid: tuple[int, int], collisions: bool = True
 ) -> Tracking:
     """Runs :func:`tracking_runs` at ``rate_hz`` and sums up how they went."""
     ticks, final, after, limits, capture, slack, holds, converged = {}, 0.0, 0.0, 0, 0, 0, 0, 0
@@ -463,7 +468,7 @@ def tracking_at(
 
 
 def peer_timers(
-    arm: ArmModel, rate_hz: int, ticks: int, warmup: int, collisions: bool = False
+    arm: ArmModel, rate_hz: int, ticks: int, warmup: int, collisions: bool = True
 ) -> dict[str, StretchTimer]:
     """mink's ``solve_ik`` (osqp and daqp backends), each ready to be timed a stretch of our run at a time.
 
@@ -521,7 +526,7 @@ def run_benchmark(
     tracking: bool = True,
     progress: ProgressFn | None = None,
     arm: ArmSpec = BUILTIN_ARM,
-    collisions: bool = False,
+    collisions: bool = True,
 ) -> dict[str, object]:
     """The whole benchmark as one JSON-ready object.
 
@@ -540,8 +545,9 @@ def run_benchmark(
         tracking: Also run the four scenarios (:func:`tracking_runs`) at each rate.
         progress: Called with a line of text as each part finishes.
         arm: The arm; the built-in iiwa 14 by default.
-        collisions: With the collision rows (off by default, as in a run); the
-            mink peer then gets ``CollisionAvoidanceLimit`` on the same pairs.
+        collisions: With the collision rows (on by default, as in a run): each
+            rate is then also timed without them, just before, and the mink
+            peer gets ``CollisionAvoidanceLimit`` on the same pairs.
 
     Returns:
         The benchmark record.
@@ -568,6 +574,9 @@ def run_benchmark(
             for timer in timers.values():
                 timer(q_rows, goal_rows)
 
+        bare = None
+        if collisions:  # the same motion without the rows first, side by side: what the rows cost
+            bare, _, _ = bench_rate(arm_model, rate, ticks, warmup, r, fixture, fixture_grid, collisions=False)
         result, _, _ = bench_rate(
             arm_model,
             rate,
@@ -579,6 +588,8 @@ def run_benchmark(
             after_stretch=each_stretch if timers else None,
             collisions=collisions,
         )
+        if bare is not None:
+            result = dataclasses.replace(result, tick_without_rows_us=bare.tick_us, floor_without_rows_us=bare.floor_us)
         report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us" + (", mink timed beside it" if timers else ""))
         if tracking:
             result = dataclasses.replace(
@@ -677,6 +688,14 @@ def format_report(result: dict[str, object]) -> str:
             f"{rate['ticks_per_s']:.0f} ticks/s; whole loop {rate['realtime_factor']:.1f}x real time; "
             f"held {rate['holds']}"
         )
+        bare = rate.get("tick_without_rows_us")
+        if bare:
+            bare_floor = rate["floor_without_rows_us"]
+            lines.append(
+                f"  collision rows: tick p50 {tick['p50']:.1f} us against {bare['p50']:.1f} us without them "
+                f"(the same motion, timed just before): {tick['p50'] / bare['p50']:.2f}x; without them "
+                f"tick / floor p50 {bare['p50'] / bare_floor['p50']:.2f}"
+            )
     lines.append("")
     tracked = next((rate["tracking"] for rate in result["rates"] if rate["tracking"]), None)  # type: ignore[union-attr]
     names = " ".join(tracked["ticks_to_converge"]) if tracked else "A-close A-far B-close B-far"

@@ -273,9 +273,10 @@ def _add_controller_options(parser: argparse.ArgumentParser) -> None:
     _add_fixture_grid(parser)
     parser.add_argument(
         "--collisions",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=True,
         help="keep the floor, the arm's own links and the obstacles at the safety distance with distance rows "
-        "in the QP (off by default for now: a tick costs about three times as much)",
+        "in the QP (default on; --no-collisions: the bare controller, obstacles colliding in the physics alone)",
     )
     parser.add_argument(
         "--safety-distance",
@@ -446,9 +447,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     bench.add_argument(
         "--collisions",
-        action="store_true",
-        help="time the tick with the collision rows (the mink peer then with CollisionAvoidanceLimit on the same "
-        "pairs)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="time the tick with the collision rows, as a run has them, and the same motion without them "
+        "(the mink peer then with CollisionAvoidanceLimit on the same pairs); default on, --no-collisions: "
+        "the bare tick alone",
     )
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
     bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
@@ -619,7 +622,7 @@ def _controller_overrides(args: argparse.Namespace) -> dict[str, object]:
         "fixture": args.fixture,
         "fixture_radius": args.fixture_radius,
         "fixture_grid": tuple(args.fixture_grid),
-        "collisions": args.collisions or bool(getattr(args, "obstacle", None)),
+        "collisions": args.collisions,
         "safety_distance_m": args.safety_distance,
         "detect_distance_m": args.detect_distance,
     }
@@ -797,10 +800,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     fields["seed"] = args.seed
     if args.obstacle is not None:
         fields["obstacles"] = tuple(args.obstacle)  # each the kind and its numbers as typed (Obstacle.parse)
-    overrides = _controller_overrides(args)
-    if arm.scene_obstacles:  # as an --obstacle does: obstacles are named to be kept from
-        overrides["collisions"] = True
-    config = RunConfig(**fields, **overrides)  # type: ignore[arg-type]
+    config = RunConfig(**fields, **_controller_overrides(args))  # type: ignore[arg-type]
     _check_out_dir(args.out, args.overwrite)
     result = simulate(config)
     if args.out is not None:

@@ -479,6 +479,8 @@ class DistanceRows:
         ]
         self.scale = self.gain_m / (self._detect_arr - self.safety_m)
         """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
+        self._scale_list = self.scale.tolist()
+        self._lower_list = [-math.inf] * k  # lower as Python floats, for the guard
         self._witness_rows = [self.witness[i] for i in range(k)]
         self._acting: list[int] = []
         # The motion bound (class docstring): L_j of each joint, the largest over the pairs it bounds.
@@ -511,6 +513,7 @@ class DistanceRows:
         self._jac = np.zeros((6, nv))
         self._jac_a, self._jac_b = self._jac[:3], self._jac[3:]
         self._n6 = np.zeros(6)
+        self._n3 = np.zeros(3)
         self._row_nv = np.zeros(nv)
         self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
         self._candidates: list[int] = []
@@ -606,10 +609,13 @@ class DistanceRows:
             if d < minima[kind]:
                 minima[kind] = d
             active[i] = True
-            if self._set_normal(i, data, d):
-                self._set_row(i, data)
-                self.lower[i] = self.scale[i] * (self.safety_m - d)
-                if max(map(abs, self.coeffs[i].tolist())) >= INERT_ROW:
+            normal = self._set_normal(i, data, d)
+            if normal is not None:
+                row = self._set_row(i, data, normal)
+                bound = self._scale_list[i] * (self.safety_m - d)
+                self.lower[i] = bound
+                self._lower_list[i] = bound
+                if max(map(abs, row.tolist())) >= INERT_ROW:
                     acting.append(i)
                 # else: no motion of the arm's joints changes this distance (link 1 over the floor: it only
                 # turns about the vertical), so the row is no constraint and takes no slot.
@@ -629,48 +635,56 @@ class DistanceRows:
         self.normal[i] = 0.0
         self.witness[i] = 0.0
 
-    def _set_normal(self, i: int, data: mujoco.MjData, d: float) -> bool:
-        """Writes ``normal[i]``; False where there is none."""
-        ax, ay, az, bx, by, bz = self.witness[i].tolist()
+    def _set_normal(self, i: int, data: mujoco.MjData, d: float) -> tuple[float, float, float] | None:
+        """Writes ``normal[i]`` and returns it; None where there is none."""
+        ax, ay, az, bx, by, bz = self._witness_rows[i].tolist()
         nx, ny, nz = bx - ax, by - ay, bz - az
         length = math.sqrt(nx * nx + ny * ny + nz * nz)
         if length >= NORMAL_MIN_M:
             scale = (1.0 if d > 0.0 else -1.0) / length  # b - a = d n
-            self.normal[i] = (nx * scale, ny * scale, nz * scale)
-            return True
+            normal = (nx * scale, ny * scale, nz * scale)
+            self.normal[i] = normal
+            return normal
         g1, g2 = self._geoms[i]
         plane1, plane2 = self._planes[i]
         if plane1 or plane2:  # the plane's own z axis, turned to point from geom 1 to geom 2
             axis = data.geom_xmat[g1 if plane1 else g2][2::3]
             self.normal[i] = axis if plane1 else -axis
-            return True
-        centres = data.geom_xpos[g2] - data.geom_xpos[g1]
-        length = float(np.linalg.norm(centres))
-        if length < NORMAL_MIN_M:
-            self.normal[i] = 0.0
-            return False
-        self.normal[i] = centres / length
-        return True
+        else:
+            centres = data.geom_xpos[g2] - data.geom_xpos[g1]
+            length = float(np.linalg.norm(centres))
+            if length < NORMAL_MIN_M:
+                self.normal[i] = 0.0
+                return None
+            self.normal[i] = centres / length
+        nx, ny, nz = self.normal[i].tolist()
+        return nx, ny, nz
 
-    def _set_row(self, i: int, data: mujoco.MjData) -> None:
-        """Writes ``coeffs[i] = normal[i] . (J_b - J_a)`` over the arm's joints."""
+    def _set_row(self, i: int, data: mujoco.MjData, normal: tuple[float, float, float]) -> np.ndarray:
+        """Writes and returns ``coeffs[i] = normal . (J_b - J_a)`` over the arm's joints."""
         model = self._model
         body1, body2 = self._bodies[i]
         moves1, moves2 = self._moves[i]
         point_a, point_b = self._points[i]
-        nx, ny, nz = self.normal[i].tolist()
-        self._n6[:] = (-nx, -ny, -nz, nx, ny, nz) if moves1 else (0.0, 0.0, 0.0, nx, ny, nz)
-        if not moves2:
-            self._n6[3:] = 0.0
-        if moves1:
+        out = self.coeffs[i] if self._direct else self._row_nv
+        if moves1 and moves2:
+            nx, ny, nz = normal
+            self._n6[:] = (-nx, -ny, -nz, nx, ny, nz)
             mujoco.mj_jac(model, data, self._jac_a, None, point_a, body1)
-        if moves2:
             mujoco.mj_jac(model, data, self._jac_b, None, point_b, body2)
+            np.dot(self._n6, self._jac, out=out)
+        elif moves2:  # geom 1 is fixed (the floor, an obstacle): n . J_b
+            self._n3[:] = normal
+            mujoco.mj_jac(model, data, self._jac_b, None, point_b, body2)
+            np.dot(self._n3, self._jac_b, out=out)
+        else:  # geom 2 fixed: -n . J_a
+            nx, ny, nz = normal
+            self._n3[:] = (-nx, -ny, -nz)
+            mujoco.mj_jac(model, data, self._jac_a, None, point_a, body1)
+            np.dot(self._n3, self._jac_a, out=out)
         if self._direct:
-            np.dot(self._n6, self._jac, out=self.coeffs[i])
-        else:
-            np.dot(self._n6, self._jac, out=self._row_nv)
-            np.take(self._row_nv, self._dofs, out=self.coeffs[i])
+            return out
+        return np.take(self._row_nv, self._dofs, out=self.coeffs[i])
 
 
 DEFAULT_SAFETY_M = 0.01
@@ -756,9 +770,7 @@ class CollisionGuard:
         self._lag = float(arm.servo_lag_s)
         self._coeffs = np.zeros((slots, n))
         self._lower = np.zeros(slots)
-        self._rate = np.zeros(slots)
-        self._dist = np.zeros(slots)
-        self._scale = np.zeros(slots)
+        self._lag_scale = (self.rows.scale * self._lag).tolist()  # xi tau / (d_i - d_s) of each pair
         self._safety = self.rows.safety_m
         self.min_m = [math.inf] * len(PAIR_KINDS)
         """The smallest distance of each kind over the run [m] (``PAIR_KINDS`` order; ``d_i`` where never nearer)."""
@@ -788,23 +800,23 @@ class CollisionGuard:
             return 0
         self.active_ticks += 1
         chosen = rows._acting
+        distance = rows.distance
         if acting > self._slots:
-            distance = rows.distance
             chosen = sorted(chosen, key=distance.__getitem__)[: self._slots]
         count = len(chosen)
-        coeffs, dist = self._coeffs, self._dist
-        rows.coeffs.take(chosen, axis=0, out=coeffs[:count], mode="clip")
-        rows.distance.take(chosen, out=dist[:count], mode="clip")
-        rows.scale.take(chosen, out=self._scale[:count], mode="clip")
-        self.nearest_now_m = float(dist[:count].min())
-        # d + tau ddot: where the arm is headed; the bound -xi (that - d_s) / (d_i - d_s).
-        rate = np.dot(coeffs[:count], qdot, out=self._rate[:count])
+        coeffs = self._coeffs[:count]
+        rows.coeffs.take(chosen, axis=0, out=coeffs, mode="clip")
+        # d + tau ddot: where the arm is headed. The fill's bound is -xi (d - d_s) / (d_i - d_s); this one's
+        # is that less xi tau ddot / (d_i - d_s), ddot = coeffs @ qdot.
         lower = self._lower[:count]
-        np.multiply(rate, self._lag, out=lower)
-        lower += dist[:count]
-        np.subtract(self._safety, lower, out=lower)
-        lower *= self._scale[:count]
-        problem.set_distance_rows(coeffs[:count], lower)  # type: ignore[attr-defined]
+        np.dot(coeffs, qdot, out=lower)
+        lag_scale, fill_lower = self._lag_scale, rows._lower_list
+        nearest = math.inf
+        for slot, (i, rate) in enumerate(zip(chosen, lower.tolist(), strict=True)):
+            lower[slot] = fill_lower[i] - lag_scale[i] * rate
+            nearest = min(nearest, distance[i])
+        self.nearest_now_m = float(nearest)
+        problem.set_distance_rows(coeffs, lower)  # type: ignore[attr-defined]
         return count
 
     def count(self, relaxed: bool) -> None:

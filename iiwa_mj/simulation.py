@@ -148,9 +148,9 @@ class RunConfig:
             k-th, 0 none (summary only); the summary covers every tick.
         command_law: 'integrated' (``q_cmd += dq``) or 'measured'.
         collisions: Keep the floor, the arm's own links and the obstacles
-            apart (:mod:`iiwa_mj.collision`); off by default for now (a tick
-            with the rows costs about three times one without: README,
-            "Collisions").
+            apart (:mod:`iiwa_mj.collision`); on by default, False for
+            studies of the bare controller (obstacles then collide in the
+            physics alone).
         obstacles: Spheres and boxes added to the scene
             (:class:`~iiwa_mj.obstacles.Obstacle`).
         safety_distance_m: ``d_s``, the distance every pair is kept at [m].
@@ -215,7 +215,7 @@ class RunConfig:
     arm: ArmSpec = BUILTIN_ARM
     record_every: int = 1
     command_law: str = "integrated"
-    collisions: bool = False
+    collisions: bool = True
     obstacles: tuple[Obstacle, ...] = ()
     safety_distance_m: float = DEFAULT_SAFETY_M
     detect_distance_m: float = DEFAULT_DETECT_M

@@ -11,10 +11,12 @@ arm can take (every link above the floor), r = 0 and r = 1 in turn:
 
 Every run is a normal run with the collision rows on (``collisions=True``, the
 other inputs the defaults), watched tick by tick:
-the smallest distance of each controlled kind of pair (the collision rows'
-own measurement, every pair within the detection distance, every tick), the
-ticks with a physics contact between an arm geom and the floor or an
-obstacle, and the joint limit and speed limit violations (from the record).
+the smallest distance of each controlled kind of pair, measured apart from
+the rows: ``mj_geomDistance`` of every pair (those the rows leave out as
+proven apart, ``iiwa_mj.separation``, too) at the joint angles of every
+tick of the record; the ticks with a physics contact between an arm geom and
+the floor or an obstacle; and the joint limit and speed limit violations
+(from the record).
 
     python scripts/collision_study.py [--goals 130] [--seed 3] [--workers 2]
 
@@ -150,6 +152,13 @@ def one(run: dict[str, object]) -> dict[str, object]:
         final_tip=loop.true_tip.copy(), final_tool_axis=loop.meas.tool_axis.copy(), goal=np.array(config.goal),
         q_lower=np.array(arm.q_lower), q_upper=np.array(arm.q_upper), step_max=arm.qdot_max * config.dt,
     )  # fmt: skip
+    every = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms)
+    distances = pair_distances(arm, every, rec.q, 1.0)  # (ticks, pairs)
+    minima = {
+        kind: (float(distances[:, [p.kind == kind for p in every]].min()) if any(p.kind == kind for p in every)
+               else None)
+        for kind in ("floor", "self", "obstacle")
+    }  # fmt: skip
     outside = (rec.q_cmd < rec.q_lower) | (rec.q_cmd > rec.q_upper)
     fast = np.abs(rec.dq) > rec.step_max + 1e-12
     guard = loop.guard
@@ -157,7 +166,9 @@ def one(run: dict[str, object]) -> dict[str, object]:
         **{k: run[k] for k in ("kind", "r")},
         "start": "q0" if run["q0"] is None else "random",
         "status": end.status,
-        "minima": guard.minima(),
+        "minima": minima,
+        "watched_minima": guard.minima(),
+        "separated": len(guard.separated),
         "relaxed": guard.relaxed_ticks,
         "contact_ticks": watch.ticks,
         "limit_ticks": int(np.count_nonzero(outside.any(axis=1))),
@@ -187,7 +198,10 @@ def main(argv: list[str] | None = None) -> int:
         print(_row(kind, group))
     print(_row("all", results))
     worst = min(v for r in results for v in r["minima"].values() if v is not None)  # type: ignore[union-attr]
-    print(f"\nsmallest distance of any controlled pair at any tick: {1e3 * worst:.3f} mm "
+    print(f"\nrows watch {len(default_pairs(load_arm())) - results[0]['separated']} of the "
+          f"{len(default_pairs(load_arm()))} floor and self pairs ({results[0]['separated']} proven apart); "
+          "the distances above are of every pair")  # fmt: skip
+    print(f"smallest distance of any controlled pair at any tick: {1e3 * worst:.3f} mm "
           f"(d_s - 0.5 mm = {1e3 * (DEFAULT_SAFETY_M - TOLERANCE_M):.1f} mm)")  # fmt: skip
     for r in results:
         near = {k: v for k, v in r["minima"].items() if v is not None and v < DEFAULT_SAFETY_M - TOLERANCE_M}

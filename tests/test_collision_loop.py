@@ -87,8 +87,8 @@ def test_a_goal_inside_link_1_ends_blocked(arm: ArmModel) -> None:
 
 
 def test_without_collisions_the_same_goal_goes_into_the_floor(arm: ArmModel) -> None:
-    """The bare controller (collisions off, the default) drives the tip under the floor plane: the rows stop it."""
-    result = simulate(RunConfig(goal=(-0.5, 0.0, -0.05), max_time_s=5.0), arm)
+    """The bare controller (--no-collisions) drives the tip under the floor plane: the rows stop it."""
+    result = simulate(RunConfig(goal=(-0.5, 0.0, -0.05), max_time_s=5.0, collisions=False), arm)
     assert result.record.tip[:, 2].min() < 0.0
     assert result.summary.min_distance_floor_m is None
 

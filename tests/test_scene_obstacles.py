@@ -328,16 +328,18 @@ def test_an_arm_without_scene_obstacles_keeps_its_sweep_identity(toy_path: Path)
     assert arm_identity(_spec(toy_path, SCENE_OBSTACLES_ALL)) != arm_identity(_spec(toy_path))
 
 
-def test_cli_scene_obstacles_turn_the_rows_on_and_bad_names_exit_2(
+def test_cli_scene_obstacles_are_kept_apart_and_bad_names_exit_2(
     toy_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """`run --scene-obstacles table post` keeps them apart without --collisions (as --obstacle does); a geom on
-    the arm exits 2 with one line naming --scene-obstacles."""
+    """`run --scene-obstacles table post` keeps them apart (the rows are on by default) and --no-collisions
+    leaves them to the physics; a geom on the arm exits 2 with one line naming --scene-obstacles."""
     model = ["--model", str(toy_path), "--site", "tip", "--qdot-max", "1.5", "1.5", "1.5"]
     args = ["run", "--goal", "0.45", "0", "0.17", "--max-time", "1", "--json", *model]
     assert main([*args, "--scene-obstacles", "table", "post"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["min_distance_obstacle_m"] >= DEFAULT_SAFETY_M - TOLERANCE_M
+    assert main([*args, "--scene-obstacles", "table", "post", "--no-collisions"]) == 0
+    assert json.loads(capsys.readouterr().out)["min_distance_obstacle_m"] is None
     assert main([*args, "--scene-obstacles", "link2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error: --scene-obstacles: geom 'link2' is on the arm" in err[0]
