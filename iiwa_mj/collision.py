@@ -707,6 +707,17 @@ DEFAULT_APPROACH_SPEED = 0.25
 """The fastest a pair may close at ``d_i`` [m/s]: ``xi = DEFAULT_APPROACH_SPEED * dt`` a tick, half the
 tip speed cap (at 0.5 m/s, from random starts, the servos' lag carried a geom up to 5.7 mm inside ``d_s``)."""
 
+RECOVERY_S = 0.01
+"""Headed inside ``d_s``, a pair's row asks it to open by ``(dt / RECOVERY_S) (d_s - d')`` a tick, ``d'`` where it
+is headed: a fifth of the way back a tick at 500 Hz. The damper's own slope, ``xi / (d_i - d_s)`` (a 0.4 s time
+constant), let a folded arm swinging out over the floor sag 7 mm inside ``d_s`` while its servos took up the
+growing load; 0.1 s still let one sink 4 mm, 0.02 s 1 mm; at 0.01 s the 520 runs of the collision study all stay
+within 0.5 mm of ``d_s``."""
+
+RECOVERY_MAX_SHARE = 0.5
+"""At most this share of the way back a tick (at 200 Hz and below): a whole share would ask for the
+penetration and the servo lag's worth in one tick."""
+
 DISTANCE_SLOTS = 8
 """Distance rows the QP takes in a tick: the nearest acting pairs, where more act."""
 
@@ -723,7 +734,12 @@ class CollisionGuard:
     lag the command by ``tau`` (``servo_lag_s``), so a pair closing at
     ``ddot = n . (J_b - J_a) qdot`` is, in effect, ``tau ddot`` nearer than it
     is, and the bound is ``-xi (d + tau ddot - d_s) / (d_i - d_s)``, as the
-    fixture takes the tip where it is headed.
+    fixture takes the tip where it is headed. Headed inside ``d_s``
+    (``d' = d + tau ddot < d_s``) the bound is the steeper ``(dt /
+    RECOVERY_S) (d_s - d')``: position servos of finite stiffness sag further
+    as the load on them grows (a folded arm swinging out over the floor), and
+    the damper's own slope let such an arm sink 7 mm inside ``d_s`` before its
+    command had opened the gap far enough for the servos to hold it.
 
     It also keeps the run's figures: the smallest distance of each kind, the
     ticks a row acted, and the ticks a commanded answer broke a row (its
@@ -771,6 +787,8 @@ class CollisionGuard:
         self._coeffs = np.zeros((slots, n))
         self._lower = np.zeros(slots)
         self._lag_scale = (self.rows.scale * self._lag).tolist()  # xi tau / (d_i - d_s) of each pair
+        # Inside d_s the bound is min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) (d_s - d'): the damper's slope times this.
+        self._recovery = np.maximum(1.0, min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) / self.rows.scale).tolist()
         self._safety = self.rows.safety_m
         self.min_m = [math.inf] * len(PAIR_KINDS)
         """The smallest distance of each kind over the run [m] (``PAIR_KINDS`` order; ``d_i`` where never nearer)."""
@@ -810,10 +828,12 @@ class CollisionGuard:
         # is that less xi tau ddot / (d_i - d_s), ddot = coeffs @ qdot.
         lower = self._lower[:count]
         np.dot(coeffs, qdot, out=lower)
-        lag_scale, fill_lower = self._lag_scale, rows._lower_list
+        lag_scale, fill_lower, recovery = self._lag_scale, rows._lower_list, self._recovery
         nearest = math.inf
         for slot, (i, rate) in enumerate(zip(chosen, lower.tolist(), strict=True)):
-            lower[slot] = fill_lower[i] - lag_scale[i] * rate
+            bound = fill_lower[i] - lag_scale[i] * rate
+            # Headed inside d_s: open at the recovery rate, not the damper's slope (RECOVERY_S).
+            lower[slot] = bound * recovery[i] if bound > 0.0 else bound
             nearest = min(nearest, distance[i])
         self.nearest_now_m = float(nearest)
         problem.set_distance_rows(coeffs, lower)  # type: ignore[attr-defined]

@@ -250,7 +250,7 @@ def soak(
     seed: int = 0,
     r: float = 0.0,
     fixture: str = "sphere",
-    collisions: bool = False,
+    collisions: bool = True,
 ) -> SoakReport:
     """Runs the soak (module docstring) on the package's closed loop and returns what it found.
 
@@ -261,7 +261,7 @@ def soak(
         seed: Seed of the goals.
         r: Axis weight.
         fixture: 'sphere' or 'none'.
-        collisions: With the collision rows (README "Collisions").
+        collisions: With the collision rows (on, as in a run; False: the bare controller).
 
     Returns:
         The report.
@@ -335,7 +335,12 @@ def main(argv: Sequence[str] | None = None) -> SoakReport:
     parser.add_argument("--seed", type=int, default=0, help="seed of the goals (default 0)")
     parser.add_argument("--r", type=float, default=0.0, help="axis weight (default 0)")
     parser.add_argument("--fixture", choices=("sphere", "none"), default="sphere", help="virtual fixture")
-    parser.add_argument("--collisions", action="store_true", help="with the collision rows")
+    parser.add_argument(
+        "--collisions",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="with the collision rows, as a run has them (default on; --no-collisions: the bare controller)",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     args = parser.parse_args(argv)
     report = soak(args.ticks, args.rate, args.goal_period, args.seed, args.r, args.fixture, args.collisions)
