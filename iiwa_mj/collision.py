@@ -707,6 +707,12 @@ DEFAULT_APPROACH_SPEED = 0.25
 """The fastest a pair may close at ``d_i`` [m/s]: ``xi = DEFAULT_APPROACH_SPEED * dt`` a tick, half the
 tip speed cap (at 0.5 m/s, from random starts, the servos' lag carried a geom up to 5.7 mm inside ``d_s``)."""
 
+HEADED_LAGS = 2.0
+"""How far ahead a pair's distance is taken, in servo lags: ``d' = d + HEADED_LAGS tau ddot``. One lag is where a
+first-order servo coasts to; position servos of finite stiffness under a load that grows as the arm descends
+(a folded arm swinging out over the floor) sag on past it, at up to 1.7 times the commanded speed in the
+collision study, and one lag let such arms reach 1.2 mm inside ``d_s``."""
+
 RECOVERY_S = 0.01
 """Headed inside ``d_s``, a pair's row asks it to open by ``(dt / RECOVERY_S) (d_s - d')`` a tick, ``d'`` where it
 is headed: a fifth of the way back a tick at 500 Hz. The damper's own slope, ``xi / (d_i - d_s)`` (a 0.4 s time
@@ -783,7 +789,7 @@ class CollisionGuard:
         slots = int(problem.distance_slots)  # type: ignore[attr-defined]
         n = arm.nq
         self._slots = slots
-        self._lag = float(arm.servo_lag_s)
+        self._lag = HEADED_LAGS * float(arm.servo_lag_s)
         self._coeffs = np.zeros((slots, n))
         self._lower = np.zeros(slots)
         self._lag_scale = (self.rows.scale * self._lag).tolist()  # xi tau / (d_i - d_s) of each pair

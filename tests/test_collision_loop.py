@@ -13,6 +13,7 @@ from iiwa_mj.loop import ClosedLoop
 from iiwa_mj.model import QDOT_MAX, ArmModel, load_arm
 from iiwa_mj.obstacles import Obstacle, parse_obstacles
 from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.separation import RANGE_MARGIN_RAD
 from iiwa_mj.simulation import RunConfig, simulate
 from iiwa_mj.solver import DISTANCE_TOLERANCE_M, IncrementSolver
 from tests.ticks import Q_LOWER, Q_UPPER, random_tick
@@ -35,11 +36,14 @@ class ContactWatch:
         self.arm_geoms = set(arm_geoms(arm))
         self.others = set(floor_geoms(arm.model)) | set(arm.obstacle_geoms)
         self.ticks = 0
+        self.q: list[np.ndarray] = []
+        """The joint angles after every tick's physics, for an audit of the distances apart from the rows."""
 
     def start(self, loop: ClosedLoop) -> None:
         pass
 
     def tick(self, loop: ClosedLoop, k: int, solution: object) -> None:
+        self.q.append(loop.meas.q.copy())
         data = loop.data
         for i in range(data.ncon):
             g1, g2 = int(data.contact.geom1[i]), int(data.contact.geom2[i])
@@ -124,12 +128,13 @@ def test_scenarios_are_unchanged_where_no_row_binds(arm: ArmModel, goal: tuple, 
 
 def test_random_goals_and_starts_never_bring_a_pair_closer_than_the_safety_distance(arm: ArmModel) -> None:
     """Seeded random starts (central 90 % of every range) and goals (anywhere near the arm, under the floor too),
-    r = 0 and 1, some with a sphere in the way: no controlled pair nearer than d_s - 0.5 mm, no contact in the
-    physics, no limit broken."""
+    r = 0 and 1, some with a sphere in the way: no pair of any controlled kind nearer than d_s - 0.5 mm at any
+    tick (every pair measured apart from the rows, those proven apart too), no contact in the physics, no row
+    relaxed, no limit broken."""
     rng = np.random.default_rng(7)
     mid, half = 0.5 * (arm.q_lower + arm.q_upper), 0.45 * (arm.q_upper - arm.q_lower)
     checked = 0
-    for i in range(12):
+    for i in range(24):
         q0 = rng.uniform(mid - half, mid + half)
         goal = tuple(rng.uniform([-0.7, -0.7, -0.1], [0.7, 0.7, 0.9]))
         obstacles = (Obstacle("sphere", tuple(rng.uniform([-0.5, -0.5, 0.2], [0.5, 0.5, 0.7])), (0.05,)),)
@@ -146,12 +151,16 @@ def test_random_goals_and_starts_never_bring_a_pair_closer_than_the_safety_dista
         if pair_distances(loaded, pairs, q0[None], 1.0).min() < DEFAULT_SAFETY_M:
             continue  # a start already inside d_s is pushed out, not held: not this test's case
         (end, loop), watch = _run(config)
-        minima = [v for v in loop.guard.minima().values() if v is not None]
-        assert min(minima) >= DEFAULT_SAFETY_M - TOLERANCE_M, (i, loop.guard.minima())
+        audit = pair_distances(loaded, pairs, np.array(watch.q), 1.0).min()
+        assert audit >= DEFAULT_SAFETY_M - TOLERANCE_M, (i, audit)
         assert watch.ticks == 0, i
         assert loop.guard.relaxed_ticks == 0, i
+        # The measured angles overshoot a commanded limit by a few mrad at most: within the margin the proofs
+        # of the pairs left unwatched hold over (separation.RANGE_MARGIN_RAD).
+        q = np.array(watch.q)
+        assert np.all(q >= loaded.q_lower - RANGE_MARGIN_RAD) and np.all(q <= loaded.q_upper + RANGE_MARGIN_RAD), i
         checked += 1
-    assert checked >= 8
+    assert checked >= 16
 
 
 def test_the_full_qp_answer_keeps_every_distance_row() -> None:
