@@ -158,7 +158,7 @@ class BenchResult:
             ``mj_jac`` of the tick's pairs alone [us] (part of the floor).
         distance_rows_p50: Median distance rows set a tick.
         tick_without_rows_us: With collision rows: the tick of the same motion
-            timed with the rows off just before [us] (what the rows cost).
+            timed with the rows off just after [us] (what the rows cost).
         floor_without_rows_us: Its floor [us].
     """
 
@@ -546,7 +546,7 @@ def run_benchmark(
         progress: Called with a line of text as each part finishes.
         arm: The arm; the built-in iiwa 14 by default.
         collisions: With the collision rows (on by default, as in a run): each
-            rate is then also timed without them, just before, and the mink
+            rate is then also timed without them, just after, and the mink
             peer gets ``CollisionAvoidanceLimit`` on the same pairs.
 
     Returns:
@@ -574,9 +574,6 @@ def run_benchmark(
             for timer in timers.values():
                 timer(q_rows, goal_rows)
 
-        bare = None
-        if collisions:  # the same motion without the rows first, side by side: what the rows cost
-            bare, _, _ = bench_rate(arm_model, rate, ticks, warmup, r, fixture, fixture_grid, collisions=False)
         result, _, _ = bench_rate(
             arm_model,
             rate,
@@ -588,7 +585,8 @@ def run_benchmark(
             after_stretch=each_stretch if timers else None,
             collisions=collisions,
         )
-        if bare is not None:
+        if collisions:  # the same motion without the rows, just after (the warmer run): what the rows cost
+            bare, _, _ = bench_rate(arm_model, rate, ticks, warmup, r, fixture, fixture_grid, collisions=False)
             result = dataclasses.replace(result, tick_without_rows_us=bare.tick_us, floor_without_rows_us=bare.floor_us)
         report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us" + (", mink timed beside it" if timers else ""))
         if tracking:
@@ -693,7 +691,7 @@ def format_report(result: dict[str, object]) -> str:
             bare_floor = rate["floor_without_rows_us"]
             lines.append(
                 f"  collision rows: tick p50 {tick['p50']:.1f} us against {bare['p50']:.1f} us without them "
-                f"(the same motion, timed just before): {tick['p50'] / bare['p50']:.2f}x; without them "
+                f"(the same motion, timed just after): {tick['p50'] / bare['p50']:.2f}x; without them "
                 f"tick / floor p50 {bare['p50'] / bare_floor['p50']:.2f}"
             )
     lines.append("")

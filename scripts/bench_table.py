@@ -29,6 +29,10 @@ RATE_COLUMNS = (
 )
 
 
+ROWS_COLUMNS = ("without the rows: tick p50 [us]", "its tick / floor", "tick with / without the rows")
+"""With the collision rows on, each rate's tick timed without them just after (the rows' cost)."""
+
+
 def pct(p: dict[str, float]) -> str:
     """p50 / p95 / p99 / max."""
     return f"{p['p50']:.1f} / {p['p95']:.1f} / {p['p99']:.1f} / {p['max']:.1f}"
@@ -43,8 +47,10 @@ def table(path: str, result: dict) -> None:
     s = result["settings"]
     grid = "x".join(str(v) for v in s["fixture_grid"]) if s["fixture_grid"] else ""
     print(f"\n`{path}`: fixture {s['fixture']} {grid}, {window_text(s)}\n")
-    print(row(list(RATE_COLUMNS)))
-    print(row(["---:"] * len(RATE_COLUMNS)))
+    rows_cost = any(x.get("tick_without_rows_us") for x in result["rates"])
+    columns = list(RATE_COLUMNS) + (list(ROWS_COLUMNS) if rows_cost else [])
+    print(row(columns))
+    print(row(["---:"] * len(columns)))
     for x in result["rates"]:
         tick, floor, t = x["tick_us"], x["floor_us"], x["tracking"]
         cells = [
@@ -68,6 +74,13 @@ def table(path: str, result: dict) -> None:
                 str(t["limit_violations"]),
                 str(t["capture_violations"]),
                 str(t["fixture_slack_ticks"]),
+            ]
+        if rows_cost:
+            bare, bare_floor = x["tick_without_rows_us"], x["floor_without_rows_us"]
+            cells += [
+                f"{bare['p50']:.1f}",
+                f"{bare['p50'] / bare_floor['p50']:.2f}",
+                f"{tick['p50'] / bare['p50']:.2f}",
             ]
         print(row(cells))
     if "peers" in result:
