@@ -546,8 +546,9 @@ def run_benchmark(
         progress: Called with a line of text as each part finishes.
         arm: The arm; the built-in iiwa 14 by default.
         collisions: With the collision rows (on by default, as in a run): each
-            rate is then also timed without them, just after, and the mink
-            peer gets ``CollisionAvoidanceLimit`` on the same pairs.
+            rate is then also timed without them, just after (but the rate a
+            peer is timed beside), and the mink peer gets
+            ``CollisionAvoidanceLimit`` on the same pairs.
 
     Returns:
         The benchmark record.
@@ -585,7 +586,9 @@ def run_benchmark(
             after_stretch=each_stretch if timers else None,
             collisions=collisions,
         )
-        if collisions:  # the same motion without the rows, just after (the warmer run): what the rows cost
+        if collisions and not timers:
+            # The same motion without the rows, just after (the warmer run): what the rows cost. Not beside a
+            # peer: mink's replays between stretches slow our loop's caches, and the bare run would have none.
             bare, _, _ = bench_rate(arm_model, rate, ticks, warmup, r, fixture, fixture_grid, collisions=False)
             result = dataclasses.replace(result, tick_without_rows_us=bare.tick_us, floor_without_rows_us=bare.floor_us)
         report(f"{rate} Hz: tick p50 {result.tick_us.p50:.1f} us" + (", mink timed beside it" if timers else ""))

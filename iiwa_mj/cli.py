@@ -450,8 +450,8 @@ def _parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=True,
         help="time the tick with the collision rows, as a run has them, and the same motion without them "
-        "(the mink peer then with CollisionAvoidanceLimit on the same pairs); default on, --no-collisions: "
-        "the bare tick alone",
+        "(not beside --peer; the mink peer then with CollisionAvoidanceLimit on the same pairs); default on, "
+        "--no-collisions: the bare tick alone",
     )
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
     bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")

@@ -51,6 +51,7 @@ without a bound and counted (``DistanceRows.unresolved``).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import heapq
 import logging
 import math
@@ -333,8 +334,52 @@ def _on_mocap(model: mujoco.MjModel, body: int) -> bool:
     return False
 
 
+_MODEL_FIELDS = (
+    "geom_type", "geom_size", "geom_pos", "geom_quat", "geom_bodyid", "geom_rbound", "geom_dataid",
+    "body_pos", "body_quat", "body_parentid", "body_weldid", "body_jntadr", "body_jntnum", "body_mocapid",
+    "jnt_type", "jnt_pos", "jnt_axis", "jnt_qposadr", "qpos0", "mesh_vert", "mesh_vertadr", "mesh_vertnum",
+)  # fmt: skip
+"""What a pair's motion bound and its proof depend on in a model."""
+
+_motions: dict[tuple[bytes, int, int], PairMotion] = {}
+
+
+def model_digest(arm: ArmModel) -> bytes:
+    """A digest of the arm's model geometry and kinematic tree and of its joints and ranges, made once per arm.
+
+    Two arms with the same digest have the same pairs, motions and proofs: set-up work is kept per
+    process under it, so that a sweep whose runs each load the arm anew does it once.
+    """
+    memo = arm._separations
+    digest = memo.get(("digest",))
+    if isinstance(digest, bytes):
+        return digest
+    model = arm.model
+    h = hashlib.sha1()
+    for name in _MODEL_FIELDS:
+        h.update(np.ascontiguousarray(getattr(model, name)).tobytes())
+    for values in (arm.joint_ids, arm.qpos_adr, arm.q_lower, arm.q_upper, arm.obstacle_geoms):
+        h.update(np.asarray(values, dtype=float).tobytes())
+    digest = h.digest()
+    memo[("digest",)] = digest
+    return digest
+
+
 def pair_motion(arm: ArmModel, pair: CollisionPair) -> PairMotion:
-    """The joints that change ``pair``'s distance, with a bound on how fast each can (:class:`PairMotion`)."""
+    """The joints that change ``pair``'s distance, with a bound on how fast each can (:class:`PairMotion`).
+
+    Kept per process by the model's digest (:func:`model_digest`).
+    """
+    key = (model_digest(arm), pair.geom1, pair.geom2)
+    known = _motions.get(key)
+    if known is None:
+        if len(_motions) >= 16384:
+            _motions.clear()
+        known = _motions[key] = _pair_motion(arm, pair)
+    return known
+
+
+def _pair_motion(arm: ArmModel, pair: CollisionPair) -> PairMotion:
     model = arm.model
     bodies = [int(model.geom_bodyid[pair.geom1]), int(model.geom_bodyid[pair.geom2])]
     if any(_on_mocap(model, b) for b in bodies):

@@ -327,11 +327,10 @@ class ArmModel:
     obstacles: tuple[Obstacle, ...] = ()
     obstacle_geoms: tuple[int, ...] = ()
     _variants: dict[float, ArmModel] = dataclasses.field(default_factory=dict, compare=False, repr=False)
-    _separations: dict[tuple[int, int, float], object] = dataclasses.field(
-        default_factory=dict, compare=False, repr=False
-    )
-    """Proofs of pairs kept apart (:mod:`iiwa_mj.separation`), by geoms and distance: shared with the copies that
-    keep this model's geometry (another time step, narrower limits, whose proofs still hold)."""
+    _separations: dict[tuple[object, ...], object] = dataclasses.field(default_factory=dict, compare=False, repr=False)
+    """The collision set-up made for this arm (:mod:`iiwa_mj.collision`, :mod:`iiwa_mj.separation`): its model's
+    digest, pair motions, proofs; shared with the copies that keep this model's geometry (another time step,
+    narrower limits, whose proofs still hold)."""
 
     def __post_init__(self) -> None:
         n = len(self.qpos_adr)

@@ -40,7 +40,7 @@ import math
 import mujoco
 import numpy as np
 
-from iiwa_mj.collision import CollisionPair, default_pairs, obstacle_pairs, pair_motion
+from iiwa_mj.collision import CollisionPair, default_pairs, model_digest, obstacle_pairs, pair_motion
 from iiwa_mj.model import ArmModel
 
 logger = logging.getLogger(__name__)
@@ -229,7 +229,20 @@ def watched_pairs(
 def run_pairs(arm: ArmModel, safety_m: float) -> tuple[tuple[CollisionPair, ...], tuple[Separation, ...]]:
     """A run's pairs: the floor, self and obstacle pairs of ``arm``, less those proven ``safety_m`` apart.
 
+    Kept per process by the model's digest (``collision.model_digest``): a sweep's runs, each loading the
+    arm anew, make them once.
+
     Returns:
         The pairs the rows watch and the proofs of the others (:func:`watched_pairs`).
     """
-    return watched_pairs(arm, default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms), safety_m)
+    key = (model_digest(arm), float(safety_m))
+    known = _runs.get(key)
+    if known is None:
+        if len(_runs) >= 256:
+            _runs.clear()
+        known = _runs[key] = watched_pairs(arm, default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms), safety_m)
+    return known
+
+
+_runs: dict[tuple[bytes, float], tuple[tuple[CollisionPair, ...], tuple[Separation, ...]]] = {}
+"""run_pairs's answers, per process, by the model's digest and the distance."""

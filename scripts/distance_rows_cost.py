@@ -1,12 +1,16 @@
-"""What one fill of the distance rows costs for the built-in iiwa's default pairs.
+"""What one fill of the distance rows costs for the built-in iiwa's watched pairs.
 
-``DistanceRows.fill`` asks ``mj_geomDistance`` for every pair (``distmax =
-d_i``) and builds the rows of the pairs closer than ``d_i`` (two ``mj_jac``
-each). Timed here, one fill at a time (``perf_counter_ns``): at the report's
-start pose q0, ``--calls`` fills of the same state; then at ``--configs``
-random configurations inside the joint limits whose arm stays above the
-floor, one fill each. Prints the median and 90th percentile [us] with the
-number of acting rows, for ``d_i`` 0.05 and 0.1 m.
+The pairs are a run's (``separation.run_pairs``: the 42 default pairs less
+the 13 proven apart). ``DistanceRows.fill`` asks ``mj_geomDistance`` only
+for the pairs the joints' motion since their last measurement may have
+brought within ``d_i``, and builds the rows of the pairs closer than ``d_i``
+(an ``mj_jac`` for each moving side). Timed here, one fill at a time
+(``perf_counter_ns``): at the report's start pose q0, ``--calls`` fills of
+the same state (no motion: only the pairs within ``d_i`` are asked); then at
+``--configs`` random configurations inside the joint limits whose arm stays
+above the floor, one fill each (each a jump that has every pair asked).
+Prints the median and 90th percentile [us] with the number of acting rows,
+for ``d_i`` 0.05 and 0.1 m.
 
 Run: ``python scripts/distance_rows_cost.py [--calls N] [--configs N]``.
 """
@@ -19,8 +23,9 @@ import time
 import mujoco
 import numpy as np
 
-from iiwa_mj.collision import DistanceRows, default_pairs
+from iiwa_mj.collision import DistanceRows
 from iiwa_mj.model import Q0, load_model
+from iiwa_mj.separation import run_pairs
 
 SAFETY_M = 0.01
 GAIN_M = 0.001
@@ -42,10 +47,10 @@ def main() -> None:
 
     arm = load_model()
     model = arm.model
-    pairs = default_pairs(arm)
+    pairs = run_pairs(arm, SAFETY_M)[0]
     data = mujoco.MjData(model)
     kinds = {kind: sum(p.kind == kind for p in pairs) for kind in ("floor", "self")}
-    print(f"{len(pairs)} default pairs ({kinds['floor']} floor, {kinds['self']} self)")
+    print(f"{len(pairs)} watched pairs ({kinds['floor']} floor, {kinds['self']} self)")
     q_random = np.random.default_rng(args.seed).uniform(arm.q_lower, arm.q_upper, size=(args.configs, arm.nq))
     for detect_m in (0.05, 0.1):
         rows = DistanceRows(arm, pairs, safety_m=SAFETY_M, detect_m=detect_m, gain_m=GAIN_M)
