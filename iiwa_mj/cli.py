@@ -525,7 +525,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
     from iiwa_mj.sweep import PARAMS
 
     for field, (flag, unit) in PARAMS.items():
-        kind = str if field == "fixture" else int if field == "rate_hz" else float
+        kind = str if field in ("fixture", "collisions") else int if field == "rate_hz" else float
         params.add_argument(
             f"--{flag}",
             dest=f"param_{field}",
@@ -533,7 +533,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-ar
             nargs="+",
             default=None,
             metavar="V",
-            help=f"{field}{f' [{unit}]' if unit else ''}",
+            help=(
+                "collision rows: on (the default, as in a run) or off (the bare controller); both: an axis"
+                if field == "collisions"
+                else f"{field}{f' [{unit}]' if unit else ''}"
+            ),
         )
     sweep.add_argument("--seed", type=int, default=None, help="seed of every random axis and of the noise (default 0)")
     sweep.add_argument(

@@ -71,6 +71,7 @@ PARAMS: dict[str, tuple[str, str]] = {
     "gain_per_s": ("gain", "/s"),
     "max_tip_speed": ("max-tip-speed", "m/s"),
     "damping": ("damping", "m^2/rad^2"),
+    "collisions": ("collisions", ""),
 }
 """The RunConfig fields a sweep may give several values, and their ``iiwa-mj sweep`` flags (without ``--``)."""
 
@@ -283,12 +284,23 @@ class SweepSpec:
         return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()[:16]
 
 
+COLLISION_WORDS = {"on": True, "off": False, "true": True, "false": False}
+"""The words a sweep takes for ``collisions`` (besides True and False)."""
+
+
 def normalized(field: str, value: object) -> object:
-    """A swept value as RunConfig holds it: ``rate_hz`` an int, ``fixture`` a string, the rest floats.
+    """A swept value as RunConfig holds it: ``rate_hz`` an int, ``fixture`` a string, ``collisions`` a bool
+    (or 'on', 'off'), the rest floats.
 
     Raises:
         InvalidInputError: Naming the field when the value is not of its kind.
     """
+    if field == "collisions":
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in COLLISION_WORDS:
+            return COLLISION_WORDS[value.lower()]
+        raise InvalidInputError(field, f"{value!r}; accepted: true or false, 'on' or 'off'")
     try:
         if field == "fixture":
             if not isinstance(value, str):
@@ -1073,7 +1085,7 @@ def check_runs(spec: SweepSpec) -> None:
     goal = spec.goals[0]
     for field, values in spec.params:
         for value in values:
-            RunConfig(goal=goal, arm=spec.arms[0], **{field: value})  # type: ignore[arg-type]
+            RunConfig(goal=goal, arm=spec.arms[0], **{field: normalized(field, value)})  # type: ignore[arg-type]
 
 
 def run_sweep(

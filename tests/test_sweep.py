@@ -411,3 +411,25 @@ def test_a_journal_with_a_garbled_line_still_gives_its_table(tmp_path: Path, sma
     journal.write_text("".join(lines[:4]) + '{"id": "abc", "sta\n' + "".join(lines[4:]))
     report = run_sweep(spec, tmp_path, engine=LocalEngine(workers=1), progress=False)
     assert report.ran == 0 and (tmp_path / RESULTS_FILE).read_bytes() == small_table
+
+
+def test_collisions_sweep_as_an_axis_and_their_default_keeps_every_id(tmp_path: Path) -> None:
+    """`--collisions off on` gives one row each, off as a bare `run --no-collisions`; the default (on) adds
+    nothing to a run's inputs, so sweeps made before the axis keep their ids; a bad word names the field."""
+    goal = ["-0.5", "0", "-0.05"]
+    status, _, _ = _cli(["sweep", "--out", str(tmp_path / "s"), "--goal", *goal, "--collisions", "off", "on",
+                         "--max-time", "1", "--workers", "1", "--no-progress"])  # fmt: skip
+    assert status == 0
+    rows = {row["collisions"]: row for row in _rows(tmp_path / "s" / RESULTS_FILE)}
+    assert set(rows) == {"False", "True"}
+    for word, flag in (("False", "--no-collisions"), ("True", "--collisions")):
+        status, out, _ = _cli(["run", "--goal", *goal, "--max-time", "1", flag, "--json"])
+        single = json.loads(out)
+        assert rows[word]["final_error_m"] == repr(single["final_error_m"])
+        assert rows[word]["min_distance_floor_m"] == ("" if single["min_distance_floor_m"] is None else
+                                                     repr(single["min_distance_floor_m"]))  # fmt: skip
+    default = next(build_spec({"goal": [[-0.5, 0.0, -0.05]], "params": {"max_time_s": [1.0]}}).runs())
+    assert rows["True"]["id"] == default.id
+    status, _, err = _cli(["sweep", "--out", str(tmp_path / "bad"), "--goal", *goal, "--collisions", "maybe"])
+    assert status == 2 and "--collisions" in err and "'on' or 'off'" in err
+    assert not (tmp_path / "bad").exists()
