@@ -449,7 +449,8 @@ def _with_obstacles(arm: ArmModel, obstacles: tuple[Obstacle, ...]) -> ArmModel:
         mujoco.mj_name2id(arm.model, mujoco.mjtObj.mjOBJ_GEOM, f"{OBSTACLE_GEOM_PREFIX}{i}")
         for i in range(len(obstacles))
     )
-    return dataclasses.replace(arm, obstacles=tuple(obstacles), obstacle_geoms=geoms, _variants={})
+    # Another set of obstacles is another set of pairs: none of the collision set-up made for ``arm`` carries over.
+    return dataclasses.replace(arm, obstacles=tuple(obstacles), obstacle_geoms=geoms, _variants={}, _separations={})
 
 
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
@@ -558,7 +559,7 @@ def _with_scene_obstacles(arm: ArmModel, where: str) -> ArmModel:
     )
     if not geoms:
         return arm
-    return dataclasses.replace(arm, obstacle_geoms=arm.obstacle_geoms + geoms, _variants={})
+    return dataclasses.replace(arm, obstacle_geoms=arm.obstacle_geoms + geoms, _variants={}, _separations={})
 
 
 def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None, obstacles: object = ()) -> ArmModel:

@@ -154,3 +154,16 @@ def test_fills_along_a_motion_read_what_mj_geomDistance_reads_while_asking_less(
         np.testing.assert_array_equal(rows.distance, np.where(reference < detect, reference, detect))
     assert (expected < detect).any()  # some pairs came within d_i
     assert asked < 0.1 * len(pairs) * len(q)  # measured: 5 %
+
+
+def test_an_arm_with_obstacles_gets_their_pairs_after_one_without(arm: ArmModel) -> None:
+    """The set-up kept per arm and process never carries an arm's pairs over to the same arm with obstacles."""
+    from iiwa_mj.model import load_arm
+    from iiwa_mj.obstacles import Obstacle
+
+    bare = run_pairs(arm, SAFETY_M)[0]
+    assert not any(p.kind == "obstacle" for p in bare)
+    with_sphere = load_arm(obstacles=(Obstacle("sphere", (0.5, 0.0, 0.4), (0.05,)),))
+    watched, proven = run_pairs(with_sphere, SAFETY_M)
+    obstacle = [p for p in watched if p.kind == "obstacle"] + [s.pair for s in proven if s.pair.kind == "obstacle"]
+    assert len(obstacle) == len(obstacle_pairs(with_sphere, with_sphere.obstacle_geoms)) > 0
