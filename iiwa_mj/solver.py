@@ -450,6 +450,7 @@ class IncrementSolver:
         self._status_val = raw.status_val
         self._x = np.array(raw.x, dtype=float)
         self._faces_checked = False  # the faces were measured on OSQP's answer, not this one
+        self._dist_excess = math.nan  # and so were the distance rows
         self._iterations = raw.iterations
         self._solve_time = raw.solve_time_s
 
@@ -503,7 +504,7 @@ class IncrementSolver:
             return self._secondary(z, excess, iterations, solve_time)
         if not p.distance_count:
             distance = -math.inf
-        elif clipped or self._full_ran:
+        elif clipped or self._full_ran or math.isnan(self._dist_excess):
             distance = p.distance_excess(z) * self._f
         else:
             distance = self._dist_excess * self._f  # the answer run() measured, unchanged

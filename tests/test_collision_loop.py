@@ -250,3 +250,29 @@ def test_a_recovery_still_moves_with_the_rows_on(arm: ArmModel) -> None:
     s = simulate(RunConfig(goal=goal, q0=q0, collisions=True), arm).summary
     assert s.status == "converged" and s.recoveries >= 1
     _assert_kept_apart(s)
+
+
+def test_an_injected_answer_is_measured_against_the_distance_rows_itself() -> None:
+    """An answer a fault puts in OSQP's place is measured against the rows anew (not the one OSQP gave): a
+    step that breaks a row the free answer keeps reads as relaxed, by what it breaks."""
+    rng = np.random.default_rng(4)
+    tick = random_tick(rng)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(), None, 0.1, distance_rows=2)
+    problem.build(tick["tip"], tick["tool_axis"], tick["jac_pos"], tick["jac_rot"], tick["goal"], tick["q_cmd"])
+    free = IncrementSolver(problem).solve()
+    j = int(np.argmax(np.abs(free.dq)))  # the joint the free answer moves most
+    row = np.zeros((1, 7))
+    row[0, j] = np.sign(free.dq[j])
+    bound = np.array([abs(free.dq[j]) - 1e-4])  # the free answer keeps it by 0.1 mm
+    assert bound[0] > 0.0
+    problem.set_distance_rows(row, bound)
+
+    def fault(raw: object) -> object:  # the joint held still instead
+        x = raw.x.copy()
+        x[j] = 0.0
+        return raw._replace(x=x)
+
+    answer = IncrementSolver(problem, fault=fault).solve()
+    assert answer.ok and answer.dq[j] == 0.0
+    assert answer.distance_relaxed
+    assert answer.distance_excess_m == pytest.approx(bound[0], abs=1e-12)
