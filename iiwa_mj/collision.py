@@ -337,7 +337,9 @@ def _on_mocap(model: mujoco.MjModel, body: int) -> bool:
 _MODEL_FIELDS = (
     "geom_type", "geom_size", "geom_pos", "geom_quat", "geom_bodyid", "geom_rbound", "geom_dataid",
     "body_pos", "body_quat", "body_parentid", "body_weldid", "body_jntadr", "body_jntnum", "body_mocapid",
-    "jnt_type", "jnt_pos", "jnt_axis", "jnt_qposadr", "qpos0", "mesh_vert", "mesh_vertadr", "mesh_vertnum",
+    "jnt_type", "jnt_pos", "jnt_axis", "jnt_qposadr", "jnt_limited", "jnt_range", "qpos0", "mesh_vert",
+    "mesh_vertadr", "mesh_vertnum", "geom_contype", "geom_conaffinity", "exclude_signature", "site_bodyid",
+    "names",
 )  # fmt: skip
 """What a pair's motion bound and its proof depend on in a model."""
 
@@ -358,7 +360,9 @@ def model_digest(arm: ArmModel) -> bytes:
     h = hashlib.sha1()
     for name in _MODEL_FIELDS:
         h.update(np.ascontiguousarray(getattr(model, name)).tobytes())
-    for values in (arm.joint_ids, arm.qpos_adr, arm.q_lower, arm.q_upper, arm.obstacle_geoms):
+    # Not the software limits: the proofs cover the model's ranges (separation), so copies with narrower
+    # limits (ArmModel.with_limits) share this memo and its digest rightly.
+    for values in (arm.joint_ids, arm.qpos_adr, arm.obstacle_geoms, (arm.tip_site_id,)):
         h.update(np.asarray(values, dtype=float).tobytes())
     digest = h.digest()
     memo[("digest",)] = digest
@@ -617,6 +621,10 @@ class DistanceRows:
             self._travel = travel
         self._q_last = q
         travel = self._travel
+        if not travel < math.inf:  # a joint angle not finite: no bound holds, so ask every pair from here on
+            self._travel = travel = 0.0
+            self._schedule.clear()
+            self._asked = list(range(len(self.pairs)))
         schedule, asked = self._schedule, self._asked
         if not asked and (not schedule or travel < schedule[0][0]):  # no pair can be within d_i yet
             self._candidates = asked
@@ -783,10 +791,10 @@ class CollisionGuard:
     the nearest acting ones (at most the problem's slots) and writes them into
     the problem with their bounds taken where the arm is headed: the servos
     lag the command by ``tau`` (``servo_lag_s``), so a pair closing at
-    ``ddot = n . (J_b - J_a) qdot`` is, in effect, ``tau ddot`` nearer than it
-    is, and the bound is ``-xi (d + tau ddot - d_s) / (d_i - d_s)``, as the
-    fixture takes the tip where it is headed. Headed inside ``d_s``
-    (``d' = d + tau ddot < d_s``) the bound is the steeper ``(dt /
+    ``ddot = n . (J_b - J_a) qdot`` is, in effect, nearer than it is, and the
+    bound is ``-xi (d' - d_s) / (d_i - d_s)`` with ``d' = d + HEADED_LAGS tau
+    ddot``, as the fixture takes the tip where it is headed. Headed inside
+    ``d_s`` (``d' < d_s``) the bound is the steeper ``(dt /
     RECOVERY_S) (d_s - d')``: position servos of finite stiffness sag further
     as the load on them grows (a folded arm swinging out over the floor), and
     the damper's own slope let such an arm sink 7 mm inside ``d_s`` before its
@@ -837,7 +845,7 @@ class CollisionGuard:
         self._lag = HEADED_LAGS * float(arm.servo_lag_s)
         self._coeffs = np.zeros((slots, n))
         self._lower = np.zeros(slots)
-        self._lag_scale = (self.rows.scale * self._lag).tolist()  # xi tau / (d_i - d_s) of each pair
+        self._lag_scale = (self.rows.scale * self._lag).tolist()  # xi HEADED_LAGS tau / (d_i - d_s) of each pair
         # Inside d_s the bound is min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) (d_s - d'): the damper's slope times this.
         self._recovery = np.maximum(1.0, min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) / self.rows.scale).tolist()
         self._safety = self.rows.safety_m
@@ -875,8 +883,8 @@ class CollisionGuard:
         count = len(chosen)
         coeffs = self._coeffs[:count]
         rows.coeffs.take(chosen, axis=0, out=coeffs, mode="clip")
-        # d + tau ddot: where the arm is headed. The fill's bound is -xi (d - d_s) / (d_i - d_s); this one's
-        # is that less xi tau ddot / (d_i - d_s), ddot = coeffs @ qdot.
+        # d' = d + HEADED_LAGS tau ddot: where the arm is headed. The fill's bound is -xi (d - d_s) / (d_i - d_s);
+        # this one's is that less xi HEADED_LAGS tau ddot / (d_i - d_s), ddot = coeffs @ qdot.
         lower = self._lower[:count]
         np.dot(coeffs, qdot, out=lower)
         lag_scale, fill_lower, recovery = self._lag_scale, rows._lower_list, self._recovery

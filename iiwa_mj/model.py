@@ -329,8 +329,8 @@ class ArmModel:
     _variants: dict[float, ArmModel] = dataclasses.field(default_factory=dict, compare=False, repr=False)
     _separations: dict[tuple[object, ...], object] = dataclasses.field(default_factory=dict, compare=False, repr=False)
     """The collision set-up made for this arm (:mod:`iiwa_mj.collision`, :mod:`iiwa_mj.separation`): its model's
-    digest, pair motions, proofs; shared with the copies that keep this model's geometry (another time step,
-    narrower limits, whose proofs still hold)."""
+    digest, pair motions, proofs; shared with the copies that keep this model's geometry and ranges (another
+    time step, narrower software limits: the proofs cover the model's ranges)."""
 
     def __post_init__(self) -> None:
         n = len(self.qpos_adr)

@@ -20,7 +20,9 @@ the pair keeps its row). ``d`` is ``mj_geomDistance``, exact for MuJoCo's
 primitives.
 
 The joint box is each joint's range widened by ``RANGE_MARGIN_RAD``: a
-servo can overshoot its command, and the proof must still hold there. Pairs
+servo can overshoot its command, and the proof must still hold there. The
+range is the model's own where the model limits the joint (the physics holds
+the joint there; a push can carry it past a software limit), else the arm's. Pairs
 that something other than the arm's hinges moves (a slide joint, a free
 body, a mocap body) are never proven: the bound above does not cover them.
 
@@ -83,6 +85,19 @@ class Separation:
     reason: str = ""
 
 
+def _ranges(arm: ArmModel, index: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The joints' ranges a proof covers: the model's own where it limits the joint (the physics holds a joint
+    there, as it does not at a software limit: a push can carry the arm past one), else the arm's."""
+    model = arm.model
+    lower = np.array([float(arm.q_lower[i]) for i in index])
+    upper = np.array([float(arm.q_upper[i]) for i in index])
+    for k, i in enumerate(index):
+        joint = int(arm.joint_ids[i])
+        if model.jnt_limited[joint]:
+            lower[k], upper[k] = (float(v) for v in model.jnt_range[joint])
+    return lower, upper
+
+
 class _Pair:
     """What the search of one pair needs: the joints between the geoms, their box and Lipschitz bounds."""
 
@@ -95,8 +110,9 @@ class _Pair:
             self.reason = f"{len(motion.joints)} joints between the geoms (at most {MAX_JOINTS} are searched)"
         self.index = list(motion.joints)
         self.lipschitz = list(motion.lipschitz)
-        lower = np.array([arm.q_lower[i] for i in self.index]) - RANGE_MARGIN_RAD
-        upper = np.array([arm.q_upper[i] for i in self.index]) + RANGE_MARGIN_RAD
+        lower, upper = _ranges(arm, self.index)
+        lower -= RANGE_MARGIN_RAD
+        upper += RANGE_MARGIN_RAD
         periodic = upper - lower > 2.0 * math.pi  # a hinge turned a whole turn repeats itself
         lower[periodic], upper[periodic] = -math.pi, math.pi
         self.lower, self.upper = lower, upper
@@ -123,6 +139,7 @@ class _Pair:
                         digest.update(np.ascontiguousarray(field[j]).tobytes())
                 body = int(model.body_parentid[body])
         digest.update(np.array([self.threshold_m, RANGE_MARGIN_RAD, MAX_EVALUATIONS], dtype=float).tobytes())
+        digest.update(np.ascontiguousarray(model.qpos0[self.qpos_adr]).tobytes())  # the ranges are in qpos terms
         digest.update(np.asarray(self.lower).tobytes() + np.asarray(self.upper).tobytes())
         return digest.digest()
 

@@ -167,3 +167,34 @@ def test_an_arm_with_obstacles_gets_their_pairs_after_one_without(arm: ArmModel)
     watched, proven = run_pairs(with_sphere, SAFETY_M)
     obstacle = [p for p in watched if p.kind == "obstacle"] + [s.pair for s in proven if s.pair.kind == "obstacle"]
     assert len(obstacle) == len(obstacle_pairs(with_sphere, with_sphere.obstacle_geoms)) > 0
+
+
+def test_proofs_cover_the_models_ranges_whatever_software_limits_came_first() -> None:
+    """A copy with narrower software limits (a push can carry a joint past those) proves over the model's
+    ranges, so set up first it leaves the full arm the same proofs as a fresh load."""
+    fresh = {s.pair for s in run_pairs(load_model(), SAFETY_M)[1]}
+    arm = load_model()
+    narrow = arm.with_limits(np.maximum(arm.q_lower, -0.1), np.minimum(arm.q_upper, 0.1))
+    assert {s.pair for s in run_pairs(narrow, SAFETY_M)[1]} == fresh
+    assert {s.pair for s in run_pairs(arm, SAFETY_M)[1]} == fresh
+
+
+def test_a_joint_angle_that_is_not_finite_has_every_pair_asked(arm: ArmModel) -> None:
+    """After a fill at a NaN pose the motion bound holds nothing: the next fill at a finite pose asks every
+    pair and reads mj_geomDistance's distances."""
+    pairs = run_pairs(arm, SAFETY_M)[0]
+    rows = DistanceRows(arm, pairs, safety_m=SAFETY_M, detect_m=0.12, gain_m=0.0005, self_detect_m=0.05)
+    data = mujoco.MjData(arm.model)
+    q = _box_q(arm, 1, seed=11)[0]
+    data.qpos[arm.qpos_adr] = q
+    mujoco.mj_fwdPosition(arm.model, data)
+    rows.fill(data)
+    data.qpos[arm.qpos_adr[0]] = np.nan
+    rows.fill(data)
+    data.qpos[arm.qpos_adr] = q
+    mujoco.mj_fwdPosition(arm.model, data)
+    rows.fill(data)
+    assert len(rows._candidates) == len(pairs)
+    detect = np.array([0.05 if p.kind == "self" else 0.12 for p in pairs])
+    expected = np.minimum(pair_distances(arm, pairs, q[None], 1.0)[0], detect)
+    np.testing.assert_array_equal(rows.distance, expected)
