@@ -352,7 +352,7 @@ def model_digest(arm: ArmModel) -> bytes:
     Two arms with the same digest have the same pairs, motions and proofs: set-up work is kept per
     process under it, so that a sweep whose runs each load the arm anew does it once.
     """
-    memo = arm._separations
+    memo = arm._setup
     digest = memo.get(("digest",))
     if isinstance(digest, bytes):
         return digest

@@ -327,10 +327,10 @@ class ArmModel:
     obstacles: tuple[Obstacle, ...] = ()
     obstacle_geoms: tuple[int, ...] = ()
     _variants: dict[float, ArmModel] = dataclasses.field(default_factory=dict, compare=False, repr=False)
-    _separations: dict[tuple[object, ...], object] = dataclasses.field(default_factory=dict, compare=False, repr=False)
-    """The collision set-up made for this arm (:mod:`iiwa_mj.collision`, :mod:`iiwa_mj.separation`): its model's
-    digest, pair motions, proofs; shared with the copies that keep this model's geometry and ranges (another
-    time step, narrower software limits: the proofs cover the model's ranges)."""
+    _setup: dict[tuple[object, ...], object] = dataclasses.field(default_factory=dict, compare=False, repr=False)
+    """Set-up derived from this arm once (the model's digest that :mod:`iiwa_mj.collision` keeps its work
+    under); shared with the copies that keep this model and its obstacles (another time step, narrower software
+    limits: the proofs cover the model's ranges), made afresh for another set of obstacles."""
 
     def __post_init__(self) -> None:
         n = len(self.qpos_adr)
@@ -450,7 +450,7 @@ def _with_obstacles(arm: ArmModel, obstacles: tuple[Obstacle, ...]) -> ArmModel:
         for i in range(len(obstacles))
     )
     # Another set of obstacles is another set of pairs: none of the collision set-up made for ``arm`` carries over.
-    return dataclasses.replace(arm, obstacles=tuple(obstacles), obstacle_geoms=geoms, _variants={}, _separations={})
+    return dataclasses.replace(arm, obstacles=tuple(obstacles), obstacle_geoms=geoms, _variants={}, _setup={})
 
 
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
@@ -559,7 +559,7 @@ def _with_scene_obstacles(arm: ArmModel, where: str) -> ArmModel:
     )
     if not geoms:
         return arm
-    return dataclasses.replace(arm, obstacle_geoms=arm.obstacle_geoms + geoms, _variants={}, _separations={})
+    return dataclasses.replace(arm, obstacle_geoms=arm.obstacle_geoms + geoms, _variants={}, _setup={})
 
 
 def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None, obstacles: object = ()) -> ArmModel:

@@ -1,9 +1,9 @@
 """Pairs of geoms proven to stay apart anywhere in the joint ranges: a branch and bound over the joints between them.
 
 Two links two apart on a serial arm (the iiwa's link 5 and link 7, say)
-often sit within a collision row's detection distance in every pose, yet
+often sit within a collision row's detection distance (in 40 % of random poses), yet
 their shapes can never come within the safety distance: the joint between
-them cannot fold them that far. A row for such a pair costs every tick and
+them cannot fold them that far. A row for such a pair costs every tick it acts on and
 protects nothing. This module proves it, once per pair, so that the rows
 watch only the pairs that can close.
 
@@ -26,10 +26,11 @@ the joint there; a push can carry it past a software limit), else the arm's. Pai
 that something other than the arm's hinges moves (a slide joint, a free
 body, a mocap body) are never proven: the bound above does not cover them.
 
-Results are kept on the arm (``ArmModel._separations``) and, per process,
-by the pair's geometry (the two geoms' shapes and placements, the chain of
-bodies and joints between them, the box and the threshold): a sweep's
-worker proves each pair once, whatever obstacles or tool each run adds.
+Results are kept per process by the pair's geometry (the two geoms' shapes
+and placements, the chain of bodies and joints between them, the box and the
+threshold): a sweep's worker proves each pair once, whatever obstacles or
+tool each run adds; :func:`run_pairs` keeps a whole model's answer by its
+digest on top of that.
 """
 
 from __future__ import annotations
@@ -188,27 +189,20 @@ def separation(arm: ArmModel, pair: CollisionPair, threshold_m: float) -> Separa
         threshold_m: The distance to prove [m].
 
     Returns:
-        The outcome; cached per process by the pair's geometry.
+        The outcome; kept per process by the pair's geometry.
     """
     threshold_m = float(threshold_m)
-    memo = arm._separations
-    known = memo.get((pair.geom1, pair.geom2, threshold_m))
-    if isinstance(known, Separation):
-        return known
     work = _Pair(arm, pair, threshold_m)
     if work.reason:
-        result = Separation(pair, False, threshold_m, math.nan, 0, work.reason)
-    else:
-        key = work.key(arm)
-        found = _cache.get(key)
-        if found is not None:
-            result = dataclasses.replace(found, pair=pair)
-        else:
-            result = work.search(arm)
-            if len(_cache) >= _CACHE_SIZE:
-                _cache.clear()
-            _cache[key] = result
-    memo[(pair.geom1, pair.geom2, threshold_m)] = result
+        return Separation(pair, False, threshold_m, math.nan, 0, work.reason)
+    key = work.key(arm)
+    found = _cache.get(key)
+    if found is not None:
+        return dataclasses.replace(found, pair=pair)
+    result = work.search(arm)
+    if len(_cache) >= _CACHE_SIZE:
+        _cache.clear()
+    _cache[key] = result
     return result
 
 

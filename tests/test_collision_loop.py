@@ -163,14 +163,20 @@ def test_random_goals_and_starts_never_bring_a_pair_closer_than_the_safety_dista
     assert checked >= 16
 
 
+def _built_problem(rng: np.random.Generator, slots: int) -> tuple[IncrementProblem, dict]:
+    """An increment problem with ``slots`` distance slots, built for a random tick at 500 Hz, no fixture; the tick."""
+    tick = random_tick(rng)
+    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(), None, 0.1, distance_rows=slots)
+    problem.build(tick["tip"], tick["tool_axis"], tick["jac_pos"], tick["jac_rot"], tick["goal"], tick["q_cmd"])
+    return problem, tick
+
+
 def test_the_full_qp_answer_keeps_every_distance_row() -> None:
     """With rows that the free answer breaks, the commanded answer keeps every row (to DISTANCE_TOLERANCE_M),
     stays in the box, and equals an independent solve of the same QP with the rows in."""
     rng = np.random.default_rng(3)
     for _ in range(20):
-        tick = random_tick(rng)
-        problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(), None, 0.1, distance_rows=4)
-        problem.build(tick["tip"], tick["tool_axis"], tick["jac_pos"], tick["jac_rot"], tick["goal"], tick["q_cmd"])
+        problem, tick = _built_problem(rng, 4)
         solver = IncrementSolver(problem)
         free = solver.solve()
         # Rows the free step breaks (it closes each pair twice as fast as allowed) and dq = 0 keeps: feasible.
@@ -203,9 +209,7 @@ def test_a_row_the_joint_box_cannot_keep_is_relaxed_alone() -> None:
     rng = np.random.default_rng(9)
     step = QDOT_MAX / 500
     for _ in range(10):
-        tick = random_tick(rng)
-        problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(), None, 0.1, distance_rows=4)
-        problem.build(tick["tip"], tick["tool_axis"], tick["jac_pos"], tick["jac_rot"], tick["goal"], tick["q_cmd"])
+        problem, tick = _built_problem(rng, 4)
         solver = IncrementSolver(problem)
         free = solver.solve()
         room = problem.upper[0] * step[0]  # the most joint 1 may turn this tick [rad]
@@ -256,9 +260,7 @@ def test_an_injected_answer_is_measured_against_the_distance_rows_itself() -> No
     """An answer a fault puts in OSQP's place is measured against the rows anew (not the one OSQP gave): a
     step that breaks a row the free answer keeps reads as relaxed, by what it breaks."""
     rng = np.random.default_rng(4)
-    tick = random_tick(rng)
-    problem = IncrementProblem(Q_LOWER, Q_UPPER, QDOT_MAX, 1 / 500, ObjectiveWeights(), None, 0.1, distance_rows=2)
-    problem.build(tick["tip"], tick["tool_axis"], tick["jac_pos"], tick["jac_rot"], tick["goal"], tick["q_cmd"])
+    problem, _ = _built_problem(rng, 2)
     free = IncrementSolver(problem).solve()
     j = int(np.argmax(np.abs(free.dq)))  # the joint the free answer moves most
     row = np.zeros((1, 7))

@@ -25,7 +25,7 @@ def _tight(arm: ArmModel) -> ArmModel:
     model = copy.copy(arm.model)
     model.opt.ccd_tolerance = 1e-10
     model.opt.ccd_iterations = 200
-    return dataclasses.replace(arm, model=model, _variants={}, _separations={})
+    return dataclasses.replace(arm, model=model, _variants={}, _setup={})
 
 
 def _box_q(arm: ArmModel, count: int, seed: int, margin: float = 0.0) -> np.ndarray:
