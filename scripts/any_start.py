@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_mj.engines import LocalEngine
-from iiwa_mj.sweep import RESULTS_FILE, build_spec, run_sweep
+from iiwa_mj.sweep.core import RESULTS_FILE, build_spec, run_sweep
+from iiwa_mj.sweep.engines import LocalEngine
 
 STATUSES = ("converged", "blocked", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
 LIMIT_TOLERANCE_RAD = 1e-9

@@ -23,16 +23,17 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from iiwa_mj.cli import main as cli_main
-from iiwa_mj.controller import Controller
+from iiwa_mj.arm.model import Q0, QDOT_MAX, ArmSpec, load_arm, load_model
+from iiwa_mj.arm.profile import load_profile
+from iiwa_mj.arm.sensor import Sensor
+from iiwa_mj.cli.main import main as cli_main
+from iiwa_mj.control.controller import Controller
+from iiwa_mj.control.fixture import sphere_fixture
+from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
-from iiwa_mj.fixture import sphere_fixture
-from iiwa_mj.measurement import Sensor
-from iiwa_mj.model import Q0, QDOT_MAX, ArmSpec, load_arm, load_model
-from iiwa_mj.problem import IncrementProblem, ObjectiveWeights
-from iiwa_mj.profile import load_profile
-from iiwa_mj.record import RECORD_FILE, SUMMARY_FILE
-from iiwa_mj.simulation import Push, RunConfig, simulate
+from iiwa_mj.sim.config import Push, RunConfig
+from iiwa_mj.sim.record import RECORD_FILE, SUMMARY_FILE
+from iiwa_mj.sim.simulate import simulate
 
 FILE = "{file}"
 """Stands for a file that exists, in CLI arguments (:func:`cli_result` makes one)."""

@@ -1,7 +1,7 @@
 """Does the built-in iiwa's collision geometry overlap itself where the real arm does not?
 
 Samples ``--configs`` joint configurations uniformly inside the joint limits
-(seeded) and, for every self pair of ``iiwa_mj.collision.default_pairs``
+(seeded) and, for every self pair of ``iiwa_mj.control.collision.default_pairs``
 (arm geoms on links at least two apart: a link and its parent meet at their
 joint and are left out; the base and link 1 are links 0 and 1, the tool rod
 belongs to link 7), measures the signed distance with ``mj_geomDistance``.
@@ -31,8 +31,8 @@ import sys
 
 import numpy as np
 
-from iiwa_mj.collision import default_pairs, links_apart, pair_distances
-from iiwa_mj.model import load_model
+from iiwa_mj.arm.model import load_model
+from iiwa_mj.control.collision.pairs import default_pairs, links_apart, pair_distances
 
 
 def main() -> int:

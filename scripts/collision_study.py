@@ -13,7 +13,7 @@ Every run is a normal run with the collision rows on (``collisions=True``, the
 other inputs the defaults), watched tick by tick:
 the smallest distance of each controlled kind of pair, measured apart from
 the rows: ``mj_geomDistance`` of every pair (those the rows leave out as
-proven apart, ``iiwa_mj.separation``, too) at the joint angles of every
+proven apart, ``iiwa_mj.control.collision.separation``, too) at the joint angles of every
 tick of the record; the ticks with a physics contact between an arm geom and
 the floor or an obstacle; and the joint limit and speed limit violations
 (from the record).
@@ -33,13 +33,14 @@ import time
 
 import numpy as np
 
-from iiwa_mj.collision import DEFAULT_SAFETY_M, arm_geoms, default_pairs, floor_geoms, obstacle_pairs, pair_distances
-from iiwa_mj.loop import ClosedLoop
-from iiwa_mj.model import BUILTIN_ARM, load_arm
-from iiwa_mj.obstacles import Obstacle
-from iiwa_mj.record import Recorder
-from iiwa_mj.simulation import RunConfig
-from iiwa_mj.sweep import goals_reachable, starts_random
+from iiwa_mj.arm.model import BUILTIN_ARM, load_arm
+from iiwa_mj.arm.obstacles import Obstacle
+from iiwa_mj.control.collision.guard import DEFAULT_SAFETY_M
+from iiwa_mj.control.collision.pairs import arm_geoms, default_pairs, floor_geoms, obstacle_pairs, pair_distances
+from iiwa_mj.sim.config import RunConfig
+from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.recorder import Recorder
+from iiwa_mj.sweep.core import goals_reachable, starts_random
 
 KINDS = ("reachable", "under-floor", "inside-arm", "behind-obstacle")
 TOLERANCE_M = 0.5e-3

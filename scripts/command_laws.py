@@ -1,16 +1,16 @@
 """Compare two command laws on the report's goals: integrated ``q_cmd += dq`` vs ``q_measured + dq``.
 
-The loop, the QP and its solver are the package's (:class:`iiwa_mj.loop.ClosedLoop`);
+The loop, the QP and its solver are the package's (:class:`iiwa_mj.sim.loop.ClosedLoop`);
 only what is sent to the position servos differs (``RunConfig.command_law``).
 Run: ``python scripts/command_laws.py``.
 """
 
 from __future__ import annotations
 
-from iiwa_mj.loop import ClosedLoop
-from iiwa_mj.model import load_model
-from iiwa_mj.scenarios import CLOSE_GOAL, FAR_GOAL
-from iiwa_mj.simulation import RunConfig
+from iiwa_mj.arm.model import load_model
+from iiwa_mj.sim.config import RunConfig
+from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.scenarios import CLOSE_GOAL, FAR_GOAL
 
 RATE_HZ = 500
 SECONDS = 10.0

@@ -23,9 +23,9 @@ import time
 import mujoco
 import numpy as np
 
-from iiwa_mj.collision import DistanceRows
-from iiwa_mj.model import Q0, load_model
-from iiwa_mj.separation import run_pairs
+from iiwa_mj.arm.model import Q0, load_model
+from iiwa_mj.control.collision.rows import DistanceRows
+from iiwa_mj.control.collision.separation import run_pairs
 
 SAFETY_M = 0.01
 GAIN_M = 0.001

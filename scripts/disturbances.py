@@ -17,10 +17,11 @@ import sys
 
 import numpy as np
 
-from iiwa_mj.model import load_model
-from iiwa_mj.record import CAPTURE_RADIUS_M
-from iiwa_mj.scenarios import SCENARIOS, scenario
-from iiwa_mj.simulation import Push, simulate
+from iiwa_mj.arm.model import load_model
+from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.sim.config import Push
+from iiwa_mj.sim.scenarios import SCENARIOS, scenario
+from iiwa_mj.sim.simulate import simulate
 
 DIRECTIONS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 FIXTURES = ("sphere", "none")

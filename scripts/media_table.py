@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_mj.metrics import run_metrics
-from iiwa_mj.record import RunRecord
-from iiwa_mj.scenarios import SCENARIOS
+from iiwa_mj.sim.record import RunRecord
+from iiwa_mj.sim.scenarios import SCENARIOS
+from iiwa_mj.view.metrics import run_metrics
 
 
 def main() -> None:

@@ -25,11 +25,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from iiwa_mj.media import MediaOptions, write_media
-from iiwa_mj.model import load_model
-from iiwa_mj.renderer import RunRenderer, gl_backend
-from iiwa_mj.scenarios import SCENARIOS
-from iiwa_mj.simulation import simulate
+from iiwa_mj.arm.model import load_model
+from iiwa_mj.sim.scenarios import SCENARIOS
+from iiwa_mj.sim.simulate import simulate
+from iiwa_mj.view.media import MediaOptions, write_media
+from iiwa_mj.view.renderer import RunRenderer, gl_backend
 
 FPS_FRAMES = 60
 """Frames drawn to measure the renderer's frame rate."""
@@ -61,7 +61,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="where the media go (default: a temporary folder)")
     args = parser.parse_args()
     backend = gl_backend()
-    import iiwa_mj.plots  # noqa: F401  (write_media imports it lazily: not inside the first timed round)
+    import iiwa_mj.view.plots  # noqa: F401  (write_media imports it lazily: not inside the first timed round)
 
     arm = load_model()
     options = MediaOptions()

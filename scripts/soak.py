@@ -1,10 +1,10 @@
 """Soak: a million control ticks with the goal moving every few seconds; limits, fixture, holds, memory, worst tick.
 
-Runs the package's closed loop (:class:`iiwa_mj.loop.ClosedLoop`, the loop
-:func:`iiwa_mj.simulation.simulate` runs) with an observer of its own instead
+Runs the package's closed loop (:class:`iiwa_mj.sim.loop.ClosedLoop`, the loop
+:func:`iiwa_mj.sim.simulate.simulate` runs) with an observer of its own instead
 of a record, so that memory stays flat however long it runs. Every ``--goal-period`` seconds
 the goal jumps to a new random reachable point (fixed seed): a goal source
-(:class:`iiwa_mj.loop.SteppedGoal`) the loop reads every tick, which puts the
+(:class:`iiwa_mj.sim.goals.SteppedGoal`) the loop reads every tick, which puts the
 3 mm fixture back on its approach rows.
 
 Each tick is checked as it happens:
@@ -39,11 +39,12 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_mj.loop import ClosedLoop, PhaseClock, SteppedGoal
-from iiwa_mj.model import load_model
-from iiwa_mj.record import CAPTURE_RADIUS_M
-from iiwa_mj.simulation import RunConfig
-from iiwa_mj.solver import Solution, TickStatus, hold_reason
+from iiwa_mj.arm.model import load_model
+from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.control.solver import Solution, TickStatus, hold_reason
+from iiwa_mj.sim.config import RunConfig
+from iiwa_mj.sim.goals import SteppedGoal
+from iiwa_mj.sim.loop import ClosedLoop, PhaseClock
 
 DEFAULT_TICKS = 1_000_000
 DEFAULT_RATE_HZ = 1000

@@ -16,8 +16,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from iiwa_mj.engines import LocalEngine, pool_worker_pids
-from iiwa_mj.sweep import build_spec, run_sweep
+from iiwa_mj.sweep.core import build_spec, run_sweep
+from iiwa_mj.sweep.engines import LocalEngine, pool_worker_pids
 
 
 def rss_kib(pid: int | str = "self") -> int:

@@ -28,8 +28,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from iiwa_mj.engines import LocalEngine
-from iiwa_mj.sweep import RESULTS_FILE, BatchResult, build_spec, run_row, run_sweep
+from iiwa_mj.sweep.core import RESULTS_FILE, BatchResult, build_spec, run_row, run_sweep
+from iiwa_mj.sweep.engines import LocalEngine
 
 ENGINES = ("loop", "local-1", "local-2", "ray")
 
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
             if name == "loop":
                 engine: object = _Loop()
             elif name == "ray":
-                from iiwa_mj.ray_engine import RayEngine
+                from iiwa_mj.sweep.ray_engine import RayEngine
 
                 engine = RayEngine(workers=2)
             else:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from iiwa_mj.model import ArmModel, load_model
-from iiwa_mj.scenarios import SCENARIOS
-from iiwa_mj.simulation import RunResult, simulate
+from iiwa_mj.arm.model import ArmModel, load_model
+from iiwa_mj.sim.scenarios import SCENARIOS
+from iiwa_mj.sim.simulate import RunResult, simulate
 
 SCENARIO_RATES_HZ = (200, 500, 1000)
 

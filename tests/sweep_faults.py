@@ -6,8 +6,8 @@ import os
 import signal
 from collections.abc import Sequence
 
-from iiwa_mj.engines import timed_batch
-from iiwa_mj.sweep import BatchResult, Run
+from iiwa_mj.sweep.core import BatchResult, Run
+from iiwa_mj.sweep.engines import timed_batch
 
 
 def kill_on(run_id: str, runs: Sequence[Run]) -> tuple[BatchResult, float]:

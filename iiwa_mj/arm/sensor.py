@@ -1,0 +1,118 @@
+"""What the controller sees each tick, read from the simulation state as sensors would give it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from iiwa_mj.arm.model import ArmModel
+
+
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """One tick's measured state, valid until the simulation next steps.
+
+    ``q``, ``qdot`` and ``tool_axis`` are read-only views into ``MjData``
+    (where the model lays the arm out contiguously) and ``tip``, ``jac_pos``
+    and ``jac_rot`` the sensor's own buffers, refilled by each read: copy what
+    you keep. ``tip`` is a copy so that measurement noise can be added to it
+    without touching the simulation.
+
+    Attributes:
+        q: Joint angles [rad], (7,).
+        qdot: Joint speeds [rad/s], (7,).
+        tip: Tool tip position in the world [m], (3,).
+        tool_axis: Tool axis ``R z`` in the world, unit, (3,).
+        jac_pos: Tip linear-velocity Jacobian ``Jp`` [m/rad], (3, 7).
+        jac_rot: Tip angular-velocity Jacobian ``Jr`` [1], (3, 7).
+    """
+
+    q: np.ndarray
+    qdot: np.ndarray
+    tip: np.ndarray
+    tool_axis: np.ndarray
+    jac_pos: np.ndarray
+    jac_rot: np.ndarray
+
+
+class Sensor:
+    """Reads a :class:`Measurement` from ``MjData``, copying as little as it can.
+
+    The data's position-dependent quantities must be current for its qpos
+    (after ``mj_step1``, ``mj_forward`` or ``mj_kinematics`` + ``mj_comPos``).
+    The measurement of the last ``MjData`` read is kept and refreshed.
+
+    Args:
+        arm: The loaded model.
+    """
+
+    def __init__(self, arm: ArmModel) -> None:
+        self._arm = arm
+        n = arm.nq
+        nv = arm.model.nv
+        dofs = np.asarray(arm.dof_adr)
+        # The arm's joints are the model's first dofs: the Jacobian buffers
+        # can then be the measurement's own (no copy). Otherwise copy columns.
+        self._direct = nv == n and bool(np.all(dofs == np.arange(n)))
+        self._qpos_slice = _as_slice(np.asarray(arm.qpos_adr))
+        self._dof_slice = _as_slice(dofs)
+        self._jacp_full = np.zeros((3, nv))
+        self._jacr_full = np.zeros((3, nv))
+        self._jac_pos = self._jacp_full if self._direct else np.zeros((3, n))
+        self._jac_rot = self._jacr_full if self._direct else np.zeros((3, n))
+        self._tip = np.zeros(3)
+        self._data: mujoco.MjData | None = None
+        self.measurement: Measurement | None = None
+        """The last measurement read (None before the first read)."""
+
+    def _bind(self, data: mujoco.MjData) -> None:
+        arm = self._arm
+        self._data = data
+        self._q = _readonly(data.qpos[self._qpos_slice]) if self._qpos_slice is not None else np.zeros(arm.nq)
+        self._qdot = _readonly(data.qvel[self._dof_slice]) if self._dof_slice is not None else np.zeros(arm.nq)
+        self._tip_src = data.site_xpos[arm.tip_site_id]
+        # Column z of the row-major 3x3 site rotation: entries 2, 5, 8.
+        axis = _readonly(data.site_xmat[arm.tip_site_id][2::3])
+        self.measurement = Measurement(self._q, self._qdot, self._tip, axis, self._jac_pos, self._jac_rot)
+
+    def read(self, data: mujoco.MjData) -> Measurement:
+        """Fills and returns the measurement from ``data``: state, then Jacobians."""
+        self.read_state(data)
+        return self.read_jacobians(data)
+
+    def read_state(self, data: mujoco.MjData) -> Measurement:
+        """Refreshes the joint state, tip and tool axis (not the Jacobians)."""
+        if data is not self._data:
+            self._bind(data)
+        if self._qpos_slice is None:
+            np.take(data.qpos, self._arm.qpos_adr, out=self._q)
+        if self._dof_slice is None:
+            np.take(data.qvel, self._arm.dof_adr, out=self._qdot)
+        self._tip[:] = self._tip_src
+        return self.measurement  # type: ignore[return-value]
+
+    def read_jacobians(self, data: mujoco.MjData) -> Measurement:
+        """Fills the tip Jacobians ``Jp`` and ``Jr`` (``mj_jacSite``)."""
+        arm = self._arm
+        if data is not self._data:
+            self._bind(data)
+        mujoco.mj_jacSite(arm.model, data, self._jacp_full, self._jacr_full, arm.tip_site_id)
+        if not self._direct:
+            np.take(self._jacp_full, arm.dof_adr, axis=1, out=self._jac_pos)
+            np.take(self._jacr_full, arm.dof_adr, axis=1, out=self._jac_rot)
+        return self.measurement  # type: ignore[return-value]
+
+
+def _readonly(view: np.ndarray) -> np.ndarray:
+    view.setflags(write=False)
+    return view
+
+
+def _as_slice(index: np.ndarray) -> slice | None:
+    """The contiguous range ``index`` covers, or None."""
+    lo = int(index[0])
+    if np.array_equal(index, np.arange(lo, lo + len(index))):
+        return slice(lo, lo + len(index))
+    return None

@@ -1,0 +1,1 @@
+"""The control tick's benchmark, its report, and the mink peer."""

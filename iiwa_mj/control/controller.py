@@ -1,0 +1,258 @@
+"""The controller: measurement in, joint position command out, one tick at a time.
+
+Command law. The QP gives an increment ``dq`` toward a fraction ``g`` of the
+remaining tip error; the controller integrates it into the command,
+``q_cmd <- q_cmd + dq``, rather than commanding ``q_measured + dq``. Under
+gravity the position servos settle short of their command (about 0.012 rad on
+joint 2 at q0); a command rebuilt from the measurement each tick keeps that
+sag, while the integrated command keeps moving until the *measured* tip is at
+the goal, so it carries no steady-state error. With ``g = gain * dt`` well below
+one the loop is slower than the servos, so it does not overshoot.
+
+The other law, ``q_cmd <- q_measured + dq`` (``command_law="measured"``), is
+kept for the comparison in ``scripts/command_laws.py``.
+
+A transfer (:meth:`Controller.start_transfer`, the loop's recovery from a
+stall, :mod:`iiwa_mj.control.recovery`) replaces the QP for a while: the command moves
+along the straight line in joint space to a given pose, every joint at most a
+step (``qdot_max dt``) a tick and all arriving together, then the QP takes
+over again (at once if the measured tip comes within ``TRANSFER_HANDOVER_M`` of
+the goal on the way). The line lies inside the joint box, as its ends do. Its speed
+ramps up and down over ``TRANSFER_RAMP_S`` (a trapezoid: constant
+acceleration, ``v = min(1, t / T, sqrt(2 d / T))`` of the fastest joint's
+limit, ``d`` the distance left in seconds at full speed): a command that
+stopped dead at full speed would leave the lagging servos to carry the tip
+through the goal and out of the fixture's sphere before it could capture it.
+Where the tip is headed (``t + tau Jp qdot``, as for the fixture) within
+``TRANSFER_SLOW_M`` of the goal it also slows in proportion to the distance
+(down to ``TRANSFER_MIN_SHARE``), for the same reason.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.sensor import Measurement
+from iiwa_mj.control.fixture import SphereFixture
+from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.control.solver import AnswerFault, IncrementSolver, Solution, TickStatus
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.validation import finite_vector, within_limits
+
+TRANSFER_RAMP_S = 0.3
+"""Time a transfer takes to reach full speed, and to stop from it [s] (about three servo lags)."""
+
+TRANSFER_SLOW_M = 0.1
+"""Within this distance of the goal [m] (of where the tip is headed, ``t + tau Jp qdot``) a transfer slows
+in proportion ..."""
+
+TRANSFER_MIN_SHARE = 0.02
+"""... down to this share of its speed, so that the servos' lag carries the tip no more than a few mm."""
+
+TRANSFER_HANDOVER_M = 3e-3
+"""A transfer whose tip comes this close to the goal [m] (the fixture's radius) hands over to the QP at
+once: slowly, inside the sphere, where the fixture captures the tip and keeps it."""
+
+COMMAND_LAWS = ("integrated", "measured")
+"""Accepted command laws: ``q_cmd += dq`` (the default) or ``q_cmd = q_measured + dq``."""
+
+try:  # The ufunc under np.clip: np.clip's Python layer costs four times the clip of 7 numbers.
+    from numpy._core.umath import clip as _clip
+except ImportError:  # pragma: no cover - a numpy that keeps it elsewhere
+    _clip = np.clip
+
+
+class Controller:
+    """Holds the command, the problem and its solver for one run.
+
+    Args:
+        arm: The loaded model (limits).
+        dt: Control period [s].
+        weights: Objective weights.
+        goal: Tip goal in the world [m], (3,).
+        q_cmd0: Initial command [rad], (n,), inside the joint limits.
+        first: The measurement at the first tick, used to set the solver up.
+        fixture: The 3 mm virtual fixture's polytope, or None.
+        solver_settings: Overrides of the OSQP settings.
+        solver_fault: For fault-injection tests: a replacement of OSQP's raw
+            answer each tick (:data:`iiwa_mj.control.solver.AnswerFault`); None in use.
+        secondary_fault: The same for stage 2's raw answers.
+        distance_rows: Distance-row slots of the QP (:mod:`iiwa_mj.control.collision`,
+            set each tick by a :class:`~iiwa_mj.control.collision.CollisionGuard`); 0: none.
+        command_law: 'integrated' (``q_cmd += dq``) or 'measured'
+            (``q_cmd = q_measured + dq``, the QP's position limits then taken
+            from the measured angles).
+
+    Raises:
+        InvalidInputError: If ``goal`` is not 3 finite numbers (field 'goal'),
+            ``q_cmd0`` is not n finite numbers inside the joint limits
+            (field 'q_cmd0'), or the command law is unknown.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        dt: float,
+        weights: ObjectiveWeights,
+        goal: np.ndarray,
+        q_cmd0: np.ndarray,
+        first: Measurement,
+        fixture: SphereFixture | None = None,
+        solver_settings: dict[str, object] | None = None,
+        solver_fault: AnswerFault | None = None,
+        command_law: str = "integrated",
+        secondary_fault: AnswerFault | None = None,
+        distance_rows: int = 0,
+    ) -> None:
+        if command_law not in COMMAND_LAWS:
+            raise InvalidInputError("command_law", f"{command_law!r}; accepted: one of {list(COMMAND_LAWS)}")
+        self.integrated = command_law == "integrated"
+        if not self.integrated:  # instance attributes: the default law keeps its plain methods, no branch a tick
+            self.build = self._build_measured  # type: ignore[method-assign]
+            self.apply = self._apply_measured  # type: ignore[method-assign]
+        goal = finite_vector(goal, "goal", 3, "m")
+        q_cmd0 = finite_vector(q_cmd0, "q_cmd0", arm.nq, "rad")
+        within_limits(q_cmd0, arm.q_lower, arm.q_upper, "q_cmd0", arm.joint_names)
+        self.goal = goal
+        self._q_cmd = q_cmd0.copy()
+        self._q_cmd_view = self._q_cmd.view()
+        self._q_cmd_view.setflags(write=False)
+        self.problem = IncrementProblem(
+            arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s, distance_rows
+        )
+        self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
+        self._base = self._q_cmd  # what the increment is added to: the command, or the measured angles
+        self.build(first)
+        self.solver = IncrementSolver(self.problem, solver_settings, solver_fault, secondary_fault)
+        self._transfer: np.ndarray | None = None
+        self._transfer_tick = 0
+        self._ramp_ticks = max(1.0, TRANSFER_RAMP_S / dt)
+        self._step_max = self.problem.scale
+        self.transfer_ticks = 0
+        """Ticks commanded by a transfer so far."""
+
+    @property
+    def q_cmd(self) -> np.ndarray:
+        """The position commanded now [rad], (n,), read-only view."""
+        return self._q_cmd_view
+
+    def set_goal(self, goal: np.ndarray) -> None:
+        """Moves the goal; the fixture goes back to its approach rows unless the goal stayed put.
+
+        Raises:
+            InvalidInputError: If ``goal`` is not 3 finite numbers; the old goal is kept.
+        """
+        new = finite_vector(goal, "goal", 3, "m")
+        if np.array_equal(new, self.goal):
+            return
+        self.goal[:] = new
+        self.problem.reset_capture()
+
+    def build(self, meas: Measurement) -> None:
+        """Builds this tick's QP from the measurement and the current command."""
+        # within_a_step: the command moves only through apply(), by at most a step.
+        self.problem.build(
+            meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, within_a_step=True
+        )
+
+    def _build_measured(self, meas: Measurement) -> None:
+        """:meth:`build` under the measured law: the limits are taken from the measured angles."""
+        self._base = np.clip(meas.q, self._q_lower, self._q_upper)
+        self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._base, meas.qdot)
+
+    def apply(self, solution: Solution) -> Solution:
+        """Integrates a valid increment into the command; a held answer leaves it.
+
+        Returns:
+            ``solution``, for chaining.
+        """
+        if solution.ok:
+            q_cmd = self._q_cmd
+            q_cmd += solution.dq
+            # The answer was clipped onto the bounds in z; this keeps rounding
+            # in s * z from stepping past a limit by an ulp.
+            _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
+        return solution
+
+    def _apply_measured(self, solution: Solution) -> Solution:
+        """:meth:`apply` under the measured law: the command is the measured angles plus the increment."""
+        if solution.ok:
+            q_cmd = self._q_cmd
+            q_cmd[:] = self._base
+            q_cmd += solution.dq
+            _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
+        return solution
+
+    def step(self, meas: Measurement) -> Solution:
+        """Builds and solves this tick's QP and integrates a valid increment (or steps a transfer).
+
+        An answer that is not solved, not finite or out of bounds leaves the
+        command where it was (a hold).
+
+        Args:
+            meas: This tick's measurement.
+
+        Returns:
+            The checked solution; its ``dq`` is what was added to the command.
+        """
+        if self._transfer is not None:
+            tip, goal = meas.tip.tolist(), self.goal.tolist()
+            error = math.dist(tip, goal)
+            if error > TRANSFER_HANDOVER_M:
+                # Where the tip is headed: the servos' lag carries it tau Jp qdot further.
+                ahead = (meas.jac_pos @ meas.qdot) * self.problem.servo_lag_s + meas.tip
+                solution = self._transfer_step(math.dist(ahead.tolist(), goal))
+                if solution is not None:
+                    return solution
+            self._end_transfer()  # inside the fixture's sphere, or at a distance row: the QP takes over now
+        self.build(meas)
+        return self.apply(self.solver.solve())
+
+    @property
+    def transferring(self) -> bool:
+        """Whether a transfer is under way (module docstring)."""
+        return self._transfer is not None
+
+    def start_transfer(self, q_target: np.ndarray) -> None:
+        """Moves the command to ``q_target`` [rad] along a straight line in joint space, then hands back to the QP.
+
+        Raises:
+            InvalidInputError: If ``q_target`` is not n finite numbers inside the
+                joint limits (field 'q_target').
+        """
+        q_target = finite_vector(q_target, "q_target", len(self._q_cmd), "rad")
+        within_limits(q_target, self._q_lower, self._q_upper, "q_target")
+        self._transfer = q_target.copy()
+        self._transfer_tick = 0
+
+    def _end_transfer(self) -> None:
+        self._transfer = None
+        self.problem.forget_box()  # the command moved without builds
+
+    def _transfer_step(self, error_m: float) -> Solution | None:
+        """The transfer's next command; None (nothing commanded) once a distance row acts.
+
+        Near a pair the collision rows keep apart the QP, and its rows, take over: the line ignores them.
+        """
+        if self.problem.distance_count:
+            return None
+        target = self._transfer
+        assert target is not None
+        q_cmd = self._q_cmd
+        dq = target - q_cmd
+        ratio = float(np.max(np.abs(dq) / self._step_max))  # ticks left at full speed
+        self._transfer_tick += 1
+        ramp = self._ramp_ticks
+        speed = min(1.0, self._transfer_tick / ramp, math.sqrt(2.0 * ratio / ramp))
+        speed *= max(TRANSFER_MIN_SHARE, min(1.0, error_m / TRANSFER_SLOW_M))
+        if ratio > speed:
+            dq *= speed / ratio  # every joint arrives together; the fastest moves speed steps
+        else:
+            self._end_transfer()  # there: the next tick builds the QP afresh
+        q_cmd += dq
+        _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
+        self.transfer_ticks += 1
+        return Solution(TickStatus.SOLVED, dq, "joint transfer", 0, 0.0)

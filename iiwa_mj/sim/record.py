@@ -1,0 +1,433 @@
+"""A run's per-tick record, its summary, and saving both (npz + JSON)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
+from iiwa_mj.control.solver import (
+    FIXTURE_TOLERANCE_M,
+    OSQP_STATUS_NAMES,
+    UNKNOWN_OSQP_STATUS,
+    TickStatus,
+    hold_reason,
+)
+
+RUN_STATUSES = ("converged", "unreachable", "blocked", "joint_limits", "local_minimum", "time_limit")
+"""How a run can end (``RunSummary.status``); only 'converged' is converged."""
+
+_OSQP_SOLVED = next(code for code, name in OSQP_STATUS_NAMES.items() if name == "solved")
+
+RECORD_FILE = "record.npz"
+SUMMARY_FILE = "summary.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class RunRecord:
+    """Every control tick of a run, one row per tick, plus the state after the last.
+
+    Row k holds the measurement that tick k read and what it commanded.
+
+    Attributes:
+        t: Tick time [s], (N,).
+        q: Measured joint angles [rad], (N, 7).
+        qdot: Measured joint speeds [rad/s], (N, 7).
+        q_cmd: Command after the tick [rad], (N, 7).
+        dq: Increment added to the command [rad], (N, 7); zero on a hold.
+        tip: True tip [m], (N, 3).
+        tip_measured: Tip as the controller saw it (with any noise) [m], (N, 3).
+        error: True tip distance to the goal [m], (N,).
+        tool_axis: Measured tool axis, unit, (N, 3).
+        jac_pos: Tip linear Jacobian ``Jp`` the tick used [m/rad], (N, 3, 7).
+        jac_rot: Tip angular Jacobian ``Jr`` the tick used, (N, 3, 7).
+        status: :class:`TickStatus` code, (N,): 0 commanded, else held.
+        osqp_status: OSQP's status value, (N,) (``solver.OSQP_STATUS_NAMES``; 1 is solved).
+        iterations: OSQP iterations, (N,).
+        solve_time_s: OSQP's internal solve time [s], (N,).
+        fixture_excess_m: How far the commanded answer broke the worst fixture
+            face [m], (N,); <= 0 where none was broken (then only a bound:
+            -inf while the faces were off), 0 without a fixture.
+        q_cmd0: The command the servos held at the start [rad], (7,): the start
+            pose plus its static sag under gravity.
+        final_t: Time of the final measurement [s].
+        final_q: Joint angles at the end [rad], (7,).
+        final_tip: Tip at the end [m], (3,).
+        final_tool_axis: Tool axis at the end, (3,).
+        goal: The goal [m], (3,).
+        q_lower: Joint lower limits [rad], (7,).
+        q_upper: Joint upper limits [rad], (7,).
+        step_max: Largest allowed ``|dq|`` per tick, ``qdot_max dt`` [rad], (7,).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    q_cmd: np.ndarray
+    dq: np.ndarray
+    tip: np.ndarray
+    tip_measured: np.ndarray
+    error: np.ndarray
+    tool_axis: np.ndarray
+    jac_pos: np.ndarray
+    jac_rot: np.ndarray
+    status: np.ndarray
+    osqp_status: np.ndarray
+    iterations: np.ndarray
+    solve_time_s: np.ndarray
+    fixture_excess_m: np.ndarray
+    q_cmd0: np.ndarray
+    final_t: float
+    final_q: np.ndarray
+    final_tip: np.ndarray
+    final_tool_axis: np.ndarray
+    goal: np.ndarray
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    step_max: np.ndarray
+
+    @property
+    def ticks(self) -> int:
+        """Number of control ticks."""
+        return len(self.t)
+
+    @property
+    def final_error(self) -> float:
+        """Tip distance to the goal at the end [m]."""
+        return float(np.linalg.norm(self.final_tip - self.goal))
+
+    def active_bounds(self, tol_rad: float = 1e-9) -> np.ndarray:
+        """Which joint bound each tick's answer sat on, (N, 7) int8.
+
+        -1: at its lower bound, +1: at its upper bound, 0: free, where the
+        bound is the nearer of the speed limit and the position limit.
+        """
+        q_prev = self.q_cmd - self.dq
+        upper = np.minimum(self.step_max, self.q_upper - q_prev)
+        lower = np.maximum(-self.step_max, self.q_lower - q_prev)
+        active = np.zeros(self.dq.shape, dtype=np.int8)
+        active[self.dq >= upper - tol_rad] = 1
+        active[self.dq <= lower + tol_rad] = -1
+        return active
+
+    def errors_with_final(self) -> np.ndarray:
+        """Tip error at every tick and at the end [m], (N + 1,)."""
+        return np.append(self.error, self.final_error)
+
+    def save_npz(self, path: Path) -> None:
+        """Writes every field to ``path`` (numpy ``.npz``)."""
+        np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+
+    @classmethod
+    def load_npz(cls, path: Path) -> RunRecord:
+        """Reads a record written by :meth:`save_npz`.
+
+        A record saved before ``osqp_status`` was kept gets it from ``status``:
+        solved where commanded, ``UNKNOWN_OSQP_STATUS`` (counted as 'unknown') where held.
+        """
+        with np.load(path) as npz:
+            values = {f.name: npz[f.name] for f in dataclasses.fields(cls) if f.name in npz.files}
+        if "osqp_status" not in values:
+            solved = values["status"] == TickStatus.SOLVED
+            values["osqp_status"] = np.where(solved, _OSQP_SOLVED, UNKNOWN_OSQP_STATUS).astype(np.int8)
+        for name in ("final_t",):
+            values[name] = float(values[name])
+        return cls(**values)
+
+    def holds_by_reason(self) -> dict[str, int]:
+        """Held ticks counted by why (``solver.hold_reason``: OSQP's status name, 'not_finite', 'out_of_bounds')."""
+        held = np.flatnonzero(self.status != TickStatus.SOLVED)
+        counts: dict[str, int] = {}
+        for status, code in zip(self.status[held].tolist(), self.osqp_status[held].tolist(), strict=True):
+            reason = hold_reason(status, code)
+            counts[reason] = counts.get(reason, 0) + 1
+        return dict(sorted(counts.items()))
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSummary:
+    """The figures of a run that scripts rely on (``to_dict`` keys are stable).
+
+    Attributes:
+        status: How the run ended, one of :data:`RUN_STATUSES`: 'converged'
+            (tip within tolerance and at rest), 'unreachable' (stalled with the
+            goal beyond the arm's reach sphere), 'joint_limits' (stalled inside
+            it with joints on their limits: see ``limited_joints``),
+            'local_minimum' (stalled inside it with no joint on a limit),
+            'time_limit'. The stall rule, and the recovery tried before a
+            stall ends a run, are :mod:`iiwa_mj.sim.stop`'s and
+            :mod:`iiwa_mj.control.recovery`'s.
+        converged: ``status == 'converged'``.
+        ticks: Control ticks run.
+        sim_time_s: Simulated time at the end [s].
+        final_error_m: Tip distance to the goal at the end [m].
+        max_error_after_capture_m: Largest distance after the tip first came
+            within 3 mm [m]; None if it never did.
+        tilt_deg: Angle between the tool axis at the end and at the start [deg].
+        max_tilt_deg: Largest such angle over the run [deg].
+        min_limit_margin_rad: Smallest distance of any commanded joint angle
+            to its limit over the run [rad]; negative would be a violation.
+        max_speed_ratio: Largest ``|dq_i| / (qdot_max_i dt)`` over the run.
+        holds: Ticks whose answer was rejected and the command held.
+        holds_by_reason: ``holds`` split by reason (:meth:`RunRecord.holds_by_reason`);
+            its counts add up to ``holds``.
+        fixture: The fixture's description (radius, grid, rows, offset, inner
+            radius), or None when it was off.
+        fixture_slack_ticks: Ticks whose commanded answer broke a fixture face
+            by more than ``FIXTURE_TOLERANCE_M`` (the fixture gave way).
+        mean_iterations: Mean OSQP iterations per tick.
+        goal: The goal [m].
+        r: Axis weight.
+        rate_hz: Control rate [Hz].
+        best_error_m: Smallest tip distance to the goal over the run [m].
+        limited_joints: The joints commanded on a limit (within
+            ``progress.ON_LIMIT_RAD``) at the end.
+        recoveries: Recoveries started (transfers to a goal pose after a stall).
+        min_distance_floor_m: Smallest distance of a floor pair over the run
+            [m] (:mod:`iiwa_mj.control.collision`; the detection distance where none
+            came nearer); None with collisions off or no such pair.
+        min_distance_self_m: The same for the arm's own pairs.
+        min_distance_obstacle_m: The same for the obstacles' pairs.
+        distance_active_ticks: Ticks at which a distance row acted.
+        distance_relaxed_ticks: Ticks whose commanded answer broke a distance
+            row (its slack gave way to the joint limits).
+        separated_pairs: Pairs left unwatched because they are proven to stay
+            at least the safety distance apart anywhere in the joint ranges
+            (:mod:`iiwa_mj.control.collision.separation`); the minima above are over the others.
+    """
+
+    status: str
+    converged: bool
+    ticks: int
+    sim_time_s: float
+    final_error_m: float
+    max_error_after_capture_m: float | None
+    tilt_deg: float
+    max_tilt_deg: float
+    min_limit_margin_rad: float
+    max_speed_ratio: float
+    holds: int
+    holds_by_reason: dict[str, int]
+    fixture: dict[str, object] | None
+    fixture_slack_ticks: int
+    mean_iterations: float
+    goal: tuple[float, float, float]
+    r: float
+    rate_hz: float
+    best_error_m: float = math.inf
+    limited_joints: tuple[str, ...] = ()
+    recoveries: int = 0
+    min_distance_floor_m: float | None = None
+    min_distance_self_m: float | None = None
+    min_distance_obstacle_m: float | None = None
+    distance_active_ticks: int = 0
+    distance_relaxed_ticks: int = 0
+    separated_pairs: int = 0
+
+    def to_dict(self) -> dict[str, object]:
+        """The summary as JSON-ready builtins."""
+        return dataclasses.asdict(self)
+
+
+class SummaryAccumulator:
+    """The figures of :class:`RunSummary`, folded in a block of ticks at a time.
+
+    A run that keeps every tick folds its whole record once (:func:`summarize`);
+    one that keeps fewer rows folds each block of ticks as it fills, so that
+    its summary covers every tick while its memory holds only a block.
+
+    Args:
+        step_max: Largest allowed ``|dq|`` per tick [rad], (n,).
+        q_lower: Joint lower limits [rad], (n,).
+        q_upper: Joint upper limits [rad], (n,).
+    """
+
+    def __init__(self, step_max: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray) -> None:
+        self._step_max = step_max
+        self._q_lower = q_lower
+        self._q_upper = q_upper
+        self.ticks = 0
+        self._first_axis: np.ndarray | None = None
+        self._min_cosine = 1.0
+        self._captured = False
+        self._after_capture = -math.inf
+        self._margin = math.inf
+        self._speed_ratio = 0.0
+        self._iterations = 0
+        self._holds: dict[str, int] = {}
+        self._slack_ticks = 0
+        self._best_error = math.inf
+
+    def fold(
+        self,
+        error: np.ndarray,
+        tool_axis: np.ndarray,
+        q_cmd: np.ndarray,
+        dq: np.ndarray,
+        status: np.ndarray,
+        osqp_status: np.ndarray,
+        iterations: np.ndarray,
+        fixture_excess_m: np.ndarray,
+    ) -> None:
+        """Adds a block of consecutive ticks (rows of the record's arrays, in order)."""
+        if not len(error):
+            return
+        self.ticks += len(error)
+        self._fold_errors(error)
+        self._fold_axes(tool_axis)
+        self._margin = min(self._margin, float(min((q_cmd - self._q_lower).min(), (self._q_upper - q_cmd).min())))
+        self._speed_ratio = max(self._speed_ratio, float(np.max(np.abs(dq) / self._step_max)))
+        self._iterations += int(iterations.sum(dtype=np.int64))
+        held = np.flatnonzero(status != TickStatus.SOLVED)
+        for code, osqp_code in zip(status[held].tolist(), osqp_status[held].tolist(), strict=True):
+            reason = hold_reason(code, osqp_code)
+            self._holds[reason] = self._holds.get(reason, 0) + 1
+        self._slack_ticks += int(np.count_nonzero(fixture_excess_m > FIXTURE_TOLERANCE_M))
+
+    def _fold_errors(self, errors: np.ndarray) -> None:
+        self._best_error = min(self._best_error, float(errors.min()))
+        if self._captured:
+            self._after_capture = max(self._after_capture, float(errors.max()))
+            return
+        inside = np.flatnonzero(errors <= CAPTURE_RADIUS_M)
+        if inside.size:
+            self._captured = True
+            self._after_capture = float(errors[inside[0] :].max())
+
+    def _fold_axes(self, axes: np.ndarray) -> None:
+        if self._first_axis is None:
+            self._first_axis = np.array(axes[0], dtype=float)
+        cosines = axes @ self._first_axis
+        self._min_cosine = min(self._min_cosine, float(cosines.min()))
+
+    def summary(
+        self,
+        status: str,
+        final_t: float,
+        final_error_m: float,
+        final_tool_axis: np.ndarray,
+        goal: np.ndarray,
+        r: float,
+        rate_hz: float,
+        fixture: SphereFixture | None = None,
+        limited_joints: tuple[str, ...] = (),
+        recoveries: int = 0,
+        collisions: dict[str, object] | None = None,
+    ) -> RunSummary:
+        """The summary of the ticks folded so far and the state after the last.
+
+        ``collisions``: the collision figures, ``RunSummary``'s ``min_distance_*``
+        and ``distance_*_ticks`` keys (none with collisions off).
+
+        Raises:
+            ValueError: If ``status`` is not one of :data:`RUN_STATUSES`.
+        """
+        if status not in RUN_STATUSES:
+            raise ValueError(f"run status {status!r}; accepted: {list(RUN_STATUSES)}")
+        self._fold_errors(np.array([final_error_m]))
+        self._fold_axes(np.asarray(final_tool_axis, dtype=float)[None, :])
+        first = self._first_axis if self._first_axis is not None else np.asarray(final_tool_axis)
+        final_cosine = float(np.clip(np.asarray(final_tool_axis) @ first, -1.0, 1.0))
+        ticks = self.ticks
+        return RunSummary(
+            status=status,
+            converged=status == "converged",
+            ticks=ticks,
+            sim_time_s=float(final_t),
+            final_error_m=float(final_error_m),
+            max_error_after_capture_m=self._after_capture if self._captured else None,
+            tilt_deg=float(np.degrees(np.arccos(final_cosine))),
+            max_tilt_deg=float(np.degrees(np.arccos(np.clip(self._min_cosine, -1.0, 1.0)))),
+            min_limit_margin_rad=self._margin if ticks else math.inf,
+            max_speed_ratio=self._speed_ratio if ticks else 0.0,
+            holds=sum(self._holds.values()),
+            holds_by_reason=dict(sorted(self._holds.items())),
+            fixture=None if fixture is None else fixture.describe(),
+            fixture_slack_ticks=self._slack_ticks,
+            mean_iterations=self._iterations / ticks if ticks else 0.0,
+            goal=tuple(float(x) for x in goal),  # type: ignore[arg-type]
+            r=float(r),
+            rate_hz=float(rate_hz),
+            best_error_m=min(self._best_error, float(final_error_m)),
+            limited_joints=tuple(limited_joints),
+            recoveries=int(recoveries),
+            **(collisions or {}),  # type: ignore[arg-type]
+        )
+
+
+def summarize(
+    record: RunRecord, status: str, r: float, rate_hz: float, fixture: SphereFixture | None = None
+) -> RunSummary:
+    """Computes a run's summary from its record (every tick of it).
+
+    Args:
+        record: The run's record.
+        status: How the run ended.
+        r: Axis weight used.
+        rate_hz: Control rate used [Hz].
+        fixture: The fixture used, if any.
+
+    Returns:
+        The summary.
+
+    Raises:
+        ValueError: If ``status`` is not one of :data:`RUN_STATUSES`.
+    """
+    acc = SummaryAccumulator(record.step_max, record.q_lower, record.q_upper)
+    acc.fold(
+        record.error,
+        record.tool_axis,
+        record.q_cmd,
+        record.dq,
+        record.status,
+        record.osqp_status,
+        record.iterations,
+        record.fixture_excess_m,
+    )
+    return acc.summary(
+        status, record.final_t, record.final_error, record.final_tool_axis, record.goal, r, rate_hz, fixture
+    )
+
+
+def save_run(out_dir: Path, record: RunRecord, summary: RunSummary, config: dict[str, object]) -> None:
+    """Writes ``record.npz`` and ``summary.json`` (summary plus config) into ``out_dir``.
+
+    Both files are written to temporary names first and renamed, so a failure
+    leaves no half-written run behind.
+
+    Args:
+        out_dir: Folder to write into; created if missing.
+        record: The run's record.
+        summary: The run's summary.
+        config: The inputs of the run, stored beside the summary.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    payload = json.dumps({"summary": summary.to_dict(), "config": config}, indent=2) + "\n"
+    tmp_npz = _temp_path(out_dir, ".npz")
+    tmp_json = _temp_path(out_dir, ".json")
+    try:
+        record.save_npz(tmp_npz)
+        tmp_json.write_text(payload)
+        os.replace(tmp_npz, out_dir / RECORD_FILE)
+        os.replace(tmp_json, out_dir / SUMMARY_FILE)
+    finally:
+        for tmp in (tmp_npz, tmp_json):
+            tmp.unlink(missing_ok=True)
+
+
+def _temp_path(folder: Path, suffix: str) -> Path:
+    fd, name = tempfile.mkstemp(dir=folder, prefix=".partial-", suffix=suffix)
+    os.close(fd)
+    # mkstemp makes the file private (0600); the renamed result should have
+    # the mode any other file the user writes gets.
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(name, 0o666 & ~mask)
+    return Path(name)

@@ -1,0 +1,185 @@
+"""The recorder: the loop's observer that writes each tick's row and folds the summary."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from iiwa_mj.control.solver import (
+    Solution,
+)
+from iiwa_mj.sim.record import RunRecord, SummaryAccumulator
+
+if TYPE_CHECKING:
+    from iiwa_mj.sim.loop import ClosedLoop
+
+
+RECORD_ROWS: tuple[str, ...] = (
+    "t",
+    "q",
+    "qdot",
+    "q_cmd",
+    "dq",
+    "tip",
+    "tip_measured",
+    "error",
+    "tool_axis",
+    "jac_pos",
+    "jac_rot",
+    "status",
+    "osqp_status",
+    "iterations",
+    "solve_time_s",
+    "fixture_excess_m",
+)
+"""The per-tick fields of :class:`RunRecord`, in its order."""
+
+BLOCK_TICKS = 1024
+"""Rows a run that keeps fewer than every tick buffers before folding them into its summary."""
+
+SUMMARY_ONLY = 0
+"""``record_every`` of a run that keeps no rows, only its summary."""
+
+
+class Recorder:
+    """Writes each tick's row, keeps the rows its policy asks for, and sums every tick up.
+
+    The policy is ``every``: 1 keeps every tick (the run's whole record, as
+    :class:`RunRecord`); k > 1 keeps ticks 0, k, 2k, ...; 0 keeps none, only
+    the summary. The rows go into a preallocated block: with every tick kept,
+    the block is the whole run; otherwise it is :data:`BLOCK_TICKS` rows, folded
+    into the summary as it fills, so memory is bounded by the policy (the rows
+    kept) and not by the run's time limit.
+
+    Args:
+        every: The policy (above).
+        max_ticks: The run's most ticks.
+        n: Arm joints.
+        step_max: Largest allowed ``|dq|`` per tick [rad], (n,).
+        q_lower: Joint lower limits [rad], (n,).
+        q_upper: Joint upper limits [rad], (n,).
+        block_ticks: Block size when not every tick is kept.
+    """
+
+    def __init__(
+        self,
+        every: int,
+        max_ticks: int,
+        n: int,
+        step_max: np.ndarray,
+        q_lower: np.ndarray,
+        q_upper: np.ndarray,
+        block_ticks: int = BLOCK_TICKS,
+    ) -> None:
+        self.every = every
+        self._size = max_ticks if every == 1 else max(1, min(max_ticks, block_ticks))
+        size = self._size
+        shapes: dict[str, tuple[tuple[int, ...], type]] = {
+            "t": ((size,), float),
+            "q": ((size, n), float),
+            "qdot": ((size, n), float),
+            "q_cmd": ((size, n), float),
+            "dq": ((size, n), float),
+            "tip": ((size, 3), float),
+            "tip_measured": ((size, 3), float),
+            "error": ((size,), float),
+            "tool_axis": ((size, 3), float),
+            "jac_pos": ((size, 3, n), float),
+            "jac_rot": ((size, 3, n), float),
+            "status": ((size,), np.int8),
+            "osqp_status": ((size,), np.int8),
+            "iterations": ((size,), np.int32),
+            "solve_time_s": ((size,), float),
+            "fixture_excess_m": ((size,), float),
+        }
+        self.rows = {name: np.zeros(shape, dtype=dtype) for name, (shape, dtype) in shapes.items()}
+        (
+            self._t,
+            self._q,
+            self._qdot,
+            self._q_cmd,
+            self._dq,
+            self._tip,
+            self._tip_measured,
+            self._error,
+            self._tool_axis,
+            self._jac_pos,
+            self._jac_rot,
+            self._status,
+            self._osqp_status,
+            self._iterations,
+            self._solve_time,
+            self._excess,
+        ) = (self.rows[name] for name in RECORD_ROWS)
+        self._i = 0  # next row of the block
+        self._block_start = 0  # tick index of the block's first row
+        self._kept: dict[str, list[np.ndarray]] = {name: [] for name in RECORD_ROWS}
+        self.summary = SummaryAccumulator(step_max, q_lower, q_upper)
+
+    def start(self, loop: object) -> None:
+        """Nothing to do before the first tick (the loop's observer protocol)."""
+
+    def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
+        """Writes tick ``k``'s row: the measurement it read and what it commanded."""
+        meas = loop.meas
+        i = self._i
+        self._t[i] = loop.data.time
+        self._q[i] = meas.q
+        self._qdot[i] = meas.qdot
+        self._q_cmd[i] = loop.controller.q_cmd
+        self._dq[i] = solution.dq
+        self._tip[i] = loop.true_tip
+        self._tip_measured[i] = meas.tip
+        self._error[i] = loop.error
+        self._tool_axis[i] = meas.tool_axis
+        self._jac_pos[i] = meas.jac_pos
+        self._jac_rot[i] = meas.jac_rot
+        self._status[i] = solution.status
+        self._osqp_status[i] = solution.osqp_code
+        self._iterations[i] = solution.iterations
+        self._solve_time[i] = solution.solve_time_s
+        self._excess[i] = solution.fixture_excess_m
+        i += 1
+        if i == self._size and self.every != 1:
+            self._flush(i)
+            i = 0
+        self._i = i
+
+    def finish(self, loop: object) -> None:
+        """Nothing to do at the end: :meth:`record` is called by the run's owner."""
+
+    def _flush(self, m: int) -> None:
+        """Folds the block's first ``m`` rows into the summary and keeps the policy's rows of them."""
+        rows = self.rows
+        self.summary.fold(*(rows[name][:m] for name in _SUMMARY_ROWS))
+        if self.every > 1:
+            first = (-self._block_start) % self.every
+            for name in RECORD_ROWS:
+                self._kept[name].append(rows[name][first : m : self.every].copy())
+        self._block_start += m
+
+    def record(self, **state: object) -> RunRecord | None:
+        """The rows kept, with the state after the last tick (``RunRecord``'s other fields); None when none are.
+
+        Folds what is left of the block into the summary: call once, at the end.
+        """
+        m = self._i
+        if self.every == 1:
+            rows = {name: self.rows[name][:m].copy() for name in RECORD_ROWS}
+            self.summary.fold(*(rows[name] for name in _SUMMARY_ROWS))
+            self._i = 0
+            return RunRecord(**rows, **state)  # type: ignore[arg-type]
+        self._flush(m)
+        self._i = 0
+        if self.every == SUMMARY_ONLY:
+            return None
+        kept = {
+            name: np.concatenate(self._kept[name]) if self._kept[name] else self.rows[name][:0].copy()
+            for name in RECORD_ROWS
+        }
+        return RunRecord(**kept, **state)  # type: ignore[arg-type]
+
+
+_SUMMARY_ROWS = ("error", "tool_axis", "q_cmd", "dq", "status", "osqp_status", "iterations", "fixture_excess_m")
+"""The rows :meth:`SummaryAccumulator.fold` takes, in its order."""

@@ -1,0 +1,162 @@
+"""``simulate``: one run of the closed loop with a recorder, turned into a ``RunResult``."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import numpy as np
+
+from iiwa_mj.arm.model import (
+    ArmModel,
+)
+from iiwa_mj.control.solver import AnswerFault
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.sim.config import RunConfig
+from iiwa_mj.sim.goals import GoalSource
+from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.record import RunRecord, RunSummary
+from iiwa_mj.sim.recorder import Recorder
+from iiwa_mj.sim.stop import distance_beyond_reach
+
+logger = logging.getLogger(__name__)
+
+
+def _collision_figures(loop: ClosedLoop) -> dict[str, object] | None:
+    """The run's collision figures for its summary (``RunSummary.min_distance_*``), or None with collisions off."""
+    guard = loop.guard
+    if guard is None:
+        return None
+    minima = guard.minima()
+    return {
+        "min_distance_floor_m": minima["floor"],
+        "min_distance_self_m": minima["self"],
+        "min_distance_obstacle_m": minima["obstacle"],
+        "distance_active_ticks": guard.active_ticks,
+        "distance_relaxed_ticks": guard.relaxed_ticks,
+        "separated_pairs": len(guard.separated),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """A finished run.
+
+    Attributes:
+        config: Its inputs.
+        record: The ticks its ``record_every`` kept (every tick by default),
+            or None when it kept only the summary.
+        summary: Its figures, over every tick.
+    """
+
+    config: RunConfig
+    record: RunRecord | None
+    summary: RunSummary
+
+
+def simulate(
+    config: RunConfig,
+    arm: ArmModel | None = None,
+    *,
+    goal: GoalSource | None = None,
+    solver_fault: AnswerFault | None = None,
+) -> RunResult:
+    """Runs the closed loop until the tip is at the goal and at rest, it stalls, or the time limit.
+
+    Each control tick reads the measured state (after ``mj_step1``), solves the
+    increment QP, integrates a valid answer into the position command, and
+    completes the physics step (``mj_step2``); the remaining physics steps to
+    the next tick follow with ``mj_step`` (:mod:`iiwa_mj.sim.loop`). A run with
+    measurement noise or a push does not stop at convergence (nor on a
+    stall): it goes on to ``max_time_s`` so that the disturbance and the
+    recovery are in the record. Errors are measured on the true tip, whatever
+    the controller saw.
+
+    How a run ends (``RunSummary.status``): ``converged`` (within
+    ``tolerance_m`` and at rest), ``unreachable``, ``joint_limits`` or
+    ``local_minimum`` (the stall rule of :mod:`iiwa_mj.sim.stop`: no longer
+    getting closer, after the recovery of :mod:`iiwa_mj.control.recovery` was tried;
+    beyond the reach sphere, with joints on their limits, or neither), or
+    ``time_limit``.
+
+    A tick whose answer is refused holds the last command (see
+    :meth:`iiwa_mj.control.solver.IncrementSolver.check`); the record keeps its
+    status and OSQP's, and the summary counts holds by reason.
+
+    Args:
+        config: The run's inputs.
+        arm: The config's arm loaded with ``config.tip_offset``; loaded here
+            if None. ``config``'s software joint limits, if any, are applied
+            to it. Never changed: a run at another physics step uses a copy.
+        goal: A goal source read every tick; a fixed ``config.goal`` if None.
+        solver_fault: For fault-injection tests: a replacement of OSQP's raw
+            answer each tick (:data:`iiwa_mj.control.solver.AnswerFault`).
+
+    Returns:
+        The run's config, record and summary.
+
+    Raises:
+        InvalidInputError: If the start pose is outside the arm's joint
+            limits, or ``arm`` is another arm or has another tip offset than
+            ``config``.
+        SimulationError: If MuJoCo warned (its bad-state warnings come with a
+            silent reset of the state, which this turns into an error) or the
+            state was not finite; the message names the warning and the time.
+    """
+    if arm is None:
+        arm = config.load_arm()
+    elif arm.obstacles != config.obstacles:
+        raise InvalidInputError(
+            "arm", f"loaded with {len(arm.obstacles)} obstacles; accepted: the config's {len(config.obstacles)}"
+        )
+    elif arm.spec != config.arm:
+        raise InvalidInputError("arm", f"loaded as {arm.spec.name!r}; accepted: the config's arm {config.arm.name!r}")
+    elif not np.allclose(arm.tip_offset, config.tip_offset):
+        raise InvalidInputError(
+            "arm", f"loaded with tip_offset {arm.tip_offset.tolist()}; accepted: the config's {list(config.tip_offset)}"
+        )
+    arm = config.arm_limits(arm)
+    loop = ClosedLoop(config, arm, goal, solver_fault=solver_fault)
+    beyond = distance_beyond_reach(arm, loop.goal.position)
+    if beyond > 0.0:
+        logger.info(
+            "goal %s is %.3f m beyond the arm's reach (%.3f m from the shoulder)", config.goal, beyond, arm.reach_m
+        )
+    recorder = Recorder(config.record_every, loop.max_ticks, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
+    loop.observers = (recorder,)
+    end = loop.run()
+    meas = loop.meas
+    assert meas is not None and loop.q_cmd0 is not None  # set by run()
+    goal_now = np.array(loop.controller.goal)  # type: ignore[union-attr]
+    record = recorder.record(
+        q_cmd0=loop.q_cmd0,
+        final_t=float(loop.data.time),
+        final_q=meas.q.copy(),
+        final_tip=loop.true_tip.copy(),
+        final_tool_axis=meas.tool_axis.copy(),
+        goal=goal_now,
+        q_lower=np.array(arm.q_lower),
+        q_upper=np.array(arm.q_upper),
+        step_max=arm.qdot_max * config.dt,
+    )
+    summary = recorder.summary.summary(
+        end.status,
+        float(loop.data.time),
+        float(np.linalg.norm(loop.true_tip - goal_now)),
+        meas.tool_axis,
+        goal_now,
+        config.r,
+        config.rate_hz,
+        config.fixture_polytope(),
+        end.limited_joints,
+        end.recoveries,
+        _collision_figures(loop),
+    )
+    logger.info(
+        "run %s after %d ticks, %.3f s: error %.3g m",
+        end.status,
+        summary.ticks,
+        summary.sim_time_s,
+        summary.final_error_m,
+    )
+    return RunResult(config=config, record=record, summary=summary)

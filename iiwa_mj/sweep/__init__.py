@@ -1,0 +1,1 @@
+"""Studies of many runs: sweep specs and files, rows, the journal, the engines (local, Ray) and plots."""

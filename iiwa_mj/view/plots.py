@@ -1,0 +1,161 @@
+"""Figures of a run (matplotlib, Agg, no display): error and manipulability over ticks, final ellipsoids."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+from mpl_toolkits.mplot3d import Axes3D
+
+from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.sim.record import RunRecord
+from iiwa_mj.view.metrics import Manipulability, RunMetrics
+
+logger = logging.getLogger(__name__)
+
+LINEAR_COLOR = "#2660f2"
+ANGULAR_COLOR = "#f28c1a"
+DPI = 100
+
+
+def _new_figure(width_in: float, height_in: float) -> Figure:
+    # A bare Figure with its own Agg canvas: no pyplot, so no global backend
+    # switch and no figure left open in a registry. Fixed margins rather than
+    # constrained layout, which costs a third of the figure's time.
+    figure = Figure(figsize=(width_in, height_in), dpi=DPI)
+    FigureCanvasAgg(figure)
+    return figure
+
+
+# Labels are plain text: mathtext would parse each one with pyparsing, which
+# cost a quarter of a second a figure.
+
+
+def _plain(value: float, _position: object = None) -> str:
+    return f"{value:g}"
+
+
+def minor_log_label(ax: object, value: float) -> str:
+    """The label of a minor tick at ``value`` on the log y axis ``ax``: its value within a decade, else none."""
+    low, high = ax.get_ylim()  # type: ignore[attr-defined]
+    return _plain(value) if high < 10.0 * low else ""
+
+
+def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> Figure:
+    """Distance error (log axis), isotropy and condition number against tick, linear and angular.
+
+    Args:
+        record: The run.
+        metrics: Its per-tick metrics (:func:`iiwa_mj.view.metrics.run_metrics`).
+        title: Figure title (the scenario's name, say).
+
+    Returns:
+        The figure (save it with ``savefig``).
+    """
+    figure = _new_figure(7.0, 7.5)
+    figure.subplots_adjust(left=0.12, right=0.97, top=0.94, bottom=0.07, hspace=0.1)
+    ax_err, ax_iso, ax_cond = figure.subplots(3, 1, sharex=True)
+    ticks = np.arange(record.ticks + 1)
+    errors_mm = np.maximum(record.errors_with_final() * 1e3, 1e-6)
+    ax_err.semilogy(ticks, errors_mm, color="k", lw=1.2, label="tip error")
+    ax_err.axhline(CAPTURE_RADIUS_M * 1e3, color="tab:green", ls="--", lw=1, label="3 mm")
+    # Decades as plain numbers (0.1, 1, 10), and minor ticks labelled only
+    # when the axis spans less than a decade: the log axis's default labels
+    # are mathtext, which cost a fifth of the figure.
+    ax_err.yaxis.set_major_formatter(FuncFormatter(_plain))
+    ax_err.yaxis.set_minor_formatter(FuncFormatter(lambda value, _: minor_log_label(ax_err, value)))
+    ax_err.set_ylabel("distance error [mm]")
+    ax_err.legend(loc="upper right", fontsize=8)
+    ax_err.grid(True, which="both", alpha=0.3)
+
+    tick_rows = np.arange(record.ticks)
+    for ax, field, label in (
+        (ax_iso, "isotropy", "isotropy √(λmax/λmin)"),
+        (ax_cond, "condition_number", "condition number λmax/λmin"),
+    ):
+        ax.plot(tick_rows, getattr(metrics.linear, field), color=LINEAR_COLOR, lw=1.2, label="linear (Jp)")
+        ax.plot(tick_rows, getattr(metrics.angular, field), color=ANGULAR_COLOR, lw=1.2, label="angular (Jr)")
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    ax_cond.set_xlabel("control tick")
+    if title:
+        figure.suptitle(title)
+    return figure
+
+
+def _ellipsoid_surface(m: Manipulability, resolution: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    u = np.linspace(0.0, 2.0 * np.pi, resolution)
+    v = np.linspace(0.0, np.pi, resolution // 2)
+    sphere = np.stack(
+        [np.outer(np.cos(u), np.sin(v)), np.outer(np.sin(u), np.sin(v)), np.outer(np.ones_like(u), np.cos(v))]
+    )
+    # Point on the unit sphere -> axes @ diag(semi_axes) @ point.
+    points = np.einsum("ij,j,jkl->ikl", m.axes, m.semi_axes, sphere)
+    return points[0], points[1], points[2]
+
+
+def _draw_ellipsoid(ax: Axes3D, m: Manipulability, color: str, name: str, unit: str) -> None:
+    x, y, z = _ellipsoid_surface(m)
+    ax.plot_surface(x, y, z, color=color, alpha=0.35, linewidth=0.3, edgecolor=color, shade=True)
+    for k in range(3):
+        tip = m.axes[:, k] * m.semi_axes[k]
+        ax.plot(*np.stack([-tip, tip], axis=1), color="k", lw=1.2)
+    reach = max(float(m.semi_axes[0]), 1e-9) * 1.1
+    for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
+        setter(-reach, reach)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel(f"x [{unit}]")
+    ax.set_ylabel(f"y [{unit}]")
+    ax.set_zlabel(f"z [{unit}]")
+    lengths = ", ".join(f"{s:.3g}" for s in m.semi_axes)
+    cond = "inf" if not np.isfinite(m.condition_number) else f"{m.condition_number:.3g}"
+    ax.set_title(f"{name}\nsemi-axes {lengths} {unit}\ncondition {cond}, volume {m.volume:.3g}", fontsize=9)
+
+
+def ellipsoids_figure(linear: Manipulability, angular: Manipulability, title: str = "") -> Figure:
+    """The angular and linear manipulability ellipsoids as 3-D surfaces, world axes, centred at 0.
+
+    Each ellipsoid is ``{J dq : |dq| <= 1 rad}``: axes the eigenvectors of
+    ``J J^T``, semi-axes the square roots of its eigenvalues, with its axes
+    drawn as black lines.
+
+    Args:
+        linear: Manipulability of ``Jp`` [m/rad].
+        angular: Manipulability of ``Jr`` [rad/rad].
+        title: Figure title.
+
+    Returns:
+        The figure.
+    """
+    figure = _new_figure(10.0, 5.0)
+    figure.subplots_adjust(left=0.0, right=0.95, top=0.82, bottom=0.04, wspace=0.15)
+    ax_ang = figure.add_subplot(1, 2, 1, projection="3d")
+    ax_lin = figure.add_subplot(1, 2, 2, projection="3d")
+    _draw_ellipsoid(ax_ang, angular, ANGULAR_COLOR, "angular ellipsoid (Jr)", "rad/rad")
+    _draw_ellipsoid(ax_lin, linear, LINEAR_COLOR, "linear ellipsoid (Jp)", "m/rad")
+    if title:
+        figure.suptitle(title)
+    return figure
+
+
+def save_figure(figure: Figure, path: Path) -> Path:
+    """Writes ``figure`` as a PNG to ``path`` and returns the path."""
+    path = Path(path)
+    figure.savefig(path, dpi=DPI)
+    logger.debug("wrote %s", path)
+    return path
+
+
+def save_metrics_png(path: Path, record: RunRecord, metrics: RunMetrics, title: str = "") -> Path:
+    """Writes :func:`metrics_figure` to ``path`` (``metrics.png``)."""
+    return save_figure(metrics_figure(record, metrics, title), path)
+
+
+def save_ellipsoids_png(path: Path, linear: Manipulability, angular: Manipulability, title: str = "") -> Path:
+    """Writes :func:`ellipsoids_figure` to ``path`` (``ellipsoids_final.png``)."""
+    return save_figure(ellipsoids_figure(linear, angular, title), path)
