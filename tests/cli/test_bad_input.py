@@ -1,29 +1,15 @@
-"""Every bad input of the README's table: the library names the field and the accepted values, the CLI the flag."""
+"""Every bad input of the docs' table: the library names the field and the accepted values, the CLI the flag."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 
 from iiwa_mj.cli.main import FIELD_FLAGS, main
 from iiwa_mj.errors import InvalidInputError
+from tests.cli import bad_input_cases as bad_inputs
 
-
-def _load_script(name: str) -> ModuleType:
-    path = Path(__file__).resolve().parents[2] / "scripts" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"scripts_{name}", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bad_inputs = _load_script("bad_inputs")
 LIBRARY_CASES = [c for c in bad_inputs.CASES if c.call is not None]
 CLI_CASES = [c for c in bad_inputs.CASES if c.cli is not None]
 
@@ -86,10 +72,10 @@ def test_every_cli_field_error_names_a_flag_the_cli_has(capsys: pytest.CaptureFi
         assert any(option in text for text in helps), option
 
 
-def test_the_bad_input_script_prints_a_row_per_case_and_succeeds(capsys: pytest.CaptureFixture[str]) -> None:
-    """scripts/bad_inputs.py prints the table header and one row per case, and exits 0 (every case refused)."""
-    assert bad_inputs.main() == 0
-    rows = capsys.readouterr().out.strip().splitlines()
+def test_the_bad_input_table_has_a_row_per_case_and_no_failure() -> None:
+    """The table scripts/docs/bad_inputs.py prints: its header, one row per case, and every case refused as it must."""
+    rows, failures = bad_inputs.table()
+    assert failures == 0
     assert rows[0].startswith("| bad input |")
     assert len(rows) == 2 + len(bad_inputs.CASES) + len(bad_inputs.ACCEPTED)
     assert not any("NOT REFUSED" in row for row in rows)

@@ -1,34 +1,19 @@
-"""The soak script, short: 20000 ticks with the goal moving, no limit or fixture violation, flat memory."""
+"""The soak, short: 20000 ticks with the goal moving, no limit or fixture violation, flat memory."""
 
 from __future__ import annotations
-
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from iiwa_mj.errors import InvalidInputError
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "soak.py"
-
-
-@pytest.fixture(scope="module")
-def soak_module():
-    spec = importlib.util.spec_from_file_location("scripts_soak", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+from iiwa_mj.sim.soak import random_goal, soak
 
 
-def test_short_soak_breaks_no_limit_and_no_fixture(soak_module, capsys: pytest.CaptureFixture[str]) -> None:
+def test_short_soak_breaks_no_limit_and_no_fixture() -> None:
     """20000 ticks at 1 kHz over 4 goals: no limit violation, no fixture violation, every tick counted, memory flat."""
-    report = soak_module.main(["--ticks", "20000"])
-    out = capsys.readouterr().out
-    assert "limit violations" in out and "fixture violations" in out
+    report = soak(ticks=20000)
+    text = "\n".join(report.lines())
+    assert "limit violations" in text and "fixture violations" in text
     assert report.ticks == 20000
     assert report.sim_time_s == pytest.approx(20.0, abs=1e-6)
     assert report.goals == 4
@@ -43,17 +28,17 @@ def test_short_soak_breaks_no_limit_and_no_fixture(soak_module, capsys: pytest.C
     assert 0 < report.tick_p50_us <= report.tick_p999_us <= report.tick_worst_us + 1.0
 
 
-def test_soak_goals_are_reachable_and_above_the_floor(soak_module) -> None:
+def test_soak_goals_are_reachable_and_above_the_floor() -> None:
     """Every random goal lies in the drawing region, above the floor and well inside the arm's reach."""
     rng = np.random.default_rng(0)
     shoulder = np.array([0.0, 0.0, 0.36])
     for _ in range(200):
-        goal = soak_module.random_goal(rng, shoulder)
+        goal = random_goal(rng, shoulder)
         assert goal[2] >= 0.15
         assert 0.3 <= np.linalg.norm(goal - shoulder) <= 0.8
 
 
-def test_soak_refuses_a_bad_rate(soak_module) -> None:
+def test_soak_refuses_a_bad_rate() -> None:
     """The soak checks its inputs as a run does: a rate that does not divide the physics rate is refused by name."""
     with pytest.raises(InvalidInputError, match="rate_hz"):
-        soak_module.soak(ticks=10, rate_hz=300)
+        soak(ticks=10, rate_hz=300)

@@ -1,40 +1,20 @@
-"""Soak: a million control ticks with the goal moving every few seconds; limits, fixture, holds, memory, worst tick.
+"""The soak: the closed loop for many ticks with the goal moving, every tick checked, memory flat.
 
-Runs the package's closed loop (:class:`iiwa_mj.sim.loop.ClosedLoop`, the loop
-:func:`iiwa_mj.sim.simulate.simulate` runs) with an observer of its own instead
-of a record, so that memory stays flat however long it runs. Every ``--goal-period`` seconds
-the goal jumps to a new random reachable point (fixed seed): a goal source
-(:class:`iiwa_mj.sim.goals.SteppedGoal`) the loop reads every tick, which puts the
-3 mm fixture back on its approach rows.
-
-Each tick is checked as it happens:
-
-- limit violations: a command outside the joint limits, a step
-  ``|dq_i| > qdot_max_i dt + 1e-9`` rad, or a non-finite command (must be 0);
-- fixture violations: after the true tip first comes within 3 mm of the
-  current goal, a tick where it is farther than 3 mm (counted in ticks and in
-  goals with at least one such tick);
-- holds, by reason (``solver.hold_reason``);
-- the tick time: sensor read, QP build and solve, command (``perf_counter_ns``),
-  its median, 99.9th percentile and worst;
-- memory: the process's resident set (``VmRSS`` in ``/proc/self/status``) and
-  the number of live Python objects, after the first goal and at the end.
-
-Run: ``python scripts/soak.py`` (a million ticks at 1 kHz, 1000 s simulated;
-about two minutes on 2 cores) or ``--ticks 20000`` for a quick one (the test
-suite runs that).
+:func:`soak` runs :class:`~iiwa_mj.sim.loop.ClosedLoop` (the loop a run uses)
+with an observer of its own instead of a record; every ``goal_period_s`` the
+goal jumps to a new random point (:class:`~iiwa_mj.sim.goals.SteppedGoal`,
+fixed seed). :class:`SoakChecks` counts limit and fixture violations and holds,
+bins the controller's tick time, and samples memory; :class:`SoakReport` is
+what it found. ``scripts/studies/soak.py`` is its command line; see
+docs/errors.md ("The soak") for what it checks and what it found.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import gc
-import json
 import math
-import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +22,7 @@ import numpy as np
 from iiwa_mj.arm.model import load_model
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.control.solver import Solution, TickStatus, hold_reason
+from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
 from iiwa_mj.sim.loop import ClosedLoop, PhaseClock
@@ -158,7 +139,15 @@ def resident_kib() -> int:
 
 
 def random_goal(rng: np.random.Generator, shoulder: np.ndarray) -> np.ndarray:
-    """A goal [m] in ``GOAL_REGION`` within ``GOAL_SHOULDER_DISTANCE_M`` of the shoulder (rejection sampling)."""
+    """A goal [m] in ``GOAL_REGION`` within ``GOAL_SHOULDER_DISTANCE_M`` of the shoulder (rejection sampling).
+
+    Args:
+        rng: The goals' random stream.
+        shoulder: The arm's shoulder in the world [m].
+
+    Returns:
+        The goal, shape (3,).
+    """
     low = np.array([GOAL_REGION[a][0] for a in "xyz"])
     high = np.array([GOAL_REGION[a][1] for a in "xyz"])
     while True:
@@ -172,12 +161,23 @@ def _percentile_us(histogram: np.ndarray, fraction: float) -> float:
     return float(np.searchsorted(cumulative, fraction * cumulative[-1]))
 
 
-class _SoakChecks:
-    """The soak's observer: checks every tick as it happens (module docstring)."""
+class SoakChecks:
+    """The soak's observer: checks every tick as it happens.
 
-    def __init__(self, period_ticks: int, stamps: np.ndarray) -> None:
+    Counts limit violations (a command outside the joint limits, a step over
+    ``qdot_max dt + STEP_TOLERANCE_RAD``, a non-finite command), fixture
+    violations (after the true tip first came within 3 mm of the current goal,
+    a tick farther than 3 mm), holds by reason, and bins the controller's tick
+    time (sensor read, QP build, solve and command, from the phase clock).
+
+    Args:
+        period_ticks: Ticks between goal moves.
+        clock: The loop's phase clock, read after each tick.
+    """
+
+    def __init__(self, period_ticks: int, clock: PhaseClock) -> None:
         self._period = period_ticks
-        self._stamps = stamps
+        self._stamps = clock.stamps
         self.histogram = np.zeros(HISTOGRAM_US + 1, dtype=np.int64)
         self.limit_violations = self.fixture_ticks = self.holds = 0
         self.goals, self.goals_captured = 1, 0
@@ -192,14 +192,19 @@ class _SoakChecks:
         self.wall_s = 0.0
 
     def start(self, loop: ClosedLoop) -> None:
+        """Reads the limits and the command array once; starts the wall clock."""
+        controller = loop.controller
+        if controller is None:  # the loop sets its controller up before it starts its observers
+            raise RuntimeError("the soak's checks started before the loop's controller")
         arm = loop.arm
         self._lower, self._upper = arm.q_lower, arm.q_upper
         self._step_limit = arm.qdot_max * loop.dt + STEP_TOLERANCE_RAD
-        self._q_cmd = loop.controller.q_cmd  # type: ignore[union-attr]
+        self._q_cmd = controller.q_cmd
         gc.collect()
         self._wall_start = time.perf_counter()
 
     def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
+        """Checks tick ``k``'s command, hold, tip error and time."""
         if k and k % self._period == 0:  # the goal moved this tick
             if k == self._period:  # the first goal's allocations are done: the baseline
                 gc.collect()
@@ -209,7 +214,8 @@ class _SoakChecks:
             self.goals += 1
             self.captured = False
         s = self._stamps
-        # The controller's tick: the sensor read and the QP build, solve and command.
+        # The controller's tick (PhaseClock's stamps): the sensor read (0 to 2) and the QP build, solve and
+        # command (7 to 6), not the loop's own checks between them.
         elapsed = int((s[2] - s[0]) + (s[6] - s[7]))
         self.histogram[min(elapsed // 1000, HISTOGRAM_US)] += 1
         if elapsed > self.worst_ns:
@@ -239,6 +245,7 @@ class _SoakChecks:
             self.worst_after = max(self.worst_after, error)
 
     def finish(self, loop: ClosedLoop) -> None:
+        """Stops the wall clock; a last goal never captured counts as such."""
         self.wall_s = time.perf_counter() - self._wall_start
         if not self.captured:
             self.uncaptured.append(self._error)
@@ -253,12 +260,12 @@ def soak(
     fixture: str = "sphere",
     collisions: bool = True,
 ) -> SoakReport:
-    """Runs the soak (module docstring) on the package's closed loop and returns what it found.
+    """Runs the soak on the package's closed loop (the built-in iiwa) and returns what it found.
 
     Args:
         ticks: Control ticks to run (>= 1).
         rate_hz: Control rate [Hz], one of ``accepted_rates()``.
-        goal_period_s: The goal moves this often [s].
+        goal_period_s: The goal moves this often [s] (> 0).
         seed: Seed of the goals.
         r: Axis weight.
         fixture: 'sphere' or 'none'.
@@ -272,14 +279,16 @@ def soak(
         SimulationError: If the physics diverged.
     """
     config = RunConfig(goal=(-0.5, 0.0, 0.1), r=r, rate_hz=rate_hz, fixture=fixture, collisions=collisions)
-    if ticks < 1 or not math.isfinite(goal_period_s) or goal_period_s <= 0.0:
-        raise ValueError(f"need ticks >= 1 and goal_period_s > 0, got {ticks} and {goal_period_s}")
+    if isinstance(ticks, bool) or not isinstance(ticks, int) or ticks < 1:
+        raise InvalidInputError("ticks", f"{ticks!r} is out of range; accepted: a whole number >= 1")
+    if not math.isfinite(goal_period_s) or goal_period_s <= 0.0:
+        raise InvalidInputError("goal_period_s", f"{goal_period_s!r} is out of range; accepted: > 0 s")
     arm = load_model()
     period_ticks = max(1, int(round(goal_period_s * config.rate_hz)))
     rng = np.random.default_rng(seed)
     goal = SteppedGoal(random_goal(rng, arm.shoulder), lambda: random_goal(rng, arm.shoulder), period_ticks)
     clock = PhaseClock()
-    checks = _SoakChecks(period_ticks, clock.stamps)
+    checks = SoakChecks(period_ticks, clock)
     loop = ClosedLoop(config, arm, goal, (checks,), stop=False, ticks=ticks, phase_clock=clock)
     loop.run()
     gc.collect()
@@ -313,44 +322,3 @@ def soak(
         worst_tick=checks.worst_tick,
         wall_s=checks.wall_s,
     )
-
-
-def main(argv: Sequence[str] | None = None) -> SoakReport:
-    """Command line: runs :func:`soak` and prints its report (or JSON with ``--json``).
-
-    Returns:
-        The report.
-    """
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--ticks", type=int, default=DEFAULT_TICKS, help=f"control ticks (default {DEFAULT_TICKS})")
-    parser.add_argument(
-        "--rate", type=int, default=DEFAULT_RATE_HZ, help=f"control rate [Hz] (default {DEFAULT_RATE_HZ})"
-    )
-    parser.add_argument(
-        "--goal-period",
-        type=float,
-        default=DEFAULT_GOAL_PERIOD_S,
-        metavar="S",
-        help=f"the goal moves this often [s] (default {DEFAULT_GOAL_PERIOD_S:g})",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the goals (default 0)")
-    parser.add_argument("--r", type=float, default=0.0, help="axis weight (default 0)")
-    parser.add_argument("--fixture", choices=("sphere", "none"), default="sphere", help="virtual fixture")
-    parser.add_argument(
-        "--collisions",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="with the collision rows, as a run has them (default on; --no-collisions: the bare controller)",
-    )
-    parser.add_argument("--json", action="store_true", help="print the report as JSON")
-    args = parser.parse_args(argv)
-    report = soak(args.ticks, args.rate, args.goal_period, args.seed, args.r, args.fixture, args.collisions)
-    if args.json:
-        print(json.dumps(dataclasses.asdict(report)))
-    else:
-        print("\n".join(report.lines()))
-    return report
-
-
-if __name__ == "__main__":
-    sys.exit(0 if main().limit_violations == 0 else 1)

@@ -1,12 +1,11 @@
-"""Every bad input tried, what the library raises and what the CLI prints: the README's table.
+"""Every bad input tried: the library call that must refuse it, and the ``iiwa-mj`` arguments for the same input.
 
-Each case is a call into the library (which must raise ``InvalidInputError``
-naming the field and the accepted values) and, where the CLI can express it,
-the ``iiwa-mj`` arguments (which must exit 2 with one line on stderr naming
-the flag). ``tests/test_bad_input.py`` checks every case; this script prints
-them as a Markdown table from real output.
-
-Run: ``python scripts/bad_inputs.py``.
+Each :class:`BadInput` is a call into the library (which must raise
+``InvalidInputError`` naming the field and the accepted values) and, where the
+CLI can express it, the ``iiwa-mj`` arguments (which must exit 2 with one line
+on stderr naming the flag); each :class:`Accepted` is an input that once failed
+and must run. ``tests/cli/test_bad_input.py`` checks every case;
+``scripts/docs/bad_inputs.py`` prints :func:`table`, the table of docs/errors.md.
 """
 
 from __future__ import annotations
@@ -15,7 +14,6 @@ import contextlib
 import dataclasses
 import io
 import os
-import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -44,7 +42,7 @@ RUN_HOLDER = f"{RUNS}/A-close"
 
 GOAL = (0.3, 0.5, 0.7)
 RUN = ["run", "--goal", "0.3", "0.5", "0.7"]
-MODELS = os.path.relpath(Path(__file__).resolve().parent.parent / "tests" / "models")
+MODELS = os.path.relpath(Path(__file__).resolve().parents[1] / "models")
 """Small models and profiles made for these cases (shown from the working folder: run from the repository root)."""
 TWO_LINK = f"{MODELS}/two_link.xml"
 MODEL_RUN = ["run", "--goal", "0.3", "0.2", "0.5"]
@@ -468,7 +466,7 @@ CASES: tuple[BadInput, ...] = (
         "--goal",
     ),
 )
-"""Every bad input tried (the README's table)."""
+"""Every bad input tried (the table of docs/errors.md)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -494,7 +492,7 @@ ACCEPTED: tuple[Accepted, ...] = (
     Accepted("goal 5 m away (out of reach, not absurd)", ["run", "--goal", "5", "0", "0"]),
     Accepted("--out holding a run, with --overwrite", [*RUN, "--max-time", "0.1", "--out", RUN_HOLDER, "--overwrite"]),
 )
-"""Inputs that must run (the README's table shows them after the refusals)."""
+"""Inputs that must run (the table shows them after the refusals)."""
 
 
 def library_error(case: BadInput) -> InvalidInputError | None:
@@ -543,10 +541,13 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def main() -> int:
-    """Prints the table (Markdown); returns 1 if a case did not fail as it must."""
-    print("| bad input | library: `InvalidInputError` | CLI (exit status, stderr) |")
-    print("|---|---|---|")
+def table() -> tuple[list[str], int]:
+    """The table of every case from real output (Markdown), and how many cases did not fail as they must.
+
+    Returns:
+        The table's lines (header, rule, one row per case, then one per accepted input) and the failures.
+    """
+    lines = ["| bad input | library: `InvalidInputError` | CLI (exit status, stderr) |", "|---|---|---|"]
     failures = 0
     for case in CASES:
         err = library_error(case)
@@ -556,19 +557,15 @@ def main() -> int:
         cli = "-"
         if case.cli is not None:
             status, out, stderr = cli_result(case.cli)
-            lines = stderr.strip().splitlines()
-            cli = f"{status}: `{lines[0] if lines else ''}`"
-            if status != 2 or len(lines) != 1 or out:
+            errors = stderr.strip().splitlines()
+            cli = f"{status}: `{errors[0] if errors else ''}`"
+            if status != 2 or len(errors) != 1 or out:
                 failures += 1
-        print(f"| {_cell(case.what)} | {_cell(library)} | {_cell(cli)} |")
+        lines.append(f"| {_cell(case.what)} | {_cell(library)} | {_cell(cli)} |")
     for ok in ACCEPTED:
         status, out, stderr = cli_result(ok.cli)
         first = (out.strip().splitlines() or [""])[0]
-        print(f"| {_cell(ok.what)} | runs | {status}: `{' '.join(first.split())}` |")
+        lines.append(f"| {_cell(ok.what)} | runs | {status}: `{' '.join(first.split())}` |")
         if status != 0:
             failures += 1
-    return 1 if failures else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return lines, failures
