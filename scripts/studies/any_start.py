@@ -1,35 +1,33 @@
-"""The any-start study (SPEC "Beyond the report", README "Any start"): reachable goals from random starts.
+"""The any-start study's table (SPEC "Beyond the report"; docs/controller.md, "Any start") from its sweep's results.
 
-The sampling is the sweep command's (``iiwa-mj sweep --goals-reachable N
---starts-random N --pair-starts --r 0 1``): starts uniform in the central 90 %
-of every joint range, goals the tip of another such pose at least 0.1 m above
-the floor and 0.15 m from the base axis; the built-in iiwa, tip 0.1 m,
-500 Hz, fixture on, 10 s. This script runs it into a sweep folder (resuming
-one that is there) and prints the README's table from its results.csv, with
-the checks the study must pass: joint limit and speed limit violations, and
-the largest error once within the fixture's 3 mm.
+The study is the sweep ``scripts/studies/any_start.toml``: 1000 starts uniform in
+the central 90 % of every joint range, each paired with a reachable goal, at
+r = 0 and r = 1 (the built-in iiwa, 500 Hz, fixture and collision rows on,
+10 s). Run it (or resume it) with ``iiwa-mj sweep``, then print its table by
+r, with the checks the study must pass: joint limit and speed limit
+violations, the largest error once within the fixture's 3 mm, and the runs
+that made a recovery.
 
-    python scripts/any_start.py --out DIR [--pairs 1000] [--seed 1] [--workers 2]
-    python scripts/any_start.py --out DIR --before OLD_DIR     # also the rows of an earlier sweep folder
-    python scripts/any_start.py --out media/any-start/after --before media/any-start/before --no-run
+    iiwa-mj sweep --file scripts/studies/any_start.toml --out DIR --workers 2
+    python scripts/studies/any_start.py DIR
+    python scripts/studies/any_start.py media/any-start/after --before media/any-start/before
 
-``--before`` reads a folder as it is (no run): the study made by an earlier
-version of the code with the same command. ``--no-run`` reads ``--out`` as it
-is too (the committed study keeps its results.csv, not its journal).
+``--before`` adds the rows of an earlier folder of the same study (made by
+an earlier version of the code). A smaller draw of the same kind, for a quick
+look: ``iiwa-mj sweep --out DIR --goals-reachable 20 --starts-random 20
+--pair-starts --seed 1 --r 0 1``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from iiwa_mj.sweep.core import RESULTS_FILE, build_spec, run_sweep
-from iiwa_mj.sweep.engines import LocalEngine
+from iiwa_mj.sweep.core import RESULTS_FILE
 
 STATUSES = ("converged", "blocked", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
 LIMIT_TOLERANCE_RAD = 1e-9
@@ -89,32 +87,12 @@ def checks(rows: list[dict[str, str]]) -> str:
     return text
 
 
-def run(args: argparse.Namespace) -> None:
-    """Runs (or resumes) the study into ``args.out``."""
-    spec = build_spec(
-        {
-            "goals_reachable": args.pairs,
-            "starts_random": args.pairs,
-            "pair_starts": True,
-            "seed": args.seed,
-            "params": {"r": [0.0, 1.0]},
-        }
-    )
-    report = run_sweep(spec, args.out, engine=LocalEngine(workers=args.workers), progress=True)
-    print(f"{report.ran} run now; statuses {json.dumps(report.statuses, sort_keys=True)}", file=sys.stderr)
-
-
 def main(argv: list[str] | None = None) -> int:
+    """Prints the table of the sweep folder (and of ``--before``) and the study's checks."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, required=True, help="the sweep folder (resumed if it is there)")
-    parser.add_argument("--pairs", type=int, default=1000, help="start-goal pairs per r (default 1000)")
-    parser.add_argument("--seed", type=int, default=1, help="seed of the starts and goals (default 1)")
-    parser.add_argument("--workers", type=int, default=None, help="pool workers (default: every core)")
-    parser.add_argument("--before", type=Path, help="an earlier sweep folder of the same study, read as it is")
-    parser.add_argument("--no-run", action="store_true", help="only print the table of --out's results.csv")
+    parser.add_argument("out", type=Path, metavar="DIR", help="the study's sweep folder (its results.csv)")
+    parser.add_argument("--before", type=Path, help="an earlier sweep folder of the same study")
     args = parser.parse_args(argv)
-    if not args.no_run:
-        run(args)
     header = (
         "| | r | converged | " + " | ".join(STATUSES[1:]) + " | time median [s] | time p95 [s] | tilt median [deg] |"
     )
