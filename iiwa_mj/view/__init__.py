@@ -1,1 +1,1 @@
-"""What a run looks like: metrics, the off-screen renderer, GIFs, plots and media."""
+"""What a run looks like: metrics, cameras, the GL backend, the renderer, GIFs, plots and media."""

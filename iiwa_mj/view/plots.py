@@ -6,6 +6,7 @@ import logging
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
@@ -39,9 +40,9 @@ def _plain(value: float, _position: object = None) -> str:
     return f"{value:g}"
 
 
-def minor_log_label(ax: object, value: float) -> str:
+def minor_log_label(ax: Axes, value: float) -> str:
     """The label of a minor tick at ``value`` on the log y axis ``ax``: its value within a decade, else none."""
-    low, high = ax.get_ylim()  # type: ignore[attr-defined]
+    low, high = ax.get_ylim()
     return _plain(value) if high < 10.0 * low else ""
 
 

@@ -1,0 +1,42 @@
+"""The view tests' fixtures: a short run of A-close, one renderer open on it, and media's renderer spied on."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.sim.record import RunRecord
+from iiwa_mj.sim.scenarios import scenario
+from iiwa_mj.sim.simulate import RunResult, simulate
+from iiwa_mj.view import media as media_module
+from iiwa_mj.view.renderer import RunRenderer
+from tests.view.helpers import HEIGHT, WIDTH, Spy
+
+
+@pytest.fixture(scope="module")
+def short_run(arm: ArmModel) -> RunResult:
+    """A-close for 0.3 s (150 ticks at 500 Hz): the tip moves about 10 cm."""
+    return simulate(scenario("A-close").config(max_time_s=0.3), arm)
+
+
+@pytest.fixture(scope="module")
+def short_record(short_run: RunResult) -> RunRecord:
+    record = short_run.record
+    assert record is not None
+    return record
+
+
+@pytest.fixture(scope="module")
+def run_renderer(arm: ArmModel, short_record: RunRecord) -> Iterator[RunRenderer]:
+    with RunRenderer(arm, short_record, width=WIDTH, height=HEIGHT) as renderer:
+        yield renderer
+
+
+@pytest.fixture
+def spy(monkeypatch: pytest.MonkeyPatch) -> type[Spy]:
+    """media's RunRenderer replaced by :class:`Spy`, its list of renderers made emptied."""
+    monkeypatch.setattr(media_module, "RunRenderer", Spy)
+    monkeypatch.setattr(Spy, "made", [])
+    return Spy
