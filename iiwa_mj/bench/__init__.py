@@ -1,1 +1,1 @@
-"""The control tick's benchmark, its report, and the mink peer."""
+"""The control tick's benchmark: its task, tick timer, run, records, report and tracking, the host, the mink peer."""

@@ -8,19 +8,9 @@ import numpy as np
 import pytest
 
 from iiwa_mj.arm.model import ArmModel
-from iiwa_mj.bench.benchmark import (
-    DEFAULT_WARMUP_S,
-    DEFAULT_WINDOW_S,
-    PEER_STRETCH_TICKS,
-    PHASES,
-    TICK_PHASES,
-    bench_rate,
-    format_comparison,
-    format_report,
-    run_benchmark,
-    ticks_for,
-    window_text,
-)
+from iiwa_mj.bench.benchmark import bench_rate, run_benchmark
+from iiwa_mj.bench.task import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S, ticks_for
+from iiwa_mj.bench.timer import PEER_STRETCH_TICKS, PHASES, TICK_PHASES
 from iiwa_mj.cli.main import main
 from iiwa_mj.errors import InvalidInputError
 
@@ -59,17 +49,6 @@ def test_run_benchmark_json_has_the_documented_keys(tmp_path) -> None:
     assert [r["rate_hz"] for r in result["rates"]] == [200, 500]
     assert result["settings"]["osqp"]["eps_abs"] > 0
     assert "osqp" in result["versions"] and "mujoco" in result["versions"]
-
-
-def test_compare_prints_ratios_of_one_to_one_against_itself(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Comparing a result with itself gives ratios of exactly 1.00."""
-    result = run_benchmark([500], ticks=30, warmup=5, tracking=False)
-    text = format_comparison(result, result)
-    rows = [line for line in text.splitlines() if "Hz" in line]
-    assert rows
-    for line in rows:
-        assert set(line.split()[-4:]) == {"1.00"}
-    assert "tick" in format_report(result)
 
 
 def test_tracking_sweep_reports_the_scenarios(arm: ArmModel) -> None:
@@ -118,24 +97,6 @@ def test_bad_bench_numbers_name_their_own_flag(args: list[str], flag: str, capsy
     assert main(["bench", "--no-tracking", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"error: {flag}" in err[0] and "accepted" in err[0]
-
-
-def test_window_text_reads_new_and_old_settings() -> None:
-    """Settings in seconds (the default) and in ticks (given, or saved before the window was in seconds) both read."""
-    assert window_text({"ticks": None, "warmup": None, "window_s": 10.0, "warmup_s": 1.0}) == (
-        "10 s of control per rate after 1 s warm-up"
-    )
-    assert window_text({"ticks": 5000, "warmup": 500}) == "5000 ticks per rate after 500 warm-up"
-    assert window_text({"ticks": None, "warmup": None}) == "10 s of control per rate after 1 s warm-up"
-
-
-def test_compare_flags_a_saved_result_of_another_window(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
-    """--compare against a result that timed another number of ticks at a rate says so."""
-    new = run_benchmark([500], ticks=30, warmup=5, tracking=False)
-    old = run_benchmark([500], ticks=20, warmup=5, tracking=False)
-    text = format_comparison(new, old)
-    assert "timed 30 ticks, the saved result 20" in text
-    assert "timed" not in format_comparison(new, new)
 
 
 def test_a_peer_gets_each_stretch_of_timed_ticks_as_it_is_timed(arm: ArmModel) -> None:
