@@ -1,26 +1,10 @@
-"""mink as a peer of our controller: the same tip task and limits, solved by ``mink.solve_ik``.
+"""mink as a peer of our controller: the same tip task and limits, solved by ``mink.solve_ik``, for the benchmark.
 
-The peer poses, each tick, mink's version of our Part A problem (position only,
-``r = 0``) on our own model and limits:
-
-    min  1/2 ||Jp dq - (x - t)||^2 + 1/2 lambda ||dq||^2
-    s.t. q_L - q  <=  dq  <=  q_U - q                     (ConfigurationLimit, gain 1)
-         -qdot_max dt  <=  dq  <=  qdot_max dt            (VelocityLimit)
-
-with ``t`` the tip, ``Jp`` its linear Jacobian and ``x`` the FrameTask target
-of the arm's tip site (position cost 1, orientation cost 0). Our step target
-is reproduced in the task target rather than in mink's task gain: ``x`` is the
-one-tick sub-goal ``t + g (p - t)`` toward the goal ``p``, shortened to at most
-``max_tip_speed dt`` from the tip, with ``g = gain_per_s dt``, and the
-FrameTask gain is 1. The target's orientation is the tip's current one: then
-the SE(3) log of the pose error has no rotation part, mink's position error is
-``R' (x - t)`` and the position rows of its Jacobian are ``-R' Jp`` exactly
-(``R`` the tip's rotation), so the objective above, written in the world frame,
-is that of :mod:`iiwa_mj.control.problem` at ``r = 0``, halved. A target with any other orientation (e.g.
-``SE3.from_translation``) would couple the rotation error into the position
-rows even at orientation cost 0.
-
-mink, qpsolvers and the QP backends are optional (``pip install
+Each tick the peer poses mink's version of our Part A problem (position only,
+``r = 0``) on our own model and limits, so that the benchmark's ratio compares
+two solvers of one problem (the problem is written out in :class:`MinkPeer`).
+:class:`StretchTimer` times it along the joint angles and goals our loop
+measured. mink, qpsolvers and the QP backends are optional (``pip install
 'iiwa-mj[compare]'``) and imported when a peer is built, not with this module.
 """
 
@@ -33,6 +17,7 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from types import ModuleType
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -99,8 +84,72 @@ def _import_mink(solver: str) -> ModuleType:
     return mink
 
 
+def _step_gain(solver: str, dt: float, weights: ObjectiveWeights) -> float:
+    """The sub-goal's gain a tick, ``gain_per_s dt``, once the peer's inputs are checked.
+
+    Raises:
+        InvalidInputError: As :class:`MinkPeer` says.
+    """
+    if solver not in PEER_SOLVERS:
+        raise InvalidInputError("solver", f"{solver!r}; accepted: {list(PEER_SOLVERS)}")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise InvalidInputError("dt", f"must be a finite number > 0 [s], got {dt}")
+    if weights.r != 0.0:
+        raise InvalidInputError("r", f"the mink peer is position only; accepted: 0, got {weights.r}")
+    gain = weights.gain_per_s * dt
+    if not 0.0 < gain <= 1.0:
+        raise InvalidInputError(
+            "gain_per_s", f"gain_per_s * dt = {gain:g} must lie in (0, 1]; accepted: (0, {1.0 / dt:g}]"
+        )
+    return gain
+
+
+def _collision_limit(
+    mink: ModuleType,
+    model: mujoco.MjModel,
+    collision_pairs: Sequence[CollisionPair],
+    dt: float,
+    safety_m: float,
+    detect_m: float,
+    approach_speed: float,
+) -> Any:
+    """mink's ``CollisionAvoidanceLimit`` on our pairs, matched to our velocity damper (see :class:`MinkPeer`)."""
+    paired = copy.copy(model)  # only mink's pair filter reads the copy's contype/conaffinity
+    geoms = sorted({g for pair in collision_pairs for g in (pair.geom1, pair.geom2)})
+    paired.geom_contype[geoms] = 1
+    paired.geom_conaffinity[geoms] = 1
+    return mink.CollisionAvoidanceLimit(
+        paired,
+        [([pair.geom1], [pair.geom2]) for pair in collision_pairs],
+        # mink bounds the closing of a step's dq by gain (d - d_min) / dt: dt once more than ours.
+        gain=approach_speed * dt * dt / (detect_m - safety_m),
+        minimum_distance_from_collisions=safety_m,
+        collision_detection_distance=detect_m,
+    )
+
+
 class MinkPeer:
     """mink's ``solve_ik`` on our model, task and limits, one call per tick.
+
+    The problem of a tick::
+
+        min  1/2 ||Jp dq - (x - t)||^2 + 1/2 lambda ||dq||^2
+        s.t. q_L - q  <=  dq  <=  q_U - q                     (ConfigurationLimit, gain 1)
+             -qdot_max dt  <=  dq  <=  qdot_max dt            (VelocityLimit)
+
+    with ``t`` the tip, ``Jp`` its linear Jacobian and ``x`` the FrameTask
+    target of the arm's tip site (position cost 1, orientation cost 0). Our
+    step target is reproduced in the task target rather than in mink's task
+    gain: ``x`` is the one-tick sub-goal ``t + g (p - t)`` toward the goal
+    ``p``, shortened to at most ``max_tip_speed dt`` from the tip, with
+    ``g = gain_per_s dt``, and the FrameTask gain is 1. The target's
+    orientation is the tip's current one: then the SE(3) log of the pose
+    error has no rotation part, mink's position error is ``R' (x - t)`` and
+    the position rows of its Jacobian are ``-R' Jp`` exactly (``R`` the tip's
+    rotation), so the objective above, written in the world frame, is that of
+    :mod:`iiwa_mj.control.problem` at ``r = 0``, halved. A target with any
+    other orientation (e.g. ``SE3.from_translation``) would couple the
+    rotation error into the position rows even at orientation cost 0.
 
     Args:
         arm: The loaded model; its ``model`` is shared, never modified.
@@ -144,18 +193,8 @@ class MinkPeer:
         detect_m: float = DEFAULT_DETECT_M,
         approach_speed: float = DEFAULT_APPROACH_SPEED,
     ) -> None:
-        if solver not in PEER_SOLVERS:
-            raise InvalidInputError("solver", f"{solver!r}; accepted: {list(PEER_SOLVERS)}")
-        if not (np.isfinite(dt) and dt > 0.0):
-            raise InvalidInputError("dt", f"must be a finite number > 0 [s], got {dt}")
         weights = ObjectiveWeights() if weights is None else weights
-        if weights.r != 0.0:
-            raise InvalidInputError("r", f"the mink peer is position only; accepted: 0, got {weights.r}")
-        gain = weights.gain_per_s * dt
-        if not 0.0 < gain <= 1.0:
-            raise InvalidInputError(
-                "gain_per_s", f"gain_per_s * dt = {gain:g} must lie in (0, 1]; accepted: (0, {1.0 / dt:g}]"
-            )
+        gain = _step_gain(solver, dt, weights)
         mink = _import_mink(solver)
         self._mink = mink
         self.arm = arm
@@ -188,18 +227,7 @@ class MinkPeer:
         self.pairs = 0
         """Collision pairs mink's limit kept."""
         if collision_pairs:
-            paired = copy.copy(model)  # only mink's pair filter reads the copy's contype/conaffinity
-            geoms = sorted({g for pair in collision_pairs for g in (pair.geom1, pair.geom2)})
-            paired.geom_contype[geoms] = 1
-            paired.geom_conaffinity[geoms] = 1
-            limit = mink.CollisionAvoidanceLimit(
-                paired,
-                [([pair.geom1], [pair.geom2]) for pair in collision_pairs],
-                # mink bounds the closing of a step's dq by gain (d - d_min) / dt: dt once more than ours.
-                gain=approach_speed * self.dt * self.dt / (detect_m - safety_m),
-                minimum_distance_from_collisions=safety_m,
-                collision_detection_distance=detect_m,
-            )
+            limit = _collision_limit(mink, model, collision_pairs, self.dt, safety_m, detect_m, approach_speed)
             self.pairs = len(limit.geom_id_pairs)
             self.limits.append(limit)
         self._site = arm.tip_site_id

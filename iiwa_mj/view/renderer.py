@@ -46,7 +46,7 @@ GOAL_GEOM_GROUP = 5
 """Geom group the renderer's copy of the model moves the goal geoms into, so they can be hidden."""
 
 
-def render_model(arm: ArmModel, width: int, height: int, antialias: bool) -> mujoco.MjModel:
+def _render_model(arm: ArmModel, width: int, height: int, antialias: bool) -> mujoco.MjModel:
     """A copy of ``arm``'s model set up to draw ``width`` x ``height`` frames, the goal's geoms in their own group.
 
     A copy, so the caller's model keeps its shadow size and geom groups.
@@ -108,7 +108,7 @@ class RunRenderer:
         if width <= 0 or height <= 0:
             raise ValueError(f"frame size must be positive, got {width} x {height}")
         backend = gl_backend()
-        model = render_model(arm, width, height, antialias)
+        model = _render_model(arm, width, height, antialias)
         self._arm = dataclasses.replace(arm, model=model)
         self._model = model
         self._data = mujoco.MjData(model)
