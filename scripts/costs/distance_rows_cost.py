@@ -23,7 +23,8 @@ import time
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import Q0, load_model
+from iiwa_mj.arm.loader import load_model
+from iiwa_mj.arm.spec import Q0
 from iiwa_mj.control.collision.rows import DistanceRows
 from iiwa_mj.control.collision.separation import run_pairs
 

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from iiwa_mj.arm.model import load_model
+from iiwa_mj.arm.loader import load_model
 from iiwa_mj.sim.scenarios import SCENARIOS
 from iiwa_mj.sim.simulate import simulate
 from iiwa_mj.view.media import MediaOptions, write_media

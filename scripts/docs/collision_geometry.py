@@ -31,7 +31,7 @@ import sys
 
 import numpy as np
 
-from iiwa_mj.arm.model import load_model
+from iiwa_mj.arm.loader import load_model
 from iiwa_mj.control.collision.pairs import default_pairs, links_apart, pair_distances
 
 

@@ -7,7 +7,7 @@ Run: ``python scripts/command_laws.py``.
 
 from __future__ import annotations
 
-from iiwa_mj.arm.model import load_model
+from iiwa_mj.arm.loader import load_model
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.scenarios import CLOSE_GOAL, FAR_GOAL

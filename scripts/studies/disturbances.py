@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from iiwa_mj.arm.model import load_model
+from iiwa_mj.arm.loader import load_model
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.sim.config import Push
 from iiwa_mj.sim.scenarios import SCENARIOS, scenario
