@@ -6,7 +6,7 @@ each, summaries only) on the local pool, and every ``--every`` rows reads
 children of the multiprocessing forkserver). Prints the samples and the
 growth from the first sample after warm-up to the end.
 
-Run: ``python scripts/sweep_memory.py [--runs N] [--workers W]``.
+Run: ``python scripts/costs/sweep_memory.py [--runs N] [--workers W]``.
 """
 
 from __future__ import annotations
@@ -14,10 +14,14 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from iiwa_mj.sweep.core import build_spec, run_sweep
-from iiwa_mj.sweep.engines import LocalEngine, pool_worker_pids
+from iiwa_mj.sweep.local_engine import LocalEngine, pool_worker_pids
+from iiwa_mj.sweep.options import SweepOptions, build_spec
+from iiwa_mj.sweep.rows import BatchResult
+from iiwa_mj.sweep.runner import run_sweep
+from iiwa_mj.sweep.spec import Run
 
 
 def rss_kib(pid: int | str = "self") -> int:
@@ -39,7 +43,7 @@ class SampledEngine(LocalEngine):
         self.every = every
         self.samples: list[tuple[int, int, list[int]]] = []
 
-    def run(self, runs):  # type: ignore[no-untyped-def]
+    def run(self, runs: Iterable[Run]) -> Iterator[BatchResult]:
         done = 0
         next_sample = 0
         for result in super().run(runs):
@@ -58,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-time", type=float, default=0.05, help="each run's time limit [s]")
     args = parser.parse_args(argv)
     goals = args.runs // 2
-    spec = build_spec({"goals_reachable": goals, "params": {"r": [0.0, 1.0], "max_time_s": [args.max_time]}})
+    spec = build_spec(SweepOptions(goals_reachable=goals, params={"r": [0.0, 1.0], "max_time_s": [args.max_time]}))
     engine = SampledEngine(args.workers, args.every)
     with tempfile.TemporaryDirectory() as tmp:
         report = run_sweep(spec, Path(tmp), engine=engine, progress=False)

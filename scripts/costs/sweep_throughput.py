@@ -4,7 +4,7 @@ Runs one sweep (by default 1000 runs: 500 reachable goals at r = 0 and r = 1,
 3 s each, the built-in iiwa) several ways, one after another on this machine,
 each into a fresh folder:
 
-- ``loop``: a plain Python loop over :func:`iiwa_mj.sweep.run_row` in this
+- ``loop``: a plain Python loop over :func:`iiwa_mj.sweep.rows.run_row` in this
   process (the work of a sweep without any engine: the yardstick);
 - ``local-1``, ``local-2``: ``iiwa-mj sweep``'s process pool;
 - ``ray``: a local Ray instance of 2 CPUs (when ray is installed).
@@ -16,7 +16,7 @@ loop's byte for byte. From the loop's CPU seconds per run, the projected wall
 time of a 10^6-run sweep on a 256-core Ray cluster (perfect scaling, plus
 the measured start-up).
 
-Run: ``python scripts/sweep_throughput.py [--goals N] [--max-time S] [--engines loop local-1 local-2 ray]``.
+Run: ``python scripts/costs/sweep_throughput.py [--goals N] [--max-time S] [--engines loop local-1 local-2 ray]``.
 """
 
 from __future__ import annotations
@@ -26,10 +26,16 @@ import importlib.util
 import sys
 import tempfile
 import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from iiwa_mj.sweep.core import RESULTS_FILE, BatchResult, build_spec, run_row, run_sweep
-from iiwa_mj.sweep.engines import LocalEngine
+from iiwa_mj.sweep.engine import Engine
+from iiwa_mj.sweep.journal import RESULTS_FILE
+from iiwa_mj.sweep.local_engine import LocalEngine
+from iiwa_mj.sweep.options import SweepOptions, build_spec
+from iiwa_mj.sweep.rows import BatchResult, run_row
+from iiwa_mj.sweep.runner import run_sweep
+from iiwa_mj.sweep.spec import Run
 
 ENGINES = ("loop", "local-1", "local-2", "ray")
 
@@ -40,11 +46,14 @@ class _Loop:
     name = "loop"
     workers = 1
 
-    def run(self, runs):  # type: ignore[no-untyped-def]
+    def run(self, runs: Iterable[Run]) -> Iterator[BatchResult]:
         for run in runs:
             started = time.process_time()
             row = run_row(run)
             yield BatchResult([row], time.process_time() - started)
+
+    def close(self) -> None:
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,9 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--engines", nargs="+", choices=ENGINES, default=list(ENGINES))
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    spec = build_spec(
-        {"goals_reachable": args.goals, "seed": args.seed, "params": {"r": [0.0, 1.0], "max_time_s": [args.max_time]}}
-    )
+    params = {"r": [0.0, 1.0], "max_time_s": [args.max_time]}
+    spec = build_spec(SweepOptions(goals_reachable=args.goals, seed=args.seed, params=params))
     engines = [e for e in args.engines if e != "ray" or importlib.util.find_spec("ray") is not None]
     print(f"{spec.count} runs ({args.goals} reachable goals x r in (0, 1), {args.max_time:g} s each)")
     print(
@@ -68,8 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for name in engines:
             out = Path(tmp) / name
+            engine: Engine
             if name == "loop":
-                engine: object = _Loop()
+                engine = _Loop()
             elif name == "ray":
                 from iiwa_mj.sweep.ray_engine import RayEngine
 
@@ -80,9 +89,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 report = run_sweep(spec, out, engine=engine, progress=False)
             finally:
-                close = getattr(engine, "close", None)
-                if close is not None:
-                    close()
+                engine.close()
             wall = time.perf_counter() - started
             table = (out / RESULTS_FILE).read_bytes()
             results[name] = (wall, report.startup_s, table, report.cpu_s_per_run, report.workers)

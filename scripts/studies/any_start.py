@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_mj.sweep.core import RESULTS_FILE
+from iiwa_mj.sweep.journal import RESULTS_FILE
 
 STATUSES = ("converged", "blocked", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
 LIMIT_TOLERANCE_RAD = 1e-9
