@@ -21,9 +21,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import Q0, QDOT_MAX, ArmSpec, load_arm, load_model
+from iiwa_mj.arm.loader import load_arm, load_model
 from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.arm.sensor import Sensor
+from iiwa_mj.arm.spec import Q0, QDOT_MAX, ArmSpec
 from iiwa_mj.cli.main import main as cli_main
 from iiwa_mj.control.controller import Controller
 from iiwa_mj.control.fixture import sphere_fixture
@@ -96,8 +97,9 @@ def _qs(values: tuple[float, ...]) -> list[str]:
 
 
 def _arm_lower_above_upper() -> object:
+    # An ArmModel trusts what it is given; its limits change through with_limits, which checks them.
     arm = load_model()
-    return dataclasses.replace(arm, q_lower=np.r_[1.0, arm.q_lower[1:]], q_upper=np.r_[0.5, arm.q_upper[1:]])
+    return arm.with_limits(np.r_[1.0, arm.q_lower[1:]], np.r_[0.5, arm.q_upper[1:]])
 
 
 def _set_goal_nan() -> object:
