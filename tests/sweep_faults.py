@@ -6,12 +6,12 @@ import os
 import signal
 from collections.abc import Sequence
 
-from iiwa_mj.sweep.core import BatchResult, Run
-from iiwa_mj.sweep.engines import timed_batch
+from iiwa_mj.sweep.rows import BatchResult, run_batch
+from iiwa_mj.sweep.spec import Run
 
 
-def kill_on(run_id: str, runs: Sequence[Run]) -> tuple[BatchResult, float]:
+def kill_on(run_id: str, runs: Sequence[Run]) -> BatchResult:
     """The worker's task, except that a batch holding ``run_id`` SIGKILLs its worker (every time)."""
     if any(run.id == run_id for run in runs):
         os.kill(os.getpid(), signal.SIGKILL)
-    return timed_batch(runs)
+    return run_batch(runs)

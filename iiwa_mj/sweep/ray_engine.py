@@ -1,29 +1,15 @@
-"""A sweep's runs on Ray: a new token-authenticated local instance, or a running cluster joined by its address.
+"""The Ray engine: a sweep's runs on a new token-authenticated local Ray instance, or on a running cluster
+joined by its address.
 
-The engine has :class:`~iiwa_mj.sweep.engines.LocalEngine`'s interface: ``run(runs)``
-yields :class:`~iiwa_mj.sweep.BatchResult` as tasks finish. As Ray's own
-examples do it: a plain ``@ray.remote`` task over a batch of runs
-(:func:`run_task`, which calls :func:`~iiwa_mj.sweep.run_batch`, so each
-worker process loads a model once), batches of about
-:data:`~iiwa_mj.sweep.engines.TARGET_TASK_S` cut by :class:`~iiwa_mj.sweep.engines.Batcher`,
-a bounded window of tasks in flight (:func:`ray.wait`), and results yielded as
-they arrive. Tasks are idempotent, so Ray runs a task again when its worker
-dies (:data:`~iiwa_mj.sweep.engines.MAX_RETRIES` times); a batch that still fails is
-split into single runs, and a run that still fails alone is a ``WorkerDied``
-row (:func:`~iiwa_mj.sweep.engines.died_rows`).
-
-Secure by default (Ray 2.61): a Ray instance binds its ports on every
-interface whatever address it is given, so it must not run without
-authentication. A local instance is started with ``address="local"`` (never a
-bare ``ray.init()``, which joins whatever cluster an earlier ``ray start`` left
-an address file for), token authentication on with a fresh random token in a
-private file of this engine (``RAY_AUTH_MODE=token``, ``RAY_AUTH_TOKEN_PATH``;
-the token itself is never in an argument, a log line or an output), no
-dashboard (its job API runs arbitrary code) and no usage statistics. A joined
-cluster's token is taken from ``RAY_AUTH_TOKEN`` or ``RAY_AUTH_TOKEN_PATH`` (or
-Ray's default, ``~/.ray/auth_token``).
-
-Ray is imported when an engine is made, so this module imports without it.
+As Ray's own examples do it: a plain ``@ray.remote`` task over a batch of runs
+(:func:`~iiwa_mj.sweep.rows.run_batch`, so each worker process loads a model
+once), batches cut by :class:`~iiwa_mj.sweep.engine.Batcher`, a bounded window
+of tasks in flight (:func:`ray.wait`) and results yielded as they arrive; Ray
+runs a task again when its worker dies. Secure by default: a local instance
+has token authentication with a fresh token in a private file, no dashboard
+and no usage statistics; a joined cluster's token comes from
+``RAY_AUTH_TOKEN`` or ``RAY_AUTH_TOKEN_PATH``. Ray is imported when an engine
+is made, so this module imports without it. See docs/sweeps.md.
 """
 
 from __future__ import annotations
@@ -38,14 +24,15 @@ import socket
 import tempfile
 import time
 import weakref
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import ModuleType, TracebackType
 
 from iiwa_mj._version import __version__
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
-from iiwa_mj.sweep.core import BatchResult, Run, run_batch
-from iiwa_mj.sweep.engines import MAX_BATCH, MAX_RETRIES, Batcher, Task, died_rows
+from iiwa_mj.sweep.engine import MAX_BATCH, MAX_RETRIES, Batcher, BatchTask, Task, died_rows
+from iiwa_mj.sweep.rows import BatchResult, run_batch
+from iiwa_mj.sweep.spec import Run
 from iiwa_mj.validation import whole_number
 
 logger = logging.getLogger(__name__)
@@ -66,13 +53,6 @@ VERSION_TIMEOUT_S = 120.0
 ACCEPTED_ADDRESS = "the HOST:PORT of a running Ray cluster whose token is in RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH"
 
 TOKEN_FILE = "auth_token"
-
-
-def run_task(runs: Sequence[Run]) -> tuple[BatchResult, float]:
-    """The body of a Ray task: the rows of ``runs`` (this worker's models loaded once) and its wall time [s]."""
-    started = time.perf_counter()
-    result = run_batch(runs)
-    return result, time.perf_counter() - started
 
 
 def worker_version() -> str:
@@ -185,7 +165,9 @@ class RayEngine:
         address: ``HOST:PORT`` of a running cluster (its GCS); a new local instance if None.
         workers: CPUs the sweep may use: the local instance's CPU count, or on a joined cluster the most
             tasks run at once; all the instance's or cluster's CPUs if None.
-        batch_size: Runs per task; adapted to about :data:`~iiwa_mj.sweep.engines.TARGET_TASK_S` if None.
+        batch_size: Runs per task; adapted to about :data:`~iiwa_mj.sweep.engine.TARGET_TASK_S` if None.
+        task: For fault tests: the body of a Ray task over a batch; :func:`~iiwa_mj.sweep.rows.run_batch`
+            if None.
 
     Raises:
         InvalidInputError: Naming 'engine' (Ray missing, too old, or already initialized in this process),
@@ -195,7 +177,13 @@ class RayEngine:
 
     name = "ray"
 
-    def __init__(self, address: str | None = None, workers: int | None = None, batch_size: int | None = None) -> None:
+    def __init__(
+        self,
+        address: str | None = None,
+        workers: int | None = None,
+        batch_size: int | None = None,
+        task: BatchTask | None = None,
+    ) -> None:
         self.workers = 0
         self.address = address
         self.batch_size = (
@@ -219,16 +207,17 @@ class RayEngine:
                 "accepted: one RayEngine at a time, close() the other first",
             )
         try:
-            if target is None:
+            if address is None or target is None:
                 self._start_local(ray, asked)
             else:
-                self._join(ray, address, target)  # type: ignore[arg-type]
+                self._join(ray, address, target)
             self._ray = ray
             cpus = int(ray.cluster_resources().get("CPU", 0))
             if cpus < 1:
                 raise InvalidInputError("address", f"{address}: the cluster has no CPUs; accepted: {ACCEPTED_ADDRESS}")
             self.workers = asked if asked is not None else cpus
-            self._task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(run_task)
+            remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)
+            self._task = remote(run_batch if task is None else task)
             if target is not None:
                 self._check_worker_version(ray)
         except BaseException:
@@ -307,7 +296,7 @@ class RayEngine:
                 f"accepted: a cluster whose nodes have iiwa-mj {mine} installed",
             )
 
-    def run(self, runs: Sequence[Run]) -> Iterator[BatchResult]:
+    def run(self, runs: Iterable[Run]) -> Iterator[BatchResult]:
         """Runs ``runs``, yielding each task's rows as it finishes, in any order (module docstring).
 
         Raises:
@@ -334,7 +323,7 @@ class RayEngine:
                 for ref in finished:
                     task = in_flight.pop(ref)
                     try:
-                        result, wall_s = ray.get(ref)
+                        result = ray.get(ref)
                     except died as err:
                         self.failed_tasks += 1
                         tries = MAX_RETRIES + 1
@@ -352,7 +341,7 @@ class RayEngine:
                         continue
                     except ray.exceptions.RayError as err:
                         raise IiwaMjError(f"a Ray task of the sweep failed: {one_line(err)}") from err
-                    batcher.observe(len(task.runs), wall_s)
+                    batcher.observe(len(task.runs), result.wall_s)
                     yield result
         finally:
             for ref in in_flight:  # a sweep stopped early (an error, SIGINT) leaves no work behind

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -18,26 +19,22 @@ import pytest
 
 from iiwa_mj.cli.main import main
 from iiwa_mj.errors import InvalidInputError
-from iiwa_mj.sweep.core import (
-    JOURNAL_FILE,
-    RESULTS_FILE,
-    SUMMARY_COLUMNS,
-    SweepSpec,
-    build_spec,
-    goals_csv,
-    goals_grid,
-    load_sweep_file,
-    run_id,
-    run_sweep,
-)
-from iiwa_mj.sweep.engines import Batcher, LocalEngine, pool_worker_pids
+from iiwa_mj.sweep.axes import goals_csv, goals_grid
+from iiwa_mj.sweep.engine import Batcher
+from iiwa_mj.sweep.files import load_sweep_file
+from iiwa_mj.sweep.journal import JOURNAL_FILE, RESULTS_FILE
+from iiwa_mj.sweep.local_engine import LocalEngine, pool_worker_pids
+from iiwa_mj.sweep.options import SweepOptions, build_spec
+from iiwa_mj.sweep.rows import SUMMARY_COLUMNS
+from iiwa_mj.sweep.runner import run_sweep
+from iiwa_mj.sweep.spec import SweepSpec, run_id
 
 REPO = Path(__file__).resolve().parents[2]
 
-SMALL = {
-    "goals_grid": [-0.6, -0.3, 2, -0.2, 0.2, 2, 0.3, 0.3, 1],
-    "params": {"r": [0.0, 1.0], "max_time_s": [1.0]},
-}
+SMALL = SweepOptions(
+    goals_grid=[-0.6, -0.3, 2, -0.2, 0.2, 2, 0.3, 0.3, 1],
+    params={"r": [0.0, 1.0], "max_time_s": [1.0]},
+)
 """Eight short runs: four goals at r = 0 and r = 1, 1 s each."""
 
 
@@ -113,11 +110,11 @@ def test_rerun_runs_only_missing_ids_and_gives_the_same_table(tmp_path: Path, sm
 def test_a_run_that_raises_is_a_row_not_the_end_of_the_sweep(tmp_path: Path) -> None:
     """A start outside the limits is refused by its run alone: its row carries the error, the others run."""
     spec = build_spec(
-        {
-            "goal": [[-0.5, 0.0, 0.3]],
-            "q0": [[0, 0, 0, 1.57, 0, -1.57, 0], [0, 3.0, 0, 0, 0, 0, 0]],
-            "params": {"max_time_s": [0.2]},
-        }
+        SweepOptions(
+            goal=[[-0.5, 0.0, 0.3]],
+            q0=[[0, 0, 0, 1.57, 0, -1.57, 0], [0, 3.0, 0, 0, 0, 0, 0]],
+            params={"max_time_s": [0.2]},
+        )
     )
     report = run_sweep(spec, tmp_path, engine=LocalEngine(workers=1), progress=False)
     rows = _rows(tmp_path / RESULTS_FILE)
@@ -129,7 +126,7 @@ def test_a_run_that_raises_is_a_row_not_the_end_of_the_sweep(tmp_path: Path) -> 
 
 def test_another_sweep_in_the_folder_is_refused(tmp_path: Path) -> None:
     """A folder holding one sweep's journal refuses another sweep, before any work, naming --out."""
-    run_sweep(build_spec({"goal": [[-0.5, 0.0, 0.3]], "params": {"max_time_s": [0.1]}}), tmp_path, progress=False)
+    run_sweep(build_spec(SweepOptions(goal=[[-0.5, 0.0, 0.3]], params={"max_time_s": [0.1]})), tmp_path, progress=False)
     before = (tmp_path / JOURNAL_FILE).read_bytes()
     status, out, err = _cli(["sweep", "--out", str(tmp_path), "--goal", "-0.5", "0", "0.3", "--max-time", "0.2"])
     assert status == 2 and out == "" and err.count("\n") == 1
@@ -183,7 +180,7 @@ def test_a_sweep_file_says_what_the_flags_say_and_refuses_unknown_keys(tmp_path:
     good = tmp_path / "sweep.toml"
     good.write_text("seed = 3\n[goals]\ngrid = [-0.6, -0.3, 2, -0.2, 0.2, 2, 0.3, 0.3, 1]\n[params]\nr = [0.0, 1.0]\n")
     from_file = build_spec(load_sweep_file(good))
-    from_flags = build_spec({"goals_grid": SMALL["goals_grid"], "params": {"r": [0.0, 1.0]}, "seed": 3})
+    from_flags = build_spec(SweepOptions(goals_grid=SMALL.goals_grid, params={"r": [0.0, 1.0]}, seed=3))
     assert [r.id for r in from_file.runs()] == [r.id for r in from_flags.runs()]
     bad = tmp_path / "bad.toml"
     bad.write_text("[goals]\nreachable = 3\n[params]\nrr = [0.0]\n")
@@ -207,19 +204,19 @@ def test_axes_with_no_values_and_grids_of_no_points_are_refused() -> None:
 
 def test_random_axes_are_seeded_and_separate(tmp_path: Path) -> None:
     """The same seed draws the same goals and starts; adding random starts leaves the goals as they were."""
-    base = {"goals_reachable": 4, "seed": 9}
+    base = SweepOptions(goals_reachable=4, seed=9)
     a, b = build_spec(base), build_spec(base)
     assert a.goals == b.goals
-    with_starts = build_spec({**base, "starts_random": 4, "pair_starts": True})
+    with_starts = build_spec(dataclasses.replace(base, starts_random=4, pair_starts=True))
     assert with_starts.goals == a.goals and with_starts.count == 4
-    assert build_spec({**base, "seed": 10}).goals != a.goals
+    assert build_spec(dataclasses.replace(base, seed=10)).goals != a.goals
 
 
 def test_dry_run_prints_the_count_and_first_runs_and_writes_nothing(tmp_path: Path) -> None:
     """--dry-run prints the run count and the first rows' inputs and creates no folder."""
     out = tmp_path / "dry"
     status, stdout, _ = _cli(
-        ["sweep", "--out", str(out), "--goals-grid", *map(str, SMALL["goals_grid"]), "--r", "0", "1", "--dry-run"]
+        ["sweep", "--out", str(out), "--goals-grid", *map(str, SMALL.goals_grid), "--r", "0", "1", "--dry-run"]
     )
     lines = stdout.splitlines()
     assert status == 0 and lines[0] == f"8 runs into {out}/"
@@ -229,7 +226,7 @@ def test_dry_run_prints_the_count_and_first_runs_and_writes_nothing(tmp_path: Pa
 
 def test_a_worker_killed_mid_run_loses_nothing(tmp_path: Path, small_table: bytes) -> None:
     """SIGKILL of a pool worker mid-sweep: the pool restarts, lost runs run again, every id is there once."""
-    spec = build_spec({**SMALL, "params": {"r": [0.0, 1.0], "max_time_s": [1.0, 1.5]}})
+    spec = build_spec(dataclasses.replace(SMALL, params={"r": [0.0, 1.0], "max_time_s": [1.0, 1.5]}))
     engine = LocalEngine(workers=2, batch_size=2)
     killed: list[int] = []
 
@@ -269,7 +266,7 @@ def test_sigint_stops_a_sweep_and_the_rerun_completes_it(tmp_path: Path, small_t
         "--out",
         str(out),
         "--goals-grid",
-        *map(str, SMALL["goals_grid"]),
+        *map(str, SMALL.goals_grid),
         "--r",
         "0",
         "1",
@@ -322,7 +319,7 @@ def test_batches_adapt_to_about_a_second_of_work() -> None:
 
 def test_sweep_plot_draws_the_figures_and_prints_the_table(tmp_path: Path) -> None:
     """`sweep --plot` and `sweep-plot DIR` write the PNGs under DIR/plots and print the summary by r."""
-    grid = ["--goals-grid", *map(str, SMALL["goals_grid"])]
+    grid = ["--goals-grid", *map(str, SMALL.goals_grid)]
     status, out, _ = _cli(
         ["sweep", "--out", str(tmp_path), *grid, "--r", "0", "1", "--max-time", "1", "--no-progress", "--plot"]
     )
@@ -391,14 +388,16 @@ def test_ids_do_not_depend_on_where_the_arm_was_read_from_nor_on_stated_defaults
     here = REPO / "models" / "arms"
     copy = tmp_path / "arms"
     shutil.copytree(here, copy)
-    base = {"goal": [[0.3, 0.2, 0.4]], "params": {"r": [0, 1]}}
-    a = build_spec({**base, "arms": (load_profile(here / "ur5e_like.toml"),)})
+    base = SweepOptions(goal=[[0.3, 0.2, 0.4]], params={"r": [0, 1]})
+    a = build_spec(dataclasses.replace(base, arms=(load_profile(here / "ur5e_like.toml"),)))
     b = build_spec(
-        {**base, "params": {"r": [0.0, 1.0], "max_time_s": [10.0]}, "arms": (load_profile(copy / "ur5e_like.toml"),)}
+        dataclasses.replace(
+            base, params={"r": [0.0, 1.0], "max_time_s": [10.0]}, arms=(load_profile(copy / "ur5e_like.toml"),)
+        )
     )
     assert [r.id for r in a.runs()] == [r.id for r in b.runs()] and a.digest() == b.digest()
     (copy / "ur5e_like.xml").write_text((copy / "ur5e_like.xml").read_text().replace('kp="2000"', 'kp="2100"', 1))
-    c = build_spec({**base, "arms": (load_profile(copy / "ur5e_like.toml"),)})
+    c = build_spec(dataclasses.replace(base, arms=(load_profile(copy / "ur5e_like.toml"),)))
     assert {r.id for r in c.runs()}.isdisjoint(r.id for r in a.runs())  # the model changed: other runs
 
 
@@ -428,7 +427,7 @@ def test_collisions_sweep_as_an_axis_and_their_default_keeps_every_id(tmp_path: 
         assert rows[word]["final_error_m"] == repr(single["final_error_m"])
         assert rows[word]["min_distance_floor_m"] == ("" if single["min_distance_floor_m"] is None else
                                                      repr(single["min_distance_floor_m"]))  # fmt: skip
-    default = next(build_spec({"goal": [[-0.5, 0.0, -0.05]], "params": {"max_time_s": [1.0]}}).runs())
+    default = next(build_spec(SweepOptions(goal=[[-0.5, 0.0, -0.05]], params={"max_time_s": [1.0]})).runs())
     assert rows["True"]["id"] == default.id
     status, _, err = _cli(["sweep", "--out", str(tmp_path / "bad"), "--goal", *goal, "--collisions", "maybe"])
     assert status == 2 and "--collisions" in err and "'on' or 'off'" in err

@@ -16,24 +16,23 @@ from matplotlib.figure import Figure
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.record import RUN_STATUSES
-from iiwa_mj.sweep.core import ERROR_COLUMNS, INPUT_COLUMNS, RESULTS_FILE, SUMMARY_COLUMNS, build_spec, run_sweep
-from iiwa_mj.sweep.engines import LocalEngine
-from iiwa_mj.sweep.plot import (
-    OUTCOME_COLORS,
-    goal_layout,
-    load_results,
-    plot_sweep,
-    success_rate_figure,
-    summary_figure,
-    summary_table,
-    sweep_figures,
-    workspace_figures,
-)
+from iiwa_mj.sweep.journal import RESULTS_FILE
+from iiwa_mj.sweep.local_engine import LocalEngine
+from iiwa_mj.sweep.options import SweepOptions, build_spec
+from iiwa_mj.sweep.plots.charts import success_rate_figure, summary_figure
+from iiwa_mj.sweep.plots.layout import goal_layout
+from iiwa_mj.sweep.plots.maps import workspace_figures
+from iiwa_mj.sweep.plots.results import load_results
+from iiwa_mj.sweep.plots.stats import summary_table
+from iiwa_mj.sweep.plots.style import OUTCOME_COLORS
+from iiwa_mj.sweep.plots.write import plot_sweep, sweep_figures
+from iiwa_mj.sweep.rows import ERROR_COLUMNS, INPUT_COLUMNS, SUMMARY_COLUMNS
+from iiwa_mj.sweep.runner import run_sweep
 
-TINY = {
-    "goals_grid": [-0.5, -0.3, 2, -0.1, 0.1, 2, 0.3, 0.5, 2],
-    "params": {"r": [0.0, 1.0], "max_time_s": [2.2]},
-}
+TINY = SweepOptions(
+    goals_grid=[-0.5, -0.3, 2, -0.1, 0.1, 2, 0.3, 0.5, 2],
+    params={"r": [0.0, 1.0], "max_time_s": [2.2]},
+)
 """Sixteen short runs: eight goals on a 2 x 2 x 2 grid at r = 0 and r = 1, 2.2 s each (some converge, some not)."""
 
 TINY_PNGS = ["workspace_status", "workspace_time", "workspace_tilt", "success_r", "summary"]
@@ -270,16 +269,16 @@ def test_a_sweep_where_every_run_raised_still_plots_and_says_so(
 ) -> None:
     """A real sweep whose every run raised (a start outside the limits) gives every PNG, says so, and logs it."""
     spec = build_spec(
-        {
-            "goal": [[-0.5, 0.0, 0.3], [-0.4, 0.1, 0.3]],
-            "q0": [[0, 3.0, 0, 0, 0, 0, 0]],
-            "params": {"r": [0.0, 1.0]},
-        }
+        SweepOptions(
+            goal=[[-0.5, 0.0, 0.3], [-0.4, 0.1, 0.3]],
+            q0=[[0, 3.0, 0, 0, 0, 0, 0]],
+            params={"r": [0.0, 1.0]},
+        )
     )
     run_sweep(spec, tmp_path, engine=LocalEngine(workers=1), progress=False)
     results = load_results(tmp_path)
     assert results.outcomes.tolist() == ["error"] * 4
-    with caplog.at_level(logging.WARNING, logger="iiwa_mj.sweep.plot"):
+    with caplog.at_level(logging.WARNING, logger="iiwa_mj.sweep.plots.write"):
         paths = plot_sweep(tmp_path)
     assert [p.stem for p in paths] == TINY_PNGS
     assert all(_png_size(p)[0] >= 600 for p in paths)

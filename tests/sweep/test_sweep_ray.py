@@ -22,9 +22,13 @@ import pytest
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sweep import ray_engine
-from iiwa_mj.sweep.core import RESULTS_FILE, BatchResult, Run, build_spec, run_sweep
-from iiwa_mj.sweep.engines import LocalEngine
+from iiwa_mj.sweep.journal import RESULTS_FILE
+from iiwa_mj.sweep.local_engine import LocalEngine
+from iiwa_mj.sweep.options import SweepOptions, build_spec
 from iiwa_mj.sweep.ray_engine import RayEngine
+from iiwa_mj.sweep.rows import BatchResult, run_batch
+from iiwa_mj.sweep.runner import run_sweep
+from iiwa_mj.sweep.spec import Run
 
 try:
     import ray
@@ -37,7 +41,7 @@ needs_ray = pytest.mark.skipif(ray is None, reason="Ray is not installed: pip in
 
 REPO = Path(__file__).resolve().parents[2]
 SPEC = build_spec(
-    {"goals_grid": [-0.6, -0.2, 3, -0.2, 0.2, 2, 0.3, 0.3, 1], "params": {"r": [0.0, 1.0], "max_time_s": [1.0]}}
+    SweepOptions(goals_grid=[-0.6, -0.2, 3, -0.2, 0.2, 2, 0.3, 0.3, 1], params={"r": [0.0, 1.0], "max_time_s": [1.0]})
 )
 HEAD_START_S = 90.0
 
@@ -126,30 +130,28 @@ def ray_head() -> Iterator[Head]:
         subprocess.run(["rm", "-rf", str(folder)], check=False)
 
 
-def kill_first_task(marker: Path) -> Callable[[Sequence[Run]], tuple[BatchResult, float]]:
+def kill_first_task(marker: Path) -> Callable[[Sequence[Run]], BatchResult]:
     """A task body whose first call SIGKILLs its worker after one run; every later call is the real one."""
-    real = ray_engine.run_task
 
-    def task(runs: Sequence[Run]) -> tuple[BatchResult, float]:
+    def task(runs: Sequence[Run]) -> BatchResult:
         try:
             os.close(os.open(marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL))
         except FileExistsError:
-            return real(runs)
-        real(runs[:1])
+            return run_batch(runs)
+        run_batch(runs[:1])
         os.kill(os.getpid(), signal.SIGKILL)
         raise AssertionError("unreachable")
 
     return task
 
 
-def kill_tasks_holding(run_id: str) -> Callable[[Sequence[Run]], tuple[BatchResult, float]]:
+def kill_tasks_holding(run_id: str) -> Callable[[Sequence[Run]], BatchResult]:
     """A task body that SIGKILLs its worker whenever its batch holds ``run_id``."""
-    real = ray_engine.run_task
 
-    def task(runs: Sequence[Run]) -> tuple[BatchResult, float]:
+    def task(runs: Sequence[Run]) -> BatchResult:
         if any(run.id == run_id for run in runs):
             os.kill(os.getpid(), signal.SIGKILL)
-        return real(runs)
+        return run_batch(runs)
 
     return task
 
@@ -199,13 +201,10 @@ def test_local_instance_token_is_private_and_removed(tmp_path: Path) -> None:
 
 
 @needs_ray
-def test_killed_worker_task_is_retried_by_ray(
-    tmp_path: Path, local_results: dict[int, bytes], monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_killed_worker_task_is_retried_by_ray(tmp_path: Path, local_results: dict[int, bytes]) -> None:
     """A task whose worker is SIGKILLed mid-batch is run again by Ray: every id once, the local engine's rows."""
     marker = tmp_path / "killed"
-    monkeypatch.setattr(ray_engine, "run_task", kill_first_task(marker))
-    with RayEngine(workers=2) as engine:
+    with RayEngine(workers=2, task=kill_first_task(marker)) as engine:
         run_sweep(SPEC, tmp_path / "out", engine=engine, progress=False)
     with (tmp_path / "out" / RESULTS_FILE).open(newline="") as f:
         ids = [row["id"] for row in csv.DictReader(f)]
@@ -217,12 +216,11 @@ def test_killed_worker_task_is_retried_by_ray(
 
 @needs_ray
 def test_run_that_always_kills_its_worker_is_one_worker_died_row(
-    tmp_path: Path, local_results: dict[int, bytes], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, local_results: dict[int, bytes]
 ) -> None:
     """A run that kills every worker it is given ends as a WorkerDied row; its batch-mates' rows are the local ones."""
     poison = next(SPEC.runs()).id
-    monkeypatch.setattr(ray_engine, "run_task", kill_tasks_holding(poison))
-    with RayEngine(workers=2) as engine:
+    with RayEngine(workers=2, task=kill_tasks_holding(poison)) as engine:
         run_sweep(SPEC, tmp_path / "out", engine=engine, progress=False)
     rows = rows_by_id(tmp_path / "out")
     local_out = tmp_path / "local"

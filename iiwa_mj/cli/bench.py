@@ -1,0 +1,106 @@
+"""``iiwa-mj bench``: the control tick timed phase by phase against its floor, with mink beside it on request."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from iiwa_mj.bench.benchmark import run_benchmark
+from iiwa_mj.bench.report import format_comparison, format_report
+from iiwa_mj.bench.task import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S
+from iiwa_mj.cli.options import Subparsers, add_arm_options, add_fixture_grid, arm_spec
+from iiwa_mj.cli.output import json_ready
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.sim.config import DEFAULT_FIXTURE, DEFAULT_RATE_HZ, FIXTURE_KINDS
+from iiwa_mj.sweep.out_dir import probe_folder
+
+
+def add_parser(sub: Subparsers) -> None:
+    """Adds the command to the subcommands ``sub``."""
+    bench = sub.add_parser(
+        "bench",
+        help="time the control tick phase by phase",
+        description="Drive the arm between the close and far goals, time every phase of every tick after a "
+        "warm-up, compare the tick with its floor (mj_jacSite + OSQP alone) and, with --peer, with mink.",
+    )
+    bench.add_argument(
+        "--rate",
+        type=int,
+        nargs="+",
+        default=[DEFAULT_RATE_HZ],
+        metavar="HZ",
+        help=f"control rate(s) [Hz]; several give a sweep (default {DEFAULT_RATE_HZ})",
+    )
+    bench.add_argument(
+        "--ticks",
+        type=int,
+        default=None,
+        help=f"timed ticks per rate (default {DEFAULT_WINDOW_S:g} s of control at each rate: "
+        f"{int(DEFAULT_WINDOW_S * DEFAULT_RATE_HZ)} at {DEFAULT_RATE_HZ} Hz, the same motion at every rate)",
+    )
+    bench.add_argument(
+        "--warmup",
+        type=int,
+        default=None,
+        help=f"untimed ticks first (default {DEFAULT_WARMUP_S:g} s of control: "
+        f"{int(DEFAULT_WARMUP_S * DEFAULT_RATE_HZ)} at {DEFAULT_RATE_HZ} Hz)",
+    )
+    bench.add_argument("--r", type=float, default=0.0, help="axis weight (default 0; the mink peer needs 0)")
+    bench.add_argument(
+        "--fixture", choices=FIXTURE_KINDS, default=DEFAULT_FIXTURE, help=f"virtual fixture (default {DEFAULT_FIXTURE})"
+    )
+    add_fixture_grid(bench)
+    bench.add_argument("--peer", choices=["mink"], default=None, help="also time mink's solve_ik (osqp, daqp)")
+    bench.add_argument(
+        "--no-tracking", action="store_true", help="skip running the four scenarios at each rate (timing only)"
+    )
+    bench.add_argument(
+        "--collisions",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="time the tick with the collision rows, as a run has them, and the same motion without them "
+        "(not beside --peer; the mink peer then with CollisionAvoidanceLimit on the same pairs); default on, "
+        "--no-collisions: the bare tick alone",
+    )
+    bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
+    bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
+    add_arm_options(bench)
+
+
+def execute(args: argparse.Namespace) -> int:
+    """``iiwa-mj bench``: the tick timed phase by phase, its report printed (and saved as JSON with ``--json``)."""
+    if args.json is not None:
+        if Path(args.json).is_dir():
+            raise InvalidInputError("json", f"{args.json} is a folder; accepted: a file path")
+        probe_folder(Path(args.json).parent, "json")
+    baseline = None
+    if args.compare is not None:
+        try:
+            baseline = json.loads(Path(args.compare).read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise InvalidInputError("compare", f"cannot read a benchmark JSON from {args.compare}: {err}") from err
+    arm = arm_spec(args)
+    result = run_benchmark(
+        args.rate,
+        arm=arm,
+        ticks=args.ticks,
+        warmup=args.warmup,
+        r=args.r,
+        fixture=args.fixture,
+        fixture_grid=tuple(args.fixture_grid),
+        peer=args.peer,
+        tracking=not args.no_tracking,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+        collisions=args.collisions,
+    )
+    print(format_report(result))
+    if baseline is not None:
+        print()
+        print(format_comparison(result, baseline))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+        print(f"saved to {args.json}")
+    return 0

@@ -1,0 +1,184 @@
+"""``iiwa-mj run``: the controller driven to one goal, its summary printed as a table or as JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from iiwa_mj.cli.options import (
+    RUN_FILES,
+    Subparsers,
+    add_arm_options,
+    add_controller_options,
+    add_overwrite,
+    arm_spec,
+    controller_overrides,
+)
+from iiwa_mj.cli.output import fmt_mm, json_ready
+from iiwa_mj.sim.config import Push, RunConfig
+from iiwa_mj.sim.record import RunSummary, save_run
+from iiwa_mj.sim.simulate import simulate
+from iiwa_mj.sweep.out_dir import check_out_dir
+
+
+def add_parser(sub: Subparsers) -> None:
+    """Adds the command to the subcommands ``sub``."""
+    run = sub.add_parser("run", help="run one goal", description="Run the controller to one goal and summarise it.")
+    run.add_argument("--goal", type=float, nargs=3, required=True, metavar=("X", "Y", "Z"), help="tip goal [m]")
+    run.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
+    run.add_argument(
+        "--tip",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="tool tip in the control site's frame [m] (default: the iiwa's 0 0 0.1 along its flange axis; "
+        "a profile's tip; the site itself for --model)",
+    )
+    run.add_argument(
+        "--q0",
+        type=float,
+        nargs="+",
+        metavar="Q",
+        default=None,
+        help="start pose [rad], one per arm joint (default: the report's q0 on the iiwa; a profile's q0; "
+        "else the model's first keyframe, else its qpos0)",
+    )
+    run.add_argument(
+        "--q-lower",
+        type=float,
+        nargs="+",
+        metavar="Q",
+        default=None,
+        help="software joint lower limits [rad], one per arm joint, inside the model's (default the model's)",
+    )
+    run.add_argument(
+        "--q-upper",
+        type=float,
+        nargs="+",
+        metavar="Q",
+        default=None,
+        help="software joint upper limits [rad], one per arm joint, inside the model's (default the model's)",
+    )
+    run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
+    add_overwrite(run, "a run")
+    run.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="Gaussian noise on the measured tip position, standard deviation [m]; the run goes on to --max-time",
+    )
+    run.add_argument(
+        "--push",
+        type=float,
+        nargs=5,
+        default=None,
+        metavar=("FX", "FY", "FZ", "T0", "DURATION"),
+        help="force [N] on the last link from T0 for DURATION [s]; the run goes on to --max-time",
+    )
+    run.add_argument("--seed", type=int, default=0, help="seed of the measurement noise (default 0)")
+    run.add_argument(
+        "--obstacle",
+        nargs="+",
+        action="append",
+        default=None,
+        metavar="WORD",
+        help="an obstacle in the world, kept at the safety distance: 'sphere X Y Z R' or "
+        "'box X Y Z HX HY HZ' [m]; repeatable",
+    )
+    add_controller_options(run)
+    add_arm_options(run)
+
+
+def execute(args: argparse.Namespace) -> int:
+    """``iiwa-mj run``: one run to one goal, its summary printed (and saved with ``--out``)."""
+    arm = arm_spec(args)  # first: with --model it takes --q-lower and --q-upper as the arm's own
+    push = None
+    if args.push is not None:
+        fx, fy, fz, t0, duration = args.push
+        push = Push(force=(fx, fy, fz), start_s=t0, duration_s=duration)
+    config = RunConfig(
+        goal=tuple(args.goal),
+        r=args.r,
+        arm=arm,
+        tip_offset=None if args.tip is None else tuple(args.tip),
+        q0=None if args.q0 is None else tuple(args.q0),
+        push=push,
+        q_lower=None if args.q_lower is None else tuple(args.q_lower),
+        q_upper=None if args.q_upper is None else tuple(args.q_upper),
+        noise_m=args.noise,
+        seed=args.seed,
+        # Each obstacle the kind and its numbers as typed (Obstacle.parse reads them).
+        obstacles=() if args.obstacle is None else tuple(args.obstacle),
+        **controller_overrides(args),
+    )
+    check_out_dir(args.out, overwrite=args.overwrite, holds=RUN_FILES, what="a run")
+    result = simulate(config)
+    if args.out is not None:
+        save_run(args.out, result.record, result.summary, config.to_dict())
+    if args.json:
+        print(json.dumps(json_ready(result.summary.to_dict())))
+    else:
+        _print_summary(result.summary)
+        if args.out is not None:
+            print(f"saved to {args.out}/")
+    return 0
+
+
+def _print_summary(summary: RunSummary) -> None:
+    rows = [
+        ("status", summary.status),
+        ("ticks", str(summary.ticks)),
+        ("simulated time", f"{summary.sim_time_s:.3f} s"),
+        ("final error", f"{fmt_mm(summary.final_error_m)} mm"),
+        ("worst error after 3 mm", f"{fmt_mm(summary.max_error_after_capture_m, 3)} mm"),
+        ("tool-axis tilt", f"{summary.tilt_deg:.2f} deg (max {summary.max_tilt_deg:.2f})"),
+        ("min joint-limit margin", f"{summary.min_limit_margin_rad:.4f} rad"),
+        ("max |dq|/(qdot_max dt)", f"{summary.max_speed_ratio:.6f}"),
+        ("held ticks", _holds_text(summary)),
+        ("fixture", _fixture_text(summary.fixture)),
+        ("fixture gave way", f"{summary.fixture_slack_ticks} ticks"),
+        ("mean OSQP iterations", f"{summary.mean_iterations:.1f}"),
+    ]
+    if summary.min_distance_floor_m is not None or summary.min_distance_self_m is not None:
+        nearest = ", ".join(
+            f"{kind} {fmt_mm(value, 1)} mm"
+            for kind, value in (
+                ("floor", summary.min_distance_floor_m),
+                ("self", summary.min_distance_self_m),
+                ("obstacle", summary.min_distance_obstacle_m),
+            )
+            if value is not None
+        )
+        if summary.separated_pairs:
+            nearest += f" ({summary.separated_pairs} pairs proven apart, not watched)"
+        rows.append(("nearest pairs", nearest))
+        rows.append(
+            ("distance rows", f"acted {summary.distance_active_ticks} ticks, gave way {summary.distance_relaxed_ticks}")
+        )
+    if summary.best_error_m < summary.final_error_m:
+        rows.insert(4, ("best error", f"{fmt_mm(summary.best_error_m)} mm"))
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+
+
+def _fixture_text(fixture: Mapping[str, Any] | None) -> str:
+    if fixture is None:
+        return "none"
+    n, m = fixture["grid"]
+    return (
+        f"sphere r = {1e3 * float(fixture['radius_m']):g} mm, {n}x{m} faces, "
+        f"inner radius {1e3 * float(fixture['inner_radius_m']):.3f} mm"
+    )
+
+
+def _holds_text(summary: RunSummary) -> str:
+    if not summary.holds:
+        return "0"
+    reasons = ", ".join(f"{name} {count}" for name, count in summary.holds_by_reason.items())
+    return f"{summary.holds} ({reasons})"

@@ -1,0 +1,1 @@
+"""A sweep's figures and summary table, drawn from its results.csv."""
