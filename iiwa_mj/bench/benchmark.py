@@ -37,7 +37,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from iiwa_mj.arm.model import BUILTIN_ARM, ArmModel, ArmSpec, load_arm
+from iiwa_mj.arm.loader import load_arm
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.bench.environment import environment
 from iiwa_mj.bench.peer_mink import PEER_SOLVERS, MinkPeer, StretchTimer
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import WORKSPACE_CAMERA, ArmModel
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import WORKSPACE_CAMERA
 from iiwa_mj.sim.record import RunRecord
 from iiwa_mj.view.markers import ELLIPSOID_SCALE_RAD
 from iiwa_mj.view.metrics import RunMetrics, run_metrics

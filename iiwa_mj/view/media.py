@@ -22,7 +22,9 @@ import imageio.v3 as iio
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import BUILTIN_ARM, ArmModel, ArmSpec, load_arm, load_model
+from iiwa_mj.arm.loader import load_arm, load_model
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.sim.config import DEFAULT_RATE_HZ
 from iiwa_mj.sim.record import RunRecord, save_run

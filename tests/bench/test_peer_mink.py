@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from iiwa_mj.arm.model import Q0, ArmModel
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import Q0
 from iiwa_mj.bench.peer_mink import (
     INSTALL_HINT,
     MATCHED_SOLVER_SETTINGS,

@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import ArmModel, load_arm
+from iiwa_mj.arm.loader import load_arm
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.simulate import RunResult, simulate

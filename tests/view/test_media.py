@@ -9,8 +9,10 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import BUILTIN_ARM, ArmModel, load_arm, load_model
+from iiwa_mj.arm.loader import load_arm, load_model
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.profile import load_profile
+from iiwa_mj.arm.spec import BUILTIN_ARM
 from iiwa_mj.errors import IiwaMjError
 from iiwa_mj.sim.record import RunRecord, save_run
 from iiwa_mj.sim.saved import load_run
