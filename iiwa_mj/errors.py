@@ -11,7 +11,7 @@ class IiwaMjError(Exception):
     """
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and self.args == other.args  # type: ignore[attr-defined]
+        return isinstance(other, IiwaMjError) and type(other) is type(self) and self.args == other.args
 
     def __hash__(self) -> int:
         return hash((type(self), self.args))
@@ -42,7 +42,9 @@ class InvalidInputError(IiwaMjError, ValueError):
         return (type(self), (self.field, self.detail))
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and (self.field, self.detail) == (other.field, other.detail)  # type: ignore[attr-defined]
+        if not isinstance(other, InvalidInputError) or type(other) is not type(self):
+            return False
+        return (self.field, self.detail) == (other.field, other.detail)
 
     def __hash__(self) -> int:
         return hash((type(self), self.field, self.detail))

@@ -25,7 +25,7 @@ def finite_vector(value: object, field: str, size: int, unit: str = "") -> np.nd
     Raises:
         InvalidInputError: If it is not ``size`` finite numbers.
     """
-    accepted = f"accepted: {size} finite numbers" + (f" [{unit}]" if unit else "")
+    accepted = _finite_numbers(size, unit)
     if isinstance(value, str | bytes):
         raise InvalidInputError(field, f"expected {size} numbers, got {value!r}; {accepted}")
     try:
@@ -33,10 +33,31 @@ def finite_vector(value: object, field: str, size: int, unit: str = "") -> np.nd
     except (TypeError, ValueError) as err:
         raise InvalidInputError(field, f"expected {size} numbers, got {value!r}; {accepted}") from err
     if arr.shape != (size,):
-        raise InvalidInputError(field, f"expected {size} numbers, got {arr.size}; {accepted}")
+        raise wrong_count(field, size, arr.size, unit)
     if not np.all(np.isfinite(arr)):
         raise InvalidInputError(field, f"{arr.tolist()} holds a NaN or infinity; {accepted}")
     return arr
+
+
+def _finite_numbers(size: int, unit: str) -> str:
+    return f"accepted: {size} finite numbers" + (f" [{unit}]" if unit else "")
+
+
+def wrong_count(field: str, size: int, got: int, unit: str = "") -> InvalidInputError:
+    """The error for ``got`` numbers where ``size`` are needed, as :func:`finite_vector` raises it.
+
+    For a count checked apart from the values (which their own boundary checked first).
+
+    Args:
+        field: The input's name.
+        size: How many numbers are needed.
+        got: How many were given.
+        unit: Their unit, for the error.
+
+    Returns:
+        The error to raise.
+    """
+    return InvalidInputError(field, f"expected {size} numbers, got {got}; {_finite_numbers(size, unit)}")
 
 
 def finite_tuple(value: object, field: str, size: int, unit: str = "") -> tuple[float, ...]:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from iiwa_mj.arm.model import ArmModel, load_model
+from iiwa_mj.arm.loader import load_model
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.sim.scenarios import SCENARIOS
 from iiwa_mj.sim.simulate import RunResult, simulate
 

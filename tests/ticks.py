@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from iiwa_mj.arm.model import QDOT_MAX
+from iiwa_mj.arm.spec import QDOT_MAX
 
 Q_UPPER = np.deg2rad([170, 120, 170, 120, 170, 120, 175])
 Q_LOWER = -Q_UPPER

@@ -1,18 +1,24 @@
-"""Screw-theory kinematics (product of exponentials), independent of MuJoCo.
+"""Screw-theory kinematics (product of exponentials), and an arm read as such a chain.
 
-Conventions follow Lynch & Park, *Modern Robotics*: a twist or screw axis is
-``[w; v]`` (angular first), the space Jacobian's rows are ``[Jw; Jv]``, and
-``v`` is the velocity of the body point passing through the space origin. The
-report's helper functions (adjointMatrix, screw_axis_to_se3, FK_space,
-J_space, J_body) map to :func:`adjoint`, :func:`screw_to_se3`,
-:func:`fk_space`, :func:`jacobian_space` and :func:`jacobian_body`.
+The maths is independent of MuJoCo: :func:`screw_chain` alone reads a loaded
+arm's joint axes to build the chain, so that tests can check MuJoCo's
+Jacobians against an independent computation. Conventions follow Lynch &
+Park, *Modern Robotics*: a twist or screw axis is ``[w; v]`` (angular first),
+the space Jacobian's rows are ``[Jw; Jv]``, and ``v`` is the velocity of the
+body point passing through the space origin. The report's helper functions
+(adjointMatrix, screw_axis_to_se3, FK_space, J_space, J_body) map to
+:func:`adjoint`, :func:`screw_to_se3`, :func:`fk_space`, :func:`jacobian_space`
+and :func:`jacobian_body`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numpy as np
+
+from iiwa_mj.arm.model import ArmModel
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -126,3 +132,28 @@ def point_jacobian(jac_space: np.ndarray, point: np.ndarray) -> np.ndarray:
     ``Jp = Jv - [t]x Jw``.
     """
     return jac_space[3:] - skew(point) @ jac_space[:3]
+
+
+def screw_chain(arm: ArmModel, site_id: int | None = None) -> ScrewChain:
+    """The arm as a product-of-exponentials chain, read from the model at q = 0.
+
+    Each joint's world axis and anchor at the zero pose give its space screw
+    axis; the home pose is the site's pose at q = 0 (every other joint of the
+    model at its qpos0).
+
+    Args:
+        arm: The loaded model (hinge joints only).
+        site_id: End frame site; the tool tip by default.
+
+    Returns:
+        The chain, for the functions above.
+    """
+    site = arm.tip_site_id if site_id is None else site_id
+    data = mujoco.MjData(arm.model)
+    data.qpos[arm.qpos_adr] = 0.0
+    mujoco.mj_kinematics(arm.model, data)
+    screws = np.array([revolute_screw(data.xaxis[j], data.xanchor[j]) for j in arm.joint_ids])
+    home = np.eye(4)
+    home[:3, :3] = data.site_xmat[site].reshape(3, 3)
+    home[:3, 3] = data.site_xpos[site]
+    return ScrewChain(home=home, screws_space=screws)

@@ -1,7 +1,7 @@
 """Obstacles a run adds to the scene: spheres and boxes fixed in the world.
 
 An obstacle is a geom on the world body, added to the arm's model when it is
-loaded (:func:`iiwa_mj.arm.model.load_arm`), so that it is drawn in every render
+loaded (:func:`iiwa_mj.arm.loader.load_arm`), so that it is drawn in every render
 and collides with the arm's links in the physics. The controller keeps the
 arm's geoms and the tool at the safety distance from it (:mod:`iiwa_mj.control.collision`).
 
@@ -11,8 +11,10 @@ HX HY HZ`` (centre [m], radius or half-sizes [m]), repeatable.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+from collections.abc import Iterable
 
 import mujoco
 
@@ -87,8 +89,8 @@ class Obstacle:
         count = 3 + OBSTACLE_KINDS[kind]
         if len(words) - 1 != count:
             raise InvalidInputError("obstacle", f"{kind} takes {count} numbers, got {len(words) - 1}; {_ACCEPTED}")
-        numbers = _floats(words[1:], count, kind)
-        return cls(kind, numbers[:3], numbers[3:])  # type: ignore[arg-type]
+        x, y, z, *size = _floats(words[1:], count, kind)
+        return cls(kind, (x, y, z), tuple(size))
 
     def to_dict(self) -> dict[str, object]:
         """As JSON-ready builtins: ``{"kind", "center", "size"}``."""
@@ -96,10 +98,12 @@ class Obstacle:
 
 
 def _floats(values: object, count: int, what: str) -> tuple[float, ...]:
-    try:
-        out = tuple(float(v) for v in values)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        raise InvalidInputError("obstacle", f"{what} {values!r} is not numbers; {_ACCEPTED}") from None
+    out: tuple[float, ...] | None = None
+    if isinstance(values, Iterable):
+        with contextlib.suppress(TypeError, ValueError):
+            out = tuple(float(v) for v in values)
+    if out is None:
+        raise InvalidInputError("obstacle", f"{what} {values!r} is not numbers; {_ACCEPTED}")
     if len(out) != count or not all(math.isfinite(v) for v in out):
         raise InvalidInputError("obstacle", f"{what} {list(out)}: expected {count} finite numbers; {_ACCEPTED}")
     return out

@@ -21,14 +21,16 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import Any
 
-from iiwa_mj.arm.model import ArmSpec, models_dir
+from iiwa_mj.arm.loader import models_dir
+from iiwa_mj.arm.spec import ArmSpec
 from iiwa_mj.errors import InvalidInputError
 
 REQUIRED_KEYS = ("model", "site", "qdot_max")
 OPTIONAL_KEYS = ("name", "joints", "q0", "tip", "q_lower", "q_upper", "obstacles")
 BUILTIN_PROFILE = "iiwa14.toml"
-"""The built-in arm's profile, in :func:`iiwa_mj.arm.model.models_dir`."""
+"""The built-in arm's profile, in :func:`iiwa_mj.arm.loader.models_dir`."""
 
 
 def read_toml(path: Path, field: str, what: str) -> dict[str, object]:
@@ -79,7 +81,7 @@ def load_profile(path: str | Path) -> ArmSpec:
     model = Path(values["model"]).expanduser()
     if not model.is_absolute():
         model = path.resolve().parent / model
-    fields: dict[str, object] = {
+    fields: dict[str, Any] = {  # TOML values, checked by ArmSpec
         "model": str(model),
         "site": values["site"],
         "name": values.get("name", path.stem),
@@ -103,6 +105,6 @@ def load_profile(path: str | Path) -> ArmSpec:
             )
         fields["scene_obstacles"] = obstacles if isinstance(obstacles, str) else tuple(obstacles)
     try:
-        return ArmSpec(**fields)  # type: ignore[arg-type]
+        return ArmSpec(**fields)
     except InvalidInputError as err:
         raise InvalidInputError("arm", f"{path}: {err}") from err

@@ -48,6 +48,9 @@ class Sensor:
         arm: The loaded model.
     """
 
+    _measurement: Measurement
+    """:attr:`measurement` once bound (every read binds first): what the reads return."""
+
     def __init__(self, arm: ArmModel) -> None:
         self._arm = arm
         n = arm.nq
@@ -75,7 +78,9 @@ class Sensor:
         self._tip_src = data.site_xpos[arm.tip_site_id]
         # Column z of the row-major 3x3 site rotation: entries 2, 5, 8.
         axis = _readonly(data.site_xmat[arm.tip_site_id][2::3])
-        self.measurement = Measurement(self._q, self._qdot, self._tip, axis, self._jac_pos, self._jac_rot)
+        self.measurement = self._measurement = Measurement(
+            self._q, self._qdot, self._tip, axis, self._jac_pos, self._jac_rot
+        )
 
     def read(self, data: mujoco.MjData) -> Measurement:
         """Fills and returns the measurement from ``data``: state, then Jacobians."""
@@ -91,7 +96,7 @@ class Sensor:
         if self._dof_slice is None:
             np.take(data.qvel, self._arm.dof_adr, out=self._qdot)
         self._tip[:] = self._tip_src
-        return self.measurement  # type: ignore[return-value]
+        return self._measurement
 
     def read_jacobians(self, data: mujoco.MjData) -> Measurement:
         """Fills the tip Jacobians ``Jp`` and ``Jr`` (``mj_jacSite``)."""
@@ -102,7 +107,7 @@ class Sensor:
         if not self._direct:
             np.take(self._jacp_full, arm.dof_adr, axis=1, out=self._jac_pos)
             np.take(self._jacr_full, arm.dof_adr, axis=1, out=self._jac_rot)
-        return self.measurement  # type: ignore[return-value]
+        return self._measurement
 
 
 def _readonly(view: np.ndarray) -> np.ndarray:

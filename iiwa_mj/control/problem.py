@@ -168,7 +168,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from iiwa_mj.arm.model import MAX_JOINT_SPEED, MIN_JOINT_SPEED
+from iiwa_mj.arm.spec import MAX_JOINT_SPEED, MIN_JOINT_SPEED
 from iiwa_mj.control.fixture import SphereFixture
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.validation import finite_number, joint_limits, positive_vector, whole_number

@@ -6,20 +6,15 @@ import dataclasses
 import functools
 import logging
 import math
+from typing import Any
 
 import numpy as np
 
-from iiwa_mj.arm.model import (
-    BUILTIN_ARM,
-    GOAL_REACH_FACTOR,
-    ArmModel,
-    ArmSpec,
-    arm_limits,
-    check_limits_within,
-    check_tip_offset,
-    load_arm,
-)
+from iiwa_mj.arm.limits import GOAL_REACH_FACTOR, ArmLimits, check_limits_within
+from iiwa_mj.arm.loader import arm_limits, compile_arm
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.obstacles import Obstacle, parse_obstacles
+from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec, check_tip_offset
 from iiwa_mj.control.collision.guard import DEFAULT_DETECT_M, DEFAULT_SAFETY_M
 from iiwa_mj.control.controller import COMMAND_LAWS
 from iiwa_mj.control.fixture import (
@@ -132,7 +127,7 @@ class RunConfig:
         q_lower: Software joint lower limits [rad], n numbers inside the
             arm's ranges, or None for the arm's (Table 1 for the iiwa 14).
         q_upper: Software joint upper limits [rad], likewise.
-        arm: The arm to drive (:class:`~iiwa_mj.arm.model.ArmSpec`); the
+        arm: The arm to drive (:class:`~iiwa_mj.arm.spec.ArmSpec`); the
             built-in iiwa 14 by default.
         record_every: Which ticks the record keeps: 1 every tick, k every
             k-th, 0 none (summary only); the summary covers every tick.
@@ -151,7 +146,7 @@ class RunConfig:
 
     ===============  ==========================================================
     goal             3 finite numbers [m] within 10 times the arm's reach of
-                     its shoulder (``model.GOAL_REACH_FACTOR``)
+                     its shoulder (``limits.GOAL_REACH_FACTOR``)
     r                [0, 100] m^2/rad^2 (``problem.MAX_R``)
     rate_hz          one of :func:`accepted_rates` (100 ... 2000 Hz, dividing
                      the physics rate)
@@ -170,7 +165,7 @@ class RunConfig:
     seed             a whole number >= 0
     q_lower/q_upper  n finite numbers [rad] each, lower below upper, inside
                      the arm's ranges
-    arm              an :class:`~iiwa_mj.arm.model.ArmSpec` that loads
+    arm              an :class:`~iiwa_mj.arm.spec.ArmSpec` that loads
     record_every     a whole number in [0, 1e6]
     command_law      'integrated' or 'measured'
     collisions       True or False
@@ -211,14 +206,27 @@ class RunConfig:
     detect_distance_m: float = DEFAULT_DETECT_M
 
     def __post_init__(self) -> None:
-        put = functools.partial(object.__setattr__, self)
-        put("goal", finite_tuple(self.goal, "goal", 3, "m"))
+        limits = self._check_arm_and_goal()
+        self._check_time()
+        self._check_options()
+        self._check_gain_and_push()
+        self._check_limits(limits.joint_names, np.array(limits.q_lower), np.array(limits.q_upper))
+        self._check_collisions()
+
+    def _set(self, field: str, value: object) -> None:
+        """Sets a field of this frozen config to its checked, normalised value."""
+        object.__setattr__(self, field, value)
+
+    def _check_arm_and_goal(self) -> ArmLimits:
+        """The goal, the arm, the tip and the start pose; returns what the arm's limits are."""
+        self._set("goal", finite_tuple(self.goal, "goal", 3, "m"))
         if not isinstance(self.arm, ArmSpec):
             raise InvalidInputError("arm", f"expected an ArmSpec, got {self.arm!r}")
         limits = arm_limits(self.arm)  # loads a model file once; bad model input fails here
-        n = len(limits.joint_names)
-        tip = self.arm.default_tip_offset() if self.tip_offset is None else self.tip_offset
-        put("tip_offset", tuple(float(x) for x in check_tip_offset(tip)))
+        if self.tip_offset is None:
+            self._set("tip_offset", self.arm.default_tip_offset())  # the spec checked its own
+        else:
+            self._set("tip_offset", tuple(float(x) for x in check_tip_offset(self.tip_offset)))
         farthest = limits.farthest_goal_m(self.tip_offset)
         distance = math.dist(self.goal, limits.shoulder)  # scaled: no overflow for huge goals
         if not distance <= farthest:  # also catches a distance that overflows to inf
@@ -228,23 +236,32 @@ class RunConfig:
                 f"reach; accepted: 3 finite numbers [m] within {farthest:.4g} m of the shoulder "
                 f"{[round(x, 4) for x in limits.shoulder]} (a goal merely out of reach runs and ends 'unreachable')",
             )
-        put("q0", finite_tuple(limits.q_start if self.q0 is None else self.q0, "q0", n, "rad"))
+        # The run's start: its own q0, or the arm's (a model file's keyframe is checked nowhere before).
+        n = len(limits.joint_names)
+        self._set("q0", finite_tuple(limits.q_start if self.q0 is None else self.q0, "q0", n, "rad"))
+        return limits
+
+    def _check_time(self) -> None:
+        """The control rate and the time limit: at least one tick."""
         rate = check_rate(self.rate_hz)
-        put("rate_hz", rate)
+        self._set("rate_hz", rate)
         max_time = finite_number(self.max_time_s, "max_time_s", minimum=0.0, strict=True, maximum=MAX_TIME_S, unit="s")
         if round(max_time * rate) < 1:
             raise InvalidInputError(
                 "max_time_s",
                 f"{max_time:g} s is less than one tick at {rate} Hz; accepted: [{1 / rate:g}, {MAX_TIME_S:g}] s",
             )
-        put("max_time_s", max_time)
-        put(
+        self._set("max_time_s", max_time)
+
+    def _check_options(self) -> None:
+        """Tolerance, noise, seed, record policy, command law and the fixture."""
+        self._set(
             "tolerance_m",
             finite_number(self.tolerance_m, "tolerance_m", minimum=MIN_TOLERANCE_M, maximum=MAX_TOLERANCE_M, unit="m"),
         )
-        put("noise_m", finite_number(self.noise_m, "noise_m", minimum=0.0, maximum=MAX_NOISE_M, unit="m"))
-        put("seed", whole_number(self.seed, "seed", minimum=0))
-        put("record_every", whole_number(self.record_every, "record_every", minimum=0, maximum=MAX_RECORD_EVERY))
+        self._set("noise_m", finite_number(self.noise_m, "noise_m", minimum=0.0, maximum=MAX_NOISE_M, unit="m"))
+        self._set("seed", whole_number(self.seed, "seed", minimum=0))
+        self._set("record_every", whole_number(self.record_every, "record_every", minimum=0, maximum=MAX_RECORD_EVERY))
         if self.command_law not in COMMAND_LAWS:
             raise InvalidInputError(
                 "command_law", f"{self.command_law!r}; accepted: {' or '.join(map(repr, COMMAND_LAWS))}"
@@ -254,47 +271,56 @@ class RunConfig:
                 "fixture", f"{self.fixture!r} is not a fixture kind; accepted: {' or '.join(map(repr, FIXTURE_KINDS))}"
             )
         radius, grid = check_fixture_parameters(self.fixture_radius, self.fixture_grid)
-        put("fixture_radius", radius)
-        put("fixture_grid", grid)
+        self._set("fixture_radius", radius)
+        self._set("fixture_grid", grid)
+
+    def _check_gain_and_push(self) -> None:
+        """The objective weights (at most the whole error in one tick) and the push (before the time limit)."""
         weights = self.weights()  # r, gain, damping, tip speed: named ranges
         if weights.gain_per_s * self.dt > 1.0:
             raise InvalidInputError(
                 "gain_per_s",
-                f"{weights.gain_per_s:g} /s asks for more than the whole error in one tick at {rate} Hz; "
-                f"accepted: (0, {rate}] /s",
+                f"{weights.gain_per_s:g} /s asks for more than the whole error in one tick at {self.rate_hz} Hz; "
+                f"accepted: (0, {self.rate_hz}] /s",
             )
         if self.push is not None:
             if not isinstance(self.push, Push):
                 raise InvalidInputError("push", f"expected a Push or None, got {self.push!r}")
-            if self.push.start_s >= max_time:
+            if self.push.start_s >= self.max_time_s:
                 raise InvalidInputError(
                     "push.start_s",
-                    f"{self.push.start_s:g} s is not before the time limit {max_time:g} s; "
-                    f"accepted: [0, {max_time:g}) s",
+                    f"{self.push.start_s:g} s is not before the time limit {self.max_time_s:g} s; "
+                    f"accepted: [0, {self.max_time_s:g}) s",
                 )
-        self._check_limits(limits.joint_names, np.array(limits.q_lower), np.array(limits.q_upper))
+
+    def _check_collisions(self) -> None:
+        """The collision switch, the obstacles and the two distances, ``d_s < d_i``."""
         if not isinstance(self.collisions, bool):
             raise InvalidInputError("collisions", f"{self.collisions!r}; accepted: True or False")
-        put("obstacles", parse_obstacles(self.obstacles))
+        self._set("obstacles", parse_obstacles(self.obstacles))
         safety = finite_number(
             self.safety_distance_m, "safety_distance_m", minimum=0.0, maximum=MAX_SAFETY_DISTANCE_M, unit="m"
         )
-        put("safety_distance_m", safety)
-        put(
+        self._set("safety_distance_m", safety)
+        detect = finite_number(
+            self.detect_distance_m,
             "detect_distance_m",
-            finite_number(
-                self.detect_distance_m,
-                "detect_distance_m",
-                minimum=safety,
-                strict=True,
-                maximum=MAX_DETECT_DISTANCE_M,
-                unit="m",
-            ),
+            minimum=safety,
+            strict=True,
+            maximum=MAX_DETECT_DISTANCE_M,
+            unit="m",
         )
+        self._set("detect_distance_m", detect)
 
     def load_arm(self) -> ArmModel:
-        """Loads this run's arm: its spec, tip offset and obstacles."""
-        return load_arm(self.arm, self.tip_offset, self.obstacles)
+        """Loads this run's arm: its spec, tip offset and obstacles (all checked here already).
+
+        Raises:
+            InvalidInputError: Never for this config's own values; as
+                :func:`~iiwa_mj.arm.loader.compile_arm` if the model file
+                changed since the config was made.
+        """
+        return compile_arm(self.arm, np.asarray(self.tip_offset, dtype=float), self.obstacles)
 
     def _check_limits(self, names: tuple[str, ...], model_lower: np.ndarray, model_upper: np.ndarray) -> None:
         if self.q_lower is not None or self.q_upper is not None:
@@ -305,8 +331,8 @@ class RunConfig:
                 model_upper,
                 names,
             )
-            object.__setattr__(self, "q_lower", None if self.q_lower is None else tuple(lower.tolist()))
-            object.__setattr__(self, "q_upper", None if self.q_upper is None else tuple(upper.tolist()))
+            self._set("q_lower", None if self.q_lower is None else tuple(lower.tolist()))
+            self._set("q_upper", None if self.q_upper is None else tuple(upper.tolist()))
         else:
             lower, upper = model_lower, model_upper
         within_limits(np.asarray(self.q0), lower, upper, names=names)
@@ -349,10 +375,10 @@ class RunConfig:
 
     def to_dict(self) -> dict[str, object]:
         """The config as JSON-ready builtins."""
-        out = _builtins(dataclasses.asdict(self))
-        out["arm"] = self.arm.to_dict()  # type: ignore[index]
-        out["obstacles"] = [o.to_dict() for o in self.obstacles]  # type: ignore[index]
-        return out  # type: ignore[return-value]
+        out = {name: _builtins(value) for name, value in dataclasses.asdict(self).items()}
+        out["arm"] = self.arm.to_dict()
+        out["obstacles"] = [o.to_dict() for o in self.obstacles]
+        return out
 
     @classmethod
     def from_dict(cls, values: dict[str, object]) -> RunConfig:
@@ -362,18 +388,19 @@ class RunConfig:
             InvalidInputError: As the constructor.
         """
         known = {f.name for f in dataclasses.fields(cls)}
-        fields = {k: v for k, v in values.items() if k in known}
+        # Read JSON: whatever its values are, the constructor checks them.
+        fields: dict[str, Any] = {k: v for k, v in values.items() if k in known}
         for key, value in list(fields.items()):
             if isinstance(value, list) and key != "obstacles":
                 fields[key] = tuple(value)
         if isinstance(fields.get("arm"), dict):
-            fields["arm"] = ArmSpec.from_dict(fields["arm"])  # type: ignore[arg-type]
+            fields["arm"] = ArmSpec.from_dict(fields["arm"])
         if isinstance(fields.get("push"), dict):
             push = fields["push"]
-            fields["push"] = Push(tuple(push["force"]), push["start_s"], push["duration_s"])  # type: ignore[index]
+            fields["push"] = Push(tuple(push["force"]), push["start_s"], push["duration_s"])
         if "fixture_grid" in fields:
-            fields["fixture_grid"] = tuple(fields["fixture_grid"])  # type: ignore[arg-type]
-        return cls(**fields)  # type: ignore[arg-type]
+            fields["fixture_grid"] = tuple(fields["fixture_grid"])
+        return cls(**fields)
 
 
 def _builtins(obj: object) -> object:

@@ -7,9 +7,7 @@ import logging
 
 import numpy as np
 
-from iiwa_mj.arm.model import (
-    ArmModel,
-)
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.solver import AnswerFault
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_mj.arm.model import load_model
+from iiwa_mj.arm.loader import load_model
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.control.solver import Solution, TickStatus, hold_reason
 from iiwa_mj.errors import InvalidInputError

@@ -9,8 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import BUILTIN_ARM, ArmModel, ArmSpec, load_arm, load_model, models_dir
+from iiwa_mj.arm.loader import load_arm, load_model, models_dir
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.profile import load_profile
+from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.bench.peer_mink import PeerUnavailableError
 from iiwa_mj.control.solver import RawAnswer, TickStatus
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError

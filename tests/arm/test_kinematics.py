@@ -8,7 +8,9 @@ import pytest
 import scipy.linalg
 
 from iiwa_mj.arm import kinematics as kin
-from iiwa_mj.arm.model import ArmModel, load_arm, load_model, screw_chain
+from iiwa_mj.arm.kinematics import screw_chain
+from iiwa_mj.arm.loader import load_arm, load_model
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.profile import load_profile
 from tests.arms import ARM_PROFILES
 

@@ -6,7 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import JOINT_NAMES, Q0, QDOT_MAX, ArmModel, load_model, models_dir
+from iiwa_mj.arm.loader import load_model, models_dir
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import JOINT_NAMES, Q0, QDOT_MAX
 from iiwa_mj.errors import InvalidInputError
 
 TABLE1_RANGE_DEG = np.array([170, 120, 170, 120, 170, 120, 175], dtype=float)

@@ -12,9 +12,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import BUILTIN_ARM, SCENE_OBSTACLES_ALL, ArmModel, ArmSpec, load_arm
+from iiwa_mj.arm.loader import load_arm
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.obstacles import Obstacle
 from iiwa_mj.arm.profile import load_profile
+from iiwa_mj.arm.spec import BUILTIN_ARM, SCENE_OBSTACLES_ALL, ArmSpec
 from iiwa_mj.cli.main import main
 from iiwa_mj.control.collision.guard import DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.pairs import arm_geoms, floor_geoms, obstacle_pairs, pair_distances, pair_motion
@@ -23,7 +25,7 @@ from iiwa_mj.control.collision.separation import run_pairs
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.simulate import simulate
-from iiwa_mj.sweep.core import arm_identity
+from iiwa_mj.sweep.spec import arm_identity
 
 TOLERANCE_M = 0.5e-3
 """No obstacle pair may come closer than d_s minus this (the issue's tolerance)."""

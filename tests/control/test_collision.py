@@ -11,7 +11,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import ArmModel, ArmSpec, load_arm
+from iiwa_mj.arm.loader import load_arm
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import ArmSpec
 from iiwa_mj.control.collision.pairs import (
     PAIR_KINDS,
     CollisionPair,

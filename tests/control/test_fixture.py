@@ -7,7 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import QDOT_MAX, ArmModel
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import QDOT_MAX
 from iiwa_mj.control.fixture import grid_directions, inner_radius, min_angle_between, sphere_fixture
 from iiwa_mj.control.problem import APPROACH_ZONE, IncrementProblem, ObjectiveWeights
 from iiwa_mj.control.solver import FIXTURE_TOLERANCE_M, IncrementSolver, RawAnswer, TickStatus

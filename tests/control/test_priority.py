@@ -9,7 +9,8 @@ import pytest
 import scipy.optimize
 import scipy.sparse as sp
 
-from iiwa_mj.arm.model import QDOT_MAX, ArmModel
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import QDOT_MAX
 from iiwa_mj.control.fixture import sphere_fixture
 from iiwa_mj.control.problem import POSTURE_BAND, TIP_STEP_MIN_SHARE, IncrementProblem, ObjectiveWeights
 from iiwa_mj.control.solver import TIP_STEP_TOLERANCE_M, IncrementSolver, RawAnswer, Secondary, TickStatus

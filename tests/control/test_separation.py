@@ -10,7 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import ArmModel, load_model
+from iiwa_mj.arm.loader import load_model
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.collision import separation
 from iiwa_mj.control.collision.pairs import default_pairs, obstacle_pairs, pair_distances, pair_motion
 from iiwa_mj.control.collision.rows import DistanceRows
@@ -158,7 +159,7 @@ def test_fills_along_a_motion_read_what_mj_geomDistance_reads_while_asking_less(
 
 def test_an_arm_with_obstacles_gets_their_pairs_after_one_without(arm: ArmModel) -> None:
     """The set-up kept per arm and process never carries an arm's pairs over to the same arm with obstacles."""
-    from iiwa_mj.arm.model import load_arm
+    from iiwa_mj.arm.loader import load_arm
     from iiwa_mj.arm.obstacles import Obstacle
 
     bare = run_pairs(arm, SAFETY_M)[0]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from iiwa_mj.arm.model import QDOT_MAX
+from iiwa_mj.arm.spec import QDOT_MAX
 from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.control.solver import LIMIT_TOLERANCE_RAD, IncrementSolver, TickStatus
 from tests.ticks import Q_LOWER, Q_UPPER, random_tick, step_target

@@ -7,8 +7,10 @@ import numpy as np
 import osqp
 import pytest
 
-from iiwa_mj.arm.model import QDOT_MAX, ArmModel, load_arm
+from iiwa_mj.arm.loader import load_arm
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.obstacles import Obstacle, parse_obstacles
+from iiwa_mj.arm.spec import QDOT_MAX
 from iiwa_mj.control.collision.guard import DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.pairs import arm_geoms, default_pairs, floor_geoms, obstacle_pairs, pair_distances
 from iiwa_mj.control.collision.separation import RANGE_MARGIN_RAD

@@ -7,8 +7,9 @@ import numpy as np
 import osqp
 import pytest
 
-from iiwa_mj.arm.model import Q0, QDOT_MAX, ArmModel
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Sensor
+from iiwa_mj.arm.spec import Q0, QDOT_MAX
 from iiwa_mj.control.controller import Controller
 from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
 from iiwa_mj.control.solver import (

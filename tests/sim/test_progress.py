@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import ArmModel, load_model
+from iiwa_mj.arm.loader import load_model
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Sensor
 from iiwa_mj.control.controller import Controller
 from iiwa_mj.control.problem import ObjectiveWeights

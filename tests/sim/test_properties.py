@@ -9,7 +9,8 @@ import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from iiwa_mj.arm.model import ArmModel, load_model, model_joint_ranges
+from iiwa_mj.arm.loader import load_model, model_joint_ranges
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.solver import TickStatus
 from iiwa_mj.sim.config import FIXTURE_KINDS, RunConfig, accepted_rates
 from iiwa_mj.sim.record import RUN_STATUSES, RunRecord

@@ -8,8 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import Q0, ArmModel
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Sensor
+from iiwa_mj.arm.spec import Q0
 from iiwa_mj.control.controller import Controller
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.control.problem import ObjectiveWeights

@@ -58,7 +58,8 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import ADDED_TOOL_GEOM, TOOL_GEOM, ArmModel
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import ADDED_TOOL_GEOM, TOOL_GEOM
 from iiwa_mj.errors import InvalidInputError
 
 logger = logging.getLogger(__name__)
