@@ -109,7 +109,7 @@ FIELD_FLAGS: dict[str, str] = {
 RUN_FILES = (RECORD_FILE, SUMMARY_FILE)
 """The files that make a saved run: earlier output ``--out`` refuses to replace unasked."""
 
-Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
+Subparsers: TypeAlias = "argparse._SubParsersAction[Parser]"
 """The subcommands of the ``iiwa-mj`` parser, to which each command adds its own."""
 
 
@@ -282,6 +282,12 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         help=f"fixture sphere radius [m] (default {DEFAULT_RADIUS_M:g})",
     )
     add_fixture_grid(parser)
+    _add_collision_options(parser)
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+
+
+def _add_collision_options(parser: argparse.ArgumentParser) -> None:
+    """Adds the collision rows' options: on or off, the safety distance and the distance they act from."""
     parser.add_argument(
         "--collisions",
         action=argparse.BooleanOptionalAction,
@@ -304,7 +310,6 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         help=f"distance d_i at which a floor or obstacle pair's row starts to act [m]; the arm's own pairs act "
         f"from the smaller of this and {SELF_DETECT_M:g} m (default {DEFAULT_DETECT_M:g})",
     )
-    parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
 
 
 class ControllerFields(TypedDict):

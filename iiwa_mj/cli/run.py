@@ -29,6 +29,16 @@ def add_parser(sub: Subparsers) -> None:
     run = sub.add_parser("run", help="run one goal", description="Run the controller to one goal and summarise it.")
     run.add_argument("--goal", type=float, nargs=3, required=True, metavar=("X", "Y", "Z"), help="tip goal [m]")
     run.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
+    _add_pose_options(run)
+    run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
+    add_overwrite(run, "a run")
+    _add_disturbance_options(run)
+    add_controller_options(run)
+    add_arm_options(run)
+
+
+def _add_pose_options(run: argparse.ArgumentParser) -> None:
+    """Adds the tool tip, the start pose and the software joint limits."""
     run.add_argument(
         "--tip",
         type=float,
@@ -63,8 +73,10 @@ def add_parser(sub: Subparsers) -> None:
         default=None,
         help="software joint upper limits [rad], one per arm joint, inside the model's (default the model's)",
     )
-    run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
-    add_overwrite(run, "a run")
+
+
+def _add_disturbance_options(run: argparse.ArgumentParser) -> None:
+    """Adds what disturbs a run: measurement noise (and its seed), a push, obstacles."""
     run.add_argument(
         "--noise",
         type=float,
@@ -90,8 +102,6 @@ def add_parser(sub: Subparsers) -> None:
         help="an obstacle in the world, kept at the safety distance: 'sphere X Y Z R' or "
         "'box X Y Z HX HY HZ' [m]; repeatable",
     )
-    add_controller_options(run)
-    add_arm_options(run)
 
 
 def execute(args: argparse.Namespace) -> int:

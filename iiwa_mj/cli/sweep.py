@@ -49,7 +49,27 @@ def add_parser(sub: Subparsers) -> None:
     )
     sweep.add_argument("--out", type=Path, required=True, metavar="DIR", help="the sweep's folder (required)")
     sweep.add_argument("--file", type=Path, default=None, metavar="SWEEP.toml", help="the sweep as a TOML file")
-    goals = sweep.add_argument_group("goals (exactly one)")
+    _add_goal_options(sweep)
+    _add_start_options(sweep)
+    _add_param_options(sweep)
+    sweep.add_argument("--seed", type=int, default=None, help="seed of every random axis and of the noise (default 0)")
+    sweep.add_argument(
+        "--arm",
+        type=Path,
+        action="append",
+        default=None,
+        metavar="PROFILE",
+        help="an arm profile; repeat (default iiwa)",
+    )
+    _add_engine_options(sweep)
+    sweep.add_argument("--dry-run", action="store_true", help="print the run count and the first runs, run nothing")
+    sweep.add_argument("--plot", action="store_true", help="then draw the sweep's figures into DIR/plots/")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _add_goal_options(parser: argparse.ArgumentParser) -> None:
+    """Adds the goal group: the ways to give the goals, exactly one."""
+    goals = parser.add_argument_group("goals (exactly one)")
     goals.add_argument(
         "--goal", type=float, nargs=3, action="append", default=None, metavar=("X", "Y", "Z"), help="a goal [m]; repeat"
     )
@@ -77,7 +97,11 @@ def add_parser(sub: Subparsers) -> None:
         help="N goals the arm reaches: tips of random configurations in the central 90%% of its ranges, "
         "0.1 m above the floor, 0.15 m from the base axis",
     )
-    starts = sweep.add_argument_group("starts (default: the arm's start pose)")
+
+
+def _add_start_options(parser: argparse.ArgumentParser) -> None:
+    """Adds the start group: given starts, random ones, and their pairing with the goals."""
+    starts = parser.add_argument_group("starts (default: the arm's start pose)")
     starts.add_argument(
         "--q0", type=float, nargs="+", action="append", default=None, metavar="Q", help="a start [rad]; repeat"
     )
@@ -91,7 +115,11 @@ def add_parser(sub: Subparsers) -> None:
     starts.add_argument(
         "--pair-starts", action="store_true", help="pair the i-th start with the i-th goal (no product)"
     )
-    params = sweep.add_argument_group("parameters (each value a run; several values an axis)")
+
+
+def _add_param_options(parser: argparse.ArgumentParser) -> None:
+    """Adds a flag per RunConfig field a sweep may give several values (:data:`PARAMS`)."""
+    params = parser.add_argument_group("parameters (each value a run; several values an axis)")
     for field, (flag, unit) in PARAMS.items():
         kind = str if field in ("fixture", "collisions") else int if field == "rate_hz" else float
         params.add_argument(
@@ -107,32 +135,26 @@ def add_parser(sub: Subparsers) -> None:
                 else f"{field}{f' [{unit}]' if unit else ''}"
             ),
         )
-    sweep.add_argument("--seed", type=int, default=None, help="seed of every random axis and of the noise (default 0)")
-    sweep.add_argument(
-        "--arm",
-        type=Path,
-        action="append",
-        default=None,
-        metavar="PROFILE",
-        help="an arm profile; repeat (default iiwa)",
-    )
-    run = sweep.add_argument_group("engine")
-    run.add_argument(
+
+
+def _add_engine_options(parser: argparse.ArgumentParser) -> None:
+    """Adds the engine group: local pool or Ray, the workers, the batch size, a cluster."""
+    engine = parser.add_argument_group("engine")
+    engine.add_argument(
         "--engine", choices=list(ENGINES), default="local", help="local process pool or Ray (default local)"
     )
-    run.add_argument(
+    engine.add_argument(
         "--workers", type=int, default=None, help="worker processes (local) or CPUs (local Ray); default all"
     )
-    run.add_argument("--batch", type=int, default=None, metavar="N", help="runs per task (default: about 1 s of work)")
-    run.add_argument(
+    engine.add_argument(
+        "--batch", type=int, default=None, metavar="N", help="runs per task (default: about 1 s of work)"
+    )
+    engine.add_argument(
         "--address",
         default=None,
         help="with --engine ray: join the cluster at HOST:PORT, with its token from RAY_AUTH_TOKEN, "
         "RAY_AUTH_TOKEN_PATH or ~/.ray/auth_token (without it: a new local instance, token-authenticated)",
     )
-    sweep.add_argument("--dry-run", action="store_true", help="print the run count and the first runs, run nothing")
-    sweep.add_argument("--plot", action="store_true", help="then draw the sweep's figures into DIR/plots/")
-    sweep.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
 def sweep_options(args: argparse.Namespace) -> SweepOptions:

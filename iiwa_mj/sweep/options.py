@@ -197,8 +197,8 @@ def _whole_or_one(value: object) -> int:
 def _check_count(options: SweepOptions, kind: str) -> None:
     """Refuses a sweep of more than MAX_RUNS runs before any axis is drawn or built."""
     if options.goals_grid is not None:
-        values = list(options.goals_grid)
-        counts = [values[i] for i in (2, 5, 8)] if len(values) == 9 else [1]
+        grid = list(options.goals_grid)
+        counts = [grid[i] for i in (2, 5, 8)] if len(grid) == 9 else [1]
         goals = math.prod(_whole_or_one(c) for c in counts)
     elif kind in ("goals_random", "goals_reachable"):
         goals = _whole_or_one(getattr(options, kind))

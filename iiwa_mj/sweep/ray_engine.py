@@ -4,12 +4,14 @@ joined by its address.
 As Ray's own examples do it: a plain ``@ray.remote`` task over a batch of runs
 (:func:`~iiwa_mj.sweep.rows.run_batch`, so each worker process loads a model
 once), batches cut by :class:`~iiwa_mj.sweep.engine.Batcher`, a bounded window
-of tasks in flight (:func:`ray.wait`) and results yielded as they arrive; Ray
-runs a task again when its worker dies. Secure by default: a local instance
-has token authentication with a fresh token in a private file, no dashboard
-and no usage statistics; a joined cluster's token comes from
-``RAY_AUTH_TOKEN`` or ``RAY_AUTH_TOKEN_PATH``. Ray is imported when an engine
-is made, so this module imports without it. See docs/sweeps.md.
+of tasks in flight (:func:`ray.wait`), results yielded as they arrive, and Ray
+running a task again when its worker dies. Secure by default, since a Ray
+instance binds its ports on every interface: a local instance is started with
+``address="local"`` (never a bare ``ray.init()``, which joins whatever cluster
+an address file names) with token authentication and a fresh token in a
+private file, no dashboard and no usage statistics; a joined cluster's token
+comes from ``RAY_AUTH_TOKEN`` or ``RAY_AUTH_TOKEN_PATH``. Ray is imported when
+an engine is made, so this module imports without it. See docs/sweeps.md.
 """
 
 from __future__ import annotations

@@ -50,7 +50,7 @@ _ARMS: dict[tuple[object, ...], ArmModel] = {}
 
 
 def _arm_for(config: RunConfig) -> ArmModel:
-    key = (config.arm, tuple(config.tip_offset), config.obstacles)
+    key = (config.arm, config.tip_offset, config.obstacles)
     arm = _ARMS.get(key)
     if arm is None:
         arm = _ARMS[key] = config.load_arm()
@@ -132,7 +132,7 @@ def summary_row(summary: RunSummary) -> Row:
     values["fixture_polytope"] = values.pop("fixture")
     row = {key: values[key] for key in SUMMARY_COLUMNS}
     row["holds_by_reason"] = json.dumps(values["holds_by_reason"], sort_keys=True, separators=(",", ":"))
-    row["limited_joints"] = json.dumps(list(values["limited_joints"]), separators=(",", ":"))
+    row["limited_joints"] = json.dumps(values["limited_joints"], separators=(",", ":"))
     polytope = values["fixture_polytope"]
     row["fixture_polytope"] = None if polytope is None else json.dumps(polytope, separators=(",", ":"))
     for key, value in row.items():

@@ -208,10 +208,10 @@ class SweepSpec:
         for name, values in (("goals", self.goals), ("starts", self.starts), ("arms", self.arms)):
             if not values:
                 raise InvalidInputError(name, "no values; accepted: one or more")
-        for field, values in self.params:
+        for field, swept in self.params:
             if field not in PARAMS:
                 raise InvalidInputError(field, f"cannot be swept; accepted: one of {list(PARAMS)}")
-            if not values:
+            if not swept:
                 raise InvalidInputError(field, "no values; accepted: one or more")
         if self.pair_starts and len(self.starts) != len(self.goals):
             raise InvalidInputError(

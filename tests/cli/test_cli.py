@@ -149,6 +149,19 @@ def test_console_script_entry_point_runs() -> None:
     assert iiwa_mj.__version__ in done.stdout
 
 
+def test_a_ray_sweep_without_ray_names_the_install_command_and_exits_2(tmp_path) -> None:
+    """`sweep --engine ray` where Ray is not installed: exit 2, one line naming --engine and the install command."""
+    args = ["sweep", "--out", str(tmp_path / "out"), "--goal", "-0.5", "0", "0.3", "--engine", "ray"]
+    script = f"import sys\nsys.modules['ray'] = None\nfrom iiwa_mj.cli.main import main\nsys.exit(main({args!r}))\n"
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.splitlines() == [
+        "iiwa-mj: error: --engine: Ray is not installed; accepted: pip install -e '.[ray]' (ray>=2.61,<3, "
+        "Python 3.11 to 3.14)"
+    ]
+    assert not (tmp_path / "out").exists()
+
+
 def test_all_lists_only_names_that_exist() -> None:
     """Every name in iiwa_mj.__all__ is an attribute of the package."""
     missing = [name for name in iiwa_mj.__all__ if not hasattr(iiwa_mj, name)]

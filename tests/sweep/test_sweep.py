@@ -23,10 +23,10 @@ from iiwa_mj.sweep.axes import goals_csv, goals_grid
 from iiwa_mj.sweep.engine import Batcher
 from iiwa_mj.sweep.files import load_sweep_file
 from iiwa_mj.sweep.journal import JOURNAL_FILE, RESULTS_FILE
-from iiwa_mj.sweep.local_engine import LocalEngine, pool_worker_pids
+from iiwa_mj.sweep.local_engine import WORKER_MODULE, LocalEngine, pool_worker_pids
 from iiwa_mj.sweep.options import SweepOptions, build_spec
-from iiwa_mj.sweep.rows import SUMMARY_COLUMNS
-from iiwa_mj.sweep.runner import run_sweep
+from iiwa_mj.sweep.rows import SUMMARY_COLUMNS, run_batch
+from iiwa_mj.sweep.runner import make_engine, run_sweep
 from iiwa_mj.sweep.spec import SweepSpec, run_id
 
 REPO = Path(__file__).resolve().parents[2]
@@ -187,6 +187,40 @@ def test_a_sweep_file_says_what_the_flags_say_and_refuses_unknown_keys(tmp_path:
     with pytest.raises(InvalidInputError, match="unknown key params.rr") as info:
         load_sweep_file(bad)
     assert info.value.field == "file"
+
+
+@pytest.mark.parametrize(
+    ("starts", "key"),
+    [
+        ("q0 = 5", "starts.q0"),
+        ("q0 = [[0, true, 0, 1.5, 0, -1.5, 0]]", "starts.q0[]"),
+        ("random = 0", "starts.random"),
+        ("random = 2.5", "starts.random"),
+    ],
+)
+def test_a_sweep_file_names_starts_of_the_wrong_kind(tmp_path: Path, starts: str, key: str) -> None:
+    """A sweep file's starts that are not a list of lists of numbers, or not a count >= 1, are refused as 'file'."""
+    path = tmp_path / "sweep.toml"
+    path.write_text(f"[goals]\nlist = [[-0.5, 0.0, 0.3]]\n[starts]\n{starts}\n")
+    with pytest.raises(InvalidInputError) as info:
+        load_sweep_file(path)
+    assert info.value.field == "file" and f"{path}: {key} = " in info.value.detail
+
+
+def test_the_pool_preloads_the_module_its_workers_run() -> None:
+    """The forkserver preloads the module that holds run_batch, what the pool's workers run on each task."""
+    assert WORKER_MODULE == run_batch.__module__ == "iiwa_mj.sweep.rows"
+
+
+def test_make_engine_refuses_an_unknown_name_and_an_address_without_ray() -> None:
+    """make_engine takes 'local' or 'ray'; another name is refused on 'engine', an address on 'local' on 'address'."""
+    assert make_engine("local", workers=2).workers == 2
+    with pytest.raises(InvalidInputError, match="accepted: 'local' or 'ray'") as info:
+        make_engine("dask")
+    assert info.value.field == "engine"
+    with pytest.raises(InvalidInputError, match="--engine ray only") as info:
+        make_engine("local", address="127.0.0.1:6379")
+    assert info.value.field == "address"
 
 
 def test_axes_with_no_values_and_grids_of_no_points_are_refused() -> None:

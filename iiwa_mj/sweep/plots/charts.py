@@ -5,6 +5,7 @@ workspace by r (:func:`summary_figure`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -14,6 +15,7 @@ from iiwa_mj.sweep.plots.stats import axis_label, fixed_text, group_stats, level
 from iiwa_mj.sweep.plots.style import MEDIAN_COLOR, OUTCOME_COLORS, P95_COLOR, new_figure, raised_line
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 
@@ -49,14 +51,7 @@ def success_rate_figure(results: SweepResults, axis: str) -> Figure:
     ax = figure.subplots()
     colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2"]
     for i, (key, line_mask) in enumerate(lines):
-        shares, lows, highs, labels = [], [], [], []
-        for level in levels:
-            stats = group_stats(results, line_mask & (results[axis] == level))
-            lo, hi = _wilson(stats.converged, stats.runs)
-            shares.append(100 * stats.share)
-            lows.append(100 * (stats.share - lo))
-            highs.append(100 * (hi - stats.share))
-            labels.append(f"{stats.converged}/{stats.runs}")
+        shares, lows, highs, labels = _shares(results, axis, levels, line_mask)
         color = colors[i % len(colors)]
         name = f"r = {key[0]:g}" if by_r else "all runs"
         n_line = int(np.count_nonzero(line_mask))
@@ -84,6 +79,36 @@ def success_rate_figure(results: SweepResults, axis: str) -> Figure:
                 fontsize=8,
                 color=color,
             )
+    _share_axes(ax, axis, levels, positions, scale)
+    pooled = [name for name in results.swept if name not in (axis, "r" if by_r else axis)]
+    title = f"Converged share against {axis}: {len(results)} runs"
+    detail = "labels: converged/runs; bars: 95 % Wilson interval"
+    if pooled:
+        detail += f"; pooled over {', '.join(pooled)}"
+    if (results.outcomes == "error").any():
+        detail += f"\n{raised_line(results)}"
+    figure.suptitle(f"{title}\n{detail}", fontsize=10)
+    return figure
+
+
+def _shares(
+    results: SweepResults, axis: str, levels: list[object], mask: np.ndarray
+) -> tuple[list[float], list[float], list[float], list[str]]:
+    """The converged share [%] of the rows of ``mask`` at each level, the distances to its Wilson interval's
+    ends below and above, and its ``converged/runs`` label."""
+    shares, lows, highs, labels = [], [], [], []
+    for level in levels:
+        stats = group_stats(results, mask & (results[axis] == level))
+        lo, hi = _wilson(stats.converged, stats.runs)
+        shares.append(100 * stats.share)
+        lows.append(100 * (stats.share - lo))
+        highs.append(100 * (hi - stats.share))
+        labels.append(f"{stats.converged}/{stats.runs}")
+    return shares, lows, highs, labels
+
+
+def _share_axes(ax: Axes, axis: str, levels: list[object], positions: Sequence[float], scale: str) -> None:
+    """The axes of a share chart: a tick a level (on a log scale where the levels span decades), 0 to 100 %."""
     ax.set_xticks(positions)
     ax.set_xticklabels([level_text(v) for v in levels])
     if scale == "log":
@@ -101,15 +126,6 @@ def success_rate_figure(results: SweepResults, axis: str) -> Figure:
     ax.set_ylabel("converged share [%]", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="lower left")
-    pooled = [name for name in results.swept if name not in (axis, "r" if by_r else axis)]
-    title = f"Converged share against {axis}: {len(results)} runs"
-    detail = "labels: converged/runs; bars: 95 % Wilson interval"
-    if pooled:
-        detail += f"; pooled over {', '.join(pooled)}"
-    if (results.outcomes == "error").any():
-        detail += f"\n{raised_line(results)}"
-    figure.suptitle(f"{title}\n{detail}", fontsize=10)
-    return figure
 
 
 def _positions(levels: list[object]) -> tuple[list[float], str]:
@@ -148,42 +164,21 @@ def summary_figure(results: SweepResults) -> Figure:
     ax_share.set_yticks(range(0, 101, 20))
     ax_share.set_ylabel("converged share [%]")
     ax_share.set_title("converged share", fontsize=10)
-    for ax, (median, p95), unit, title, digits, what in (
-        (ax_time, ("time_median_s", "time_p95_s"), "s", "time to converge (converged runs)", 2, "converged runs"),
-        (
-            ax_tilt,
-            ("tilt_median_deg", "tilt_p95_deg"),
-            "deg",
-            "final tilt (runs without error)",
-            1,
-            "runs without error",
-        ),
-    ):
-        medians = [getattr(s, median) for s in stats]
-        p95s = [getattr(s, p95) for s in stats]
-        width = 0.38
-        top = 0.0
-        for offset, values, label, color in (
-            (-width / 2, medians, "median", MEDIAN_COLOR),
-            (width / 2, p95s, "95th percentile", P95_COLOR),
-        ):
-            heights = [v if math.isfinite(v) else 0.0 for v in values]
-            container = ax.bar(x + offset, heights, width=width, color=color, label=label)
-            texts = [fixed_text(v, digits) if math.isfinite(v) else "" for v in values]
-            ax.bar_label(container, labels=texts, fontsize=8, padding=2)
-            top = max(top, *heights)
-        if any(math.isfinite(v) for v in medians):
-            ax.legend(fontsize=8, loc="upper left")
-        else:
-            ax.text(0.5, 0.5, f"no {what}", transform=ax.transAxes, ha="center", va="center", fontsize=10)
-        ax.set_ylim(0, 1.2 * top if top > 0 else 1.0)
-        ax.set_ylabel(f"{title.split(' (')[0]} [{unit}]")
-        ax.set_title(title, fontsize=10)
+    times = [s.time_median_s for s in stats], [s.time_p95_s for s in stats]
+    tilts = [s.tilt_median_deg for s in stats], [s.tilt_p95_deg for s in stats]
+    _percentile_bars(ax_time, x, *times, "s", "time to converge (converged runs)", 2, "converged runs")
+    _percentile_bars(ax_tilt, x, *tilts, "deg", "final tilt (runs without error)", 1, "runs without error")
     for ax in (ax_share, ax_time, ax_tilt):
         ax.set_xticks(x)
         ax.set_xticklabels(names, fontsize=9)
         ax.set_xlim(-0.6, len(groups) - 0.4)
         ax.grid(True, axis="y", alpha=0.3)
+    figure.suptitle(_summary_title(results), fontsize=11)
+    return figure
+
+
+def _summary_title(results: SweepResults) -> str:
+    """The summary figure's title: which values of r, how many runs, what is pooled, and what raised."""
     levels = results.levels("r")
     if len(levels) == 2 and levels == [0.0, 1.0]:
         what = "r = 0 against r = 1"
@@ -197,5 +192,35 @@ def summary_figure(results: SweepResults) -> Figure:
         title += f", pooled over {', '.join(others)}"
     if (results.outcomes == "error").any():
         title += f"\n{raised_line(results)}; a run that raised counts as not converged"
-    figure.suptitle(title, fontsize=11)
-    return figure
+    return title
+
+
+def _percentile_bars(
+    ax: Axes,
+    x: np.ndarray,
+    medians: list[float],
+    p95s: list[float],
+    unit: str,
+    title: str,
+    digits: int,
+    what: str,
+) -> None:
+    """The median and 95th percentile bars of each group, each with its number (none where NaN)."""
+    width = 0.38
+    top = 0.0
+    for offset, values, label, color in (
+        (-width / 2, medians, "median", MEDIAN_COLOR),
+        (width / 2, p95s, "95th percentile", P95_COLOR),
+    ):
+        heights = [v if math.isfinite(v) else 0.0 for v in values]
+        container = ax.bar(x + offset, heights, width=width, color=color, label=label)
+        texts = [fixed_text(v, digits) if math.isfinite(v) else "" for v in values]
+        ax.bar_label(container, labels=texts, fontsize=8, padding=2)
+        top = max(top, *heights)
+    if any(math.isfinite(v) for v in medians):
+        ax.legend(fontsize=8, loc="upper left")
+    else:
+        ax.text(0.5, 0.5, f"no {what}", transform=ax.transAxes, ha="center", va="center", fontsize=10)
+    ax.set_ylim(0, 1.2 * top if top > 0 else 1.0)
+    ax.set_ylabel(f"{title.split(' (')[0]} [{unit}]")
+    ax.set_title(title, fontsize=10)

@@ -20,6 +20,8 @@ from iiwa_mj.sweep.plots.style import MARKER_EDGE, NO_VALUE_COLOR, new_figure, o
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Colormap, Normalize
     from matplotlib.figure import Figure
 
 
@@ -104,28 +106,19 @@ def workspace_figures(results: SweepResults) -> Iterator[tuple[str, Figure]]:
     for kind in _map_kinds(results):
         figure = new_figure(max(7.0, 2.0 + 3.1 * ncols), 1.4 + 2.9 * nrows)
         axes = figure.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False)
-        values = None if kind.column is None else _map_values(results, kind)
-        norm = None if values is None else _norm(values, kind.scale)
+        values = None if kind.column is None else _map_values(results, kind.column, kind.only_converged)
+        colours = None if values is None else (values, _norm(values, kind.scale))
         mappable = None
         for k, (goal_slice, r, mask) in enumerate(panels):
             i, j = divmod(k, ncols)
             ax = axes[i, j]
             head = f"{goal_slice.label}, r = {r:g}" if r_swept else goal_slice.label
             ax.set_title(f"{head} (n = {int(np.count_nonzero(mask))})", fontsize=9)
-            if values is None:
+            if colours is None:
                 _draw_outcomes(ax, results, layout, mask)
             else:
-                mappable = _draw_values(ax, results, layout, mask, values, norm, kind.cmap)
-            ax.set_aspect("equal")
-            if layout.on_grid and len(layout.xs) <= MAX_TICKS:
-                ax.set_xticks(layout.xs, [f"{v:g}" for v in layout.xs])
-            if layout.on_grid and len(layout.ys) <= MAX_TICKS:
-                ax.set_yticks(layout.ys, [f"{v:g}" for v in layout.ys])
-            ax.tick_params(labelsize=7, labelbottom=True)
-            if k + ncols >= len(panels):  # the lowest panel of its column
-                ax.set_xlabel("goal x [m]", fontsize=9)
-            if j == 0:
-                ax.set_ylabel("goal y [m]", fontsize=9)
+                mappable = _draw_values(ax, results, layout, mask, *colours, kind.cmap)
+            _label_panel(ax, layout, bottom=k + ncols >= len(panels), left=j == 0)
         for k in range(len(panels), nrows * ncols):
             axes.flat[k].set_visible(False)
         for ax in axes.flat[: len(panels) - ncols]:
@@ -133,9 +126,9 @@ def workspace_figures(results: SweepResults) -> Iterator[tuple[str, Figure]]:
         lines = _map_title(results, layout, kind, r_swept, per_cell, shown, raised)
         if len(r_levels) < len(r_all):
             lines.append(f"{len(r_levels)} of {len(r_all)} values of r shown")
-        if values is None:
+        if colours is None:
             _outcome_legend(axes[0, ncols - 1], results)
-        elif not np.isfinite(values).any():
+        elif not np.isfinite(colours[0]).any():
             lines.append(f"no run has a value here: {kind.label}")
         elif mappable is not None:
             bar = figure.colorbar(mappable, ax=axes.ravel().tolist(), aspect=15 * nrows, pad=0.02)
@@ -143,6 +136,20 @@ def workspace_figures(results: SweepResults) -> Iterator[tuple[str, Figure]]:
             bar.ax.tick_params(labelsize=8)
         figure.suptitle("\n".join(lines), fontsize=11)
         yield kind.name, figure
+
+
+def _label_panel(ax: Axes, layout: GoalLayout, bottom: bool, left: bool) -> None:
+    """A panel's ticks (every grid coordinate, on a small grid) and axis labels (the lowest row, the first column)."""
+    ax.set_aspect("equal")
+    if layout.on_grid and len(layout.xs) <= MAX_TICKS:
+        ax.set_xticks(layout.xs, [f"{v:g}" for v in layout.xs])
+    if layout.on_grid and len(layout.ys) <= MAX_TICKS:
+        ax.set_yticks(layout.ys, [f"{v:g}" for v in layout.ys])
+    ax.tick_params(labelsize=7, labelbottom=True)
+    if bottom:  # the lowest panel of its column
+        ax.set_xlabel("goal x [m]", fontsize=9)
+    if left:
+        ax.set_ylabel("goal y [m]", fontsize=9)
 
 
 def _map_title(
@@ -178,16 +185,16 @@ def _runs_per_cell(results: SweepResults) -> int:
     return int(counts.max())
 
 
-def _map_values(results: SweepResults, kind: _MapKind) -> np.ndarray:
-    values = results[kind.column].copy() if kind.column in results else np.full(len(results), math.nan)
+def _map_values(results: SweepResults, column: str, only_converged: bool) -> np.ndarray:
+    values = results[column].copy() if column in results else np.full(len(results), math.nan)
     outcomes = results.outcomes
     values[outcomes == "error"] = math.nan
-    if kind.only_converged:
+    if only_converged:
         values[outcomes != "converged"] = math.nan
     return values
 
 
-def _norm(values: np.ndarray, scale: str) -> object:
+def _norm(values: np.ndarray, scale: str) -> Normalize:
     """The colour range of a map: its values' range, from 0 for a tilt, log for a column spanning decades."""
     from matplotlib.colors import LogNorm, Normalize
 
@@ -244,9 +251,10 @@ def _draw_values(
     layout: GoalLayout,
     mask: np.ndarray,
     values: np.ndarray,
-    norm: object,
+    norm: Normalize,
     cmap_name: str,
-) -> object:
+) -> ScalarMappable:
+    """One panel of a map of ``values``: a point a run off a grid, else a cell a goal (the median of its runs)."""
     import matplotlib
 
     cmap = matplotlib.colormaps[cmap_name]
@@ -268,16 +276,7 @@ def _draw_values(
         )
         _scatter_limits(ax, results)
         return mappable
-    rows, iy, ix = _cells(results, layout, mask)
-    has_run = np.zeros((len(layout.ys), len(layout.xs)), dtype=bool)
-    has_run[iy, ix] = True
-    cells: dict[tuple[int, int], list[float]] = {}
-    for row, a, b in zip(rows.tolist(), iy.tolist(), ix.tolist(), strict=True):
-        if math.isfinite(values[row]):
-            cells.setdefault((a, b), []).append(float(values[row]))
-    grid = np.full(has_run.shape, math.nan)
-    for (a, b), cell_values in cells.items():
-        grid[a, b] = float(np.median(cell_values))
+    has_run, grid = _cell_medians(results, layout, mask, values)
     x_edges, y_edges = edges(layout.xs), edges(layout.ys)
     background = np.ma.masked_array(np.zeros(has_run.shape), mask=~has_run)
     ax.pcolormesh(x_edges, y_edges, background, cmap=_flat_cmap(NO_VALUE_COLOR), edgecolors="white", linewidth=0.3)
@@ -291,21 +290,42 @@ def _draw_values(
         linewidth=0.3,
     )
     if len(layout.xs) <= MAX_TICKS and len(layout.ys) <= MAX_TICKS:
-        # The value in each cell: a colour bar gives the range, the number the reading.
-        for (a, b), value in np.ndenumerate(grid):
-            if math.isfinite(value):
-                red, green, blue, _ = cmap(norm(value))  # type: ignore[operator]
-                dark = 0.299 * red + 0.587 * green + 0.114 * blue < 0.5
-                ax.text(
-                    layout.xs[b],
-                    layout.ys[a],
-                    _short(value),
-                    ha="center",
-                    va="center",
-                    fontsize=6.5,
-                    color="white" if dark else "black",
-                )
+        _label_cells(ax, layout, grid, cmap, norm)
     return mesh
+
+
+def _cell_medians(
+    results: SweepResults, layout: GoalLayout, mask: np.ndarray, values: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which grid cells hold a run of ``mask``, and the median of their finite values (NaN where none)."""
+    rows, iy, ix = _cells(results, layout, mask)
+    has_run = np.zeros((len(layout.ys), len(layout.xs)), dtype=bool)
+    has_run[iy, ix] = True
+    cells: dict[tuple[int, int], list[float]] = {}
+    for row, a, b in zip(rows.tolist(), iy.tolist(), ix.tolist(), strict=True):
+        if math.isfinite(values[row]):
+            cells.setdefault((a, b), []).append(float(values[row]))
+    grid = np.full(has_run.shape, math.nan)
+    for (a, b), cell_values in cells.items():
+        grid[a, b] = float(np.median(cell_values))
+    return has_run, grid
+
+
+def _label_cells(ax: Axes, layout: GoalLayout, grid: np.ndarray, cmap: Colormap, norm: Normalize) -> None:
+    """The value in each cell, white on a dark colour: a colour bar gives the range, the number the reading."""
+    for (a, b), value in np.ndenumerate(grid):
+        if math.isfinite(value):
+            red, green, blue, _ = cmap(norm(value))
+            dark = 0.299 * red + 0.587 * green + 0.114 * blue < 0.5
+            ax.text(
+                float(layout.xs[b]),
+                float(layout.ys[a]),
+                _short(value),
+                ha="center",
+                va="center",
+                fontsize=6.5,
+                color="white" if dark else "black",
+            )
 
 
 def _short(value: float) -> str:
@@ -318,7 +338,7 @@ def _short(value: float) -> str:
     return f"{value:.1f}" if size >= 1 else f"{value:.2f}"
 
 
-def _flat_cmap(color: str) -> object:
+def _flat_cmap(color: str) -> Colormap:
     from matplotlib.colors import ListedColormap
 
     return ListedColormap([color]).with_extremes(bad=(0, 0, 0, 0))

@@ -84,7 +84,7 @@ class SweepResults:
         values = self[name]
         if values.dtype.kind == "f":
             return [float(v) for v in np.unique(values[np.isfinite(values)])]
-        return sorted({str(v) for v in values if v != ""})
+        return [text for text in sorted({str(v) for v in values if v != ""})]
 
     @property
     def swept(self) -> tuple[str, ...]:
