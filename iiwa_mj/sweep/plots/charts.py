@@ -130,7 +130,7 @@ def _share_axes(ax: Axes, axis: str, levels: list[object], positions: Sequence[f
 
 def _positions(levels: list[object]) -> tuple[list[float], str]:
     """Where numeric levels go on the x axis: linear, log (all positive over 20x), or equally spaced."""
-    values = [float(v) for v in levels]  # type: ignore[arg-type]
+    values = [v for v in levels if isinstance(v, float)]  # a numeric column's levels are floats
     positive = [v for v in values if v > 0]
     wide = len(positive) >= 2 and max(positive) / min(positive) >= 20
     if wide and len(positive) == len(values):
