@@ -37,8 +37,10 @@ import numpy as np
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Measurement
 from iiwa_mj.control.fixture import SphereFixture
-from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
-from iiwa_mj.control.solver import AnswerFault, IncrementSolver, Solution, TickStatus
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.solution import AnswerFault, Solution, TickStatus
+from iiwa_mj.control.solver import IncrementSolver
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.validation import finite_vector, within_limits
 

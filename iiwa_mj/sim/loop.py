@@ -42,7 +42,7 @@ from iiwa_mj.control.collision.separation import run_pairs
 from iiwa_mj.control.controller import TRANSFER_RAMP_S, Controller
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.control.recovery import MAX_RECOVERIES, RECOVERY_PROGRESS_RATIO, RECOVERY_WINDOW_S, GoalPoses
-from iiwa_mj.control.solver import AnswerFault, Solution
+from iiwa_mj.control.solution import AnswerFault, Solution
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource
 from iiwa_mj.sim.physics import PhysicsWatch, capture_mujoco_warnings, holding_command, physics_rate_for

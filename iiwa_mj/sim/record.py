@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
-from iiwa_mj.control.solver import (
+from iiwa_mj.control.solution import (
     FIXTURE_TOLERANCE_M,
     OSQP_STATUS_NAMES,
     UNKNOWN_OSQP_STATUS,

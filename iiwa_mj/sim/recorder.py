@@ -6,9 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from iiwa_mj.control.solver import (
-    Solution,
-)
+from iiwa_mj.control.solution import Solution
 from iiwa_mj.sim.record import RunRecord, SummaryAccumulator
 
 if TYPE_CHECKING:

@@ -10,7 +10,7 @@ import numpy as np
 from iiwa_mj.arm.model import (
     ArmModel,
 )
-from iiwa_mj.control.solver import AnswerFault
+from iiwa_mj.control.solution import AnswerFault
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource

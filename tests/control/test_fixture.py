@@ -8,9 +8,12 @@ import numpy as np
 import pytest
 
 from iiwa_mj.arm.model import QDOT_MAX, ArmModel
+from iiwa_mj.control.blocks.faces import APPROACH_ZONE
 from iiwa_mj.control.fixture import grid_directions, inner_radius, min_angle_between, sphere_fixture
-from iiwa_mj.control.problem import APPROACH_ZONE, IncrementProblem, ObjectiveWeights
-from iiwa_mj.control.solver import FIXTURE_TOLERANCE_M, IncrementSolver, RawAnswer, TickStatus
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.solution import FIXTURE_TOLERANCE_M, RawAnswer, TickStatus
+from iiwa_mj.control.solver import IncrementSolver
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import Push
 from iiwa_mj.sim.scenarios import scenario

@@ -10,9 +10,12 @@ import scipy.optimize
 import scipy.sparse as sp
 
 from iiwa_mj.arm.model import QDOT_MAX, ArmModel
+from iiwa_mj.control.blocks.stage2 import POSTURE_BAND, TIP_STEP_MIN_SHARE
 from iiwa_mj.control.fixture import sphere_fixture
-from iiwa_mj.control.problem import POSTURE_BAND, TIP_STEP_MIN_SHARE, IncrementProblem, ObjectiveWeights
-from iiwa_mj.control.solver import TIP_STEP_TOLERANCE_M, IncrementSolver, RawAnswer, Secondary, TickStatus
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.solution import TIP_STEP_TOLERANCE_M, RawAnswer, Secondary, TickStatus
+from iiwa_mj.control.solver import IncrementSolver
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.scenarios import scenario

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from iiwa_mj.arm.model import QDOT_MAX
-from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from tests.ticks import Q_LOWER, Q_UPPER, random_tick
 

@@ -9,8 +9,8 @@ import pytest
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Measurement, Sensor
 from iiwa_mj.control.controller import TRANSFER_RAMP_S, TRANSFER_SLOW_M, Controller
-from iiwa_mj.control.problem import ObjectiveWeights
 from iiwa_mj.control.recovery import POSE_RANGE_SHARE, POSE_TOLERANCE_M, GoalPoses
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.simulate import simulate

@@ -7,8 +7,10 @@ import pytest
 import scipy.optimize
 
 from iiwa_mj.arm.model import QDOT_MAX
-from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
-from iiwa_mj.control.solver import LIMIT_TOLERANCE_RAD, IncrementSolver, TickStatus
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.solution import LIMIT_TOLERANCE_RAD, TickStatus
+from iiwa_mj.control.solver import IncrementSolver
+from iiwa_mj.control.weights import ObjectiveWeights
 from tests.ticks import Q_LOWER, Q_UPPER, random_tick, step_target
 
 

@@ -12,8 +12,10 @@ from iiwa_mj.arm.obstacles import Obstacle, parse_obstacles
 from iiwa_mj.control.collision.guard import DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.pairs import arm_geoms, default_pairs, floor_geoms, obstacle_pairs, pair_distances
 from iiwa_mj.control.collision.separation import RANGE_MARGIN_RAD
-from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
-from iiwa_mj.control.solver import DISTANCE_TOLERANCE_M, IncrementSolver
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.solution import DISTANCE_TOLERANCE_M
+from iiwa_mj.control.solver import IncrementSolver
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.loop import ClosedLoop

@@ -10,15 +10,10 @@ import pytest
 from iiwa_mj.arm.model import Q0, QDOT_MAX, ArmModel
 from iiwa_mj.arm.sensor import Sensor
 from iiwa_mj.control.controller import Controller
-from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
-from iiwa_mj.control.solver import (
-    OSQP_STATUS_NAMES,
-    IncrementSolver,
-    RawAnswer,
-    TickStatus,
-    hold_reason,
-    osqp_status_name,
-)
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.solution import OSQP_STATUS_NAMES, RawAnswer, TickStatus, hold_reason, osqp_status_name
+from iiwa_mj.control.solver import IncrementSolver
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError, SimulationError
 from iiwa_mj.sim.config import Push, RunConfig
 from iiwa_mj.sim.goals import SteppedGoal

@@ -11,7 +11,7 @@ import pytest
 from iiwa_mj.arm.model import ArmModel, load_model
 from iiwa_mj.arm.sensor import Sensor
 from iiwa_mj.control.controller import Controller
-from iiwa_mj.control.problem import ObjectiveWeights
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.record import RunRecord
 from iiwa_mj.sim.simulate import simulate

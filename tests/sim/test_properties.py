@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from iiwa_mj.arm.model import ArmModel, load_model, model_joint_ranges
-from iiwa_mj.control.solver import TickStatus
+from iiwa_mj.control.solution import TickStatus
 from iiwa_mj.sim.config import FIXTURE_KINDS, RunConfig, accepted_rates
 from iiwa_mj.sim.record import RUN_STATUSES, RunRecord
 from iiwa_mj.sim.simulate import RunResult, simulate

@@ -12,8 +12,8 @@ from iiwa_mj.arm.model import Q0, ArmModel
 from iiwa_mj.arm.sensor import Sensor
 from iiwa_mj.control.controller import Controller
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
-from iiwa_mj.control.problem import ObjectiveWeights
-from iiwa_mj.control.solver import TickStatus
+from iiwa_mj.control.solution import TickStatus
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.record import RunRecord, save_run

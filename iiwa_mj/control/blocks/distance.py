@@ -1,0 +1,92 @@
+"""The distance slots: rows ``c_i . dq >= l_i`` that keep collision pairs apart, each with a slack of its own."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from iiwa_mj.control.layout import INFINITY, Scaling
+
+MAX_DISTANCE_ROWS = 32
+"""Most distance-row slots a problem accepts (the full QP's extra rows)."""
+
+_max = np.maximum.reduce
+
+
+class DistanceSlots:
+    """A fixed number of distance rows in the full QP, set each tick by the collision guard.
+
+    Slot ``i`` is ``(c_i S / f) z + tau_i / f >= l_i / f`` with its own slack
+    ``tau_i`` at the cost ``V (tau_i / f)^2 / 2`` (docs/controller.md,
+    "Distance rows"). Slots past this tick's rows have zero entries and no
+    bound, so the pattern never changes. Like the faces, the rows reach
+    ``A`` and ``l`` only when the full QP runs (:meth:`sync`); :meth:`excess`
+    measures an answer against them.
+
+    Args:
+        slots: How many slots, in ``[0, MAX_DISTANCE_ROWS]``.
+        n: Joints.
+        scaling: The variables' scaling.
+        entries: The slots' ``z`` entries in the full QP's ``A`` data, an (n, slots) view.
+        lower: The slots' lower bounds, a (slots,) view of ``l``.
+    """
+
+    def __init__(self, slots: int, n: int, scaling: Scaling, entries: np.ndarray, lower: np.ndarray) -> None:
+        self.slots = slots
+        """Distance-row slots of the full QP; 0: none."""
+        self.count = 0
+        """Rows set this tick (:meth:`set_rows`); slots past it have no bound."""
+        self._col_scale = scaling.col_scale
+        self._inv_f = scaling.inv_f
+        self._entries = entries  # (C S / f)'
+        self._lower = lower
+        self._rows = np.zeros((slots, n))  # C S / f, row by row (a copy of A's entries, for the checks)
+        self._bound = np.zeros(slots)  # the rows' bounds / f, set rows first
+        self._value = np.zeros(slots)
+        self._stale = False  # the rows changed since they were last written into A and l
+        self._written = 0  # rows with a bound in l
+
+    def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray) -> None:
+        """Sets this tick's rows ``coeffs @ dq >= lower_m`` in the first slots.
+
+        Args:
+            coeffs: The rows ``n . (J_b - J_a)`` [m/rad], (count, n), count at most :attr:`slots`.
+            lower_m: Their bounds [m], (count,).
+        """
+        count, before = len(lower_m), self.count
+        if count > self.slots:
+            raise ValueError(f"{count} distance rows for {self.slots} slots")
+        if count == 0 and before == 0:
+            return
+        rows = self._rows
+        np.multiply(coeffs, self._col_scale, out=rows[:count])  # c S / f: per unit of z, in units of f
+        np.multiply(lower_m, self._inv_f, out=self._bound[:count])
+        if before > count:
+            rows[count:before] = 0.0
+        self.count = count
+        self._stale = True  # A's entries and the bounds follow in sync, if the full QP runs
+
+    def excess(self, z: np.ndarray) -> float:
+        """How far the joint step ``z`` (scaled, (n,)) breaks the worst row, in units of ``f``.
+
+        > 0: the worst row's shortfall; <= 0: every row holds (its margin); ``-inf`` with no rows set.
+        """
+        count = self.count
+        if count == 0:
+            return -math.inf
+        value = np.dot(self._rows[:count], z, out=self._value[:count])
+        np.subtract(self._bound[:count], value, out=value)
+        return float(_max(value))
+
+    def sync(self) -> None:
+        """Writes the rows set since the last sync into ``A`` and ``l`` (for the full QP)."""
+        if not self._stale:
+            return
+        count, before = self.count, self._written
+        self._entries[:] = self._rows.T
+        self._lower[:count] = self._bound[:count]
+        if before > count:
+            self._lower[count:before] = -INFINITY
+        self._written = count
+        self._stale = False
