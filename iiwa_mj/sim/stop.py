@@ -1,53 +1,16 @@
-"""Progress toward the goal: the arm's reach, and the stall rule that ends a run which no longer gets closer.
+"""When a run ends: converged, or stalled (and why), and when to try a recovery first.
 
-A goal the arm cannot reach (beyond its reach sphere), or one its joint limits
-(or the floor) keep it from, would otherwise run to the time limit with the
-arm long at rest at its closest point. The stall rule ends such a run early
-and names why.
-
-The rule, checked once every ``STALL_WINDOW_S`` (1 s) of simulated time on
-runs without noise or a push (which go on to their time limit by design):
-a window *made no progress* when the true tip error ``e`` at its end is above
-the convergence tolerance and fell by less than ``STALL_PROGRESS_RATIO``
-(10 %) of what the command law asks for over the window, starting from the
-error ``e0`` at its start:
+A run converges when the true tip is within the tolerance and the arm at rest.
+The stall rule, checked once every ``STALL_WINDOW_S`` (1 s) on runs without
+noise or a push, ends a run whose error fell, over two windows in a row, by
+less than ``STALL_PROGRESS_RATIO`` (10 %) of what the command law asks for:
 
     e0 - e < 0.1 * min(e0 (1 - exp(-gain W)), max_tip_speed W)
 
-and the run has *stalled* after ``STALL_WINDOWS`` (2) such windows in a row.
-
-The asked-for progress is the error the loop's gain would remove in ``W``
-(the tip moves at ``gain e``, at most ``max_tip_speed``), so the rule scales
-with the gain and never fires while the tip converges as it should: at the
-default gain (2.5 /s) a window makes no progress below 9.2 % of ``e`` per
-second, where a converging run removes over 90 %. The rule asks nothing of
-the joints' speeds: an arm held at its closest point may keep moving without
-getting closer (stretched toward a goal beyond reach, the elbow keeps rocking
-at a few hundredths of a rad/s; pinned at a limit, the free joints shuffle).
-Two windows make a single flat second, while the arm swings its way round a
-limit, no reason to stop.
-
-Before a run ends on a stall, the loop tries a recovery (:mod:`iiwa_mj.control.recovery`)
-after the first window without progress: a pose whose tip is on the goal,
-found by kinematics alone, and a transfer to it in joint space. The watch is
-then put off (:meth:`StallWatch.defer`) until the transfer is over and a
-window has passed. A run that stalls with no recovery left (or none found, or
-the fixture's capture forbidding the tip to leave) ends:
-
-- ``unreachable`` when the goal lies beyond the reach sphere
-  (``|goal - shoulder| > reach``, ``ArmModel.reach_m``);
-- ``blocked`` when, inside it, a pair the collision rows keep apart is at
-  the safety distance (:mod:`iiwa_mj.control.collision`: the goal lies under the
-  floor, inside the arm or an obstacle, or behind one);
-- ``joint_limits`` when, inside it, commanded joints are on their limits (the
-  limits keep the tip away from this start; the summary names them, with the
-  best error of the run);
-- ``local_minimum`` otherwise (no joint on a limit: the free joints are
-  singular in the direction the error needs, the floor holds a link, or the
-  fixture's approach rows, which let the tip only approach, keep it away).
-
-The cost is one comparison of a tick counter per tick, and a few scalar
-operations once a window.
+and names why (``unreachable``, ``blocked``, ``joint_limits``,
+``local_minimum``). A shorter watch first tries a recovery
+(:mod:`iiwa_mj.control.recovery`). The rules, and why they are these:
+docs/controller.md, "Stop rules".
 """
 
 from __future__ import annotations
@@ -57,6 +20,11 @@ import math
 import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.sensor import Measurement
+from iiwa_mj.control.collision.guard import CollisionGuard
+from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.control.recovery import MAX_RECOVERIES, RECOVERY_PROGRESS_RATIO, RECOVERY_WINDOW_S
+from iiwa_mj.sim.config import RunConfig
 
 STALL_WINDOW_S = 1.0
 """How often the stall rule is checked, and the window its progress is measured over [s]."""
@@ -67,8 +35,13 @@ STALL_PROGRESS_RATIO = 0.1
 STALL_WINDOWS = 2
 """Windows in a row without progress after which a run has stalled."""
 
+REST_TIP_SPEED_M_S = 1e-3
+"""The tip counts as at rest below this speed [m/s], and every joint below ``REST_JOINT_SPEED_RAD_S``."""
+
 REST_JOINT_SPEED_RAD_S = 1e-2
 """Every joint counts as at rest below this speed [rad/s] (for convergence)."""
+
+CONVERGED = "converged"
 
 UNREACHABLE = "unreachable"
 BLOCKED = "blocked"
@@ -96,7 +69,7 @@ def joints_on_limits(arm: ArmModel, q_cmd: np.ndarray) -> tuple[str, ...]:
 
 
 def stall_status(arm: ArmModel, goal: np.ndarray, q_cmd: np.ndarray | None = None, blocked: bool = False) -> str:
-    """How a stalled run toward ``goal`` ends (module docstring).
+    """How a stalled run toward ``goal`` ends.
 
     ``'unreachable'`` beyond the reach sphere; inside it ``'blocked'`` when
     the collision rows hold a pair at the safety distance (``blocked``: the
@@ -123,7 +96,7 @@ def asked_progress(error_m: float, gain_per_s: float, max_tip_speed: float, wind
 
 
 class StallWatch:
-    """Applies the stall rule (module docstring) once every window of ticks.
+    """Applies the stall rule (module docstring) once every window of ticks: the run's, or the recovery's shorter one.
 
     Args:
         rate_hz: Control rate [Hz].
@@ -198,3 +171,90 @@ class StallWatch:
         self.next_check += max(0, int(ticks))
         self.flat_windows = 0
         self._last_error = math.inf
+
+
+class StopRules:
+    """The rules a stopping run applies every tick: converged, stalled, and when a recovery is due.
+
+    Two :class:`StallWatch` es: the run's (``STALL_WINDOWS`` windows of
+    ``STALL_WINDOW_S``) and the recovery's (one window of
+    ``RECOVERY_WINDOW_S``), whose first window, the arm gathering speed from
+    rest, is no evidence. The loop asks :meth:`end` and then
+    :meth:`recovery_due`, in that order, at every tick.
+
+    Args:
+        arm: The arm (its reach and limits, for how a stall ends).
+        config: The run's inputs (rate, tolerance, gain, tip speed cap).
+        goal: The goal [m], (3,): the loop's own array, moved in place.
+        first_error_m: The true tip error at the first tick [m].
+        guard: The collision guard, or None with collisions off.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        config: RunConfig,
+        goal: np.ndarray,
+        first_error_m: float,
+        guard: CollisionGuard | None,
+    ) -> None:
+        self._arm, self._goal, self._guard = arm, goal, guard
+        self._tolerance = config.tolerance_m
+        watch = (config.rate_hz, config.tolerance_m, config.gain_per_s, config.max_tip_speed, first_error_m)
+        self.stall = StallWatch(*watch)
+        """The run's stall rule."""
+        self.recovery = StallWatch(
+            *watch, window_s=RECOVERY_WINDOW_S, windows=1, progress_ratio=RECOVERY_PROGRESS_RATIO
+        )
+        """The recovery's watch: one short window without progress starts one."""
+        self.recovery.defer(self.recovery.window_ticks)
+        self.recoveries = 0
+        """Recoveries started so far (the loop counts them)."""
+        self.best_error_m = math.inf
+        """The smallest true tip error up to the last :meth:`end` [m]."""
+        self._tip_vel = np.zeros(3)
+
+    def restart(self, tick: int, error_m: float) -> None:
+        """A new goal: the stall rule counts progress from here."""
+        self.stall.restart(tick, error_m)
+
+    def defer(self, ticks: int) -> None:
+        """Puts both watches off by ``ticks`` (a recovery's transfer)."""
+        self.stall.defer(ticks)
+        self.recovery.defer(ticks)
+
+    def end(self, tick: int, error_m: float, meas: Measurement, q_cmd: np.ndarray, transferring: bool) -> str | None:
+        """How the run ends at this tick: ``'converged'``, a stall's status, or None to go on.
+
+        Args:
+            tick: The tick index.
+            error_m: The true tip error [m].
+            meas: This tick's measurement (the tip speed ``Jp qdot`` and the joint speeds).
+            q_cmd: The command now [rad] (joints on a limit name a stall ``joint_limits``).
+            transferring: Whether a recovery's transfer is under way (no stall is judged then).
+        """
+        np.matmul(meas.jac_pos, meas.qdot, out=self._tip_vel)
+        if (
+            error_m <= self._tolerance
+            and np.linalg.norm(self._tip_vel) <= REST_TIP_SPEED_M_S
+            and np.max(np.abs(meas.qdot)) <= REST_JOINT_SPEED_RAD_S
+        ):
+            return CONVERGED
+        if error_m < self.best_error_m:
+            self.best_error_m = error_m
+        stall = self.stall
+        if tick == stall.next_check and not transferring and stall.stalled(error_m):
+            blocked = self._guard is not None and self._guard.blocked
+            return stall_status(self._arm, self._goal, q_cmd, blocked=blocked)
+        return None
+
+    def recovery_due(self, tick: int, error_m: float, transferring: bool) -> bool:
+        """Whether to try a recovery now: a window without progress, one left, and the tip never within 3 mm.
+
+        Not once the tip has been within the fixture's radius of the goal
+        (``CAPTURE_RADIUS_M``, on the true tip): it must not leave the sphere.
+        """
+        watch = self.recovery
+        if tick == watch.next_check and not transferring and watch.stalled(error_m):
+            return self.recoveries < MAX_RECOVERIES and self.best_error_m > CAPTURE_RADIUS_M
+        return False

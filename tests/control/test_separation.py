@@ -150,7 +150,7 @@ def test_fills_along_a_motion_read_what_mj_geomDistance_reads_while_asking_less(
         data.qpos[arm.qpos_adr] = qk
         mujoco.mj_fwdPosition(arm.model, data)
         rows.fill(data)
-        asked += len(rows._candidates)
+        asked += len(rows.measured)
         np.testing.assert_array_equal(rows.distance, np.where(reference < detect, reference, detect))
     assert (expected < detect).any()  # some pairs came within d_i
     assert asked < 0.1 * len(pairs) * len(q)  # measured: 5 %
@@ -194,7 +194,7 @@ def test_a_joint_angle_that_is_not_finite_has_every_pair_asked(arm: ArmModel) ->
     data.qpos[arm.qpos_adr] = q
     mujoco.mj_fwdPosition(arm.model, data)
     rows.fill(data)
-    assert len(rows._candidates) == len(pairs)
+    assert len(rows.measured) == len(pairs)
     detect = np.array([0.05 if p.kind == "self" else 0.12 for p in pairs])
     expected = np.minimum(pair_distances(arm, pairs, q[None], 1.0)[0], detect)
     np.testing.assert_array_equal(rows.distance, expected)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -56,12 +57,24 @@ BLOCKED_MARGIN_M = 2e-3
 """A run that stalls with a pair within ``d_s`` plus this [m] ends ``blocked``."""
 
 
+class DistanceSink(Protocol):
+    """Where the guard writes a tick's rows: the QP's distance slots (``blocks.distance.DistanceSlots``)."""
+
+    slots: int
+    """How many rows a tick may set."""
+    count: int
+    """Rows set this tick."""
+
+    def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray) -> None:
+        """Sets this tick's rows ``coeffs @ dq >= lower_m`` [m/rad, m] in the first slots; the others stay empty."""
+
+
 class CollisionGuard:
     """The loop's collision rows: measures the pairs each tick and sets the QP's distance rows.
 
     Each :meth:`update` fills the pairs' rows (:class:`DistanceRows`), takes
-    the nearest acting ones (at most the problem's slots) and writes them into
-    the problem with their bounds taken where the arm is headed: the servos
+    the nearest acting ones (at most the sink's slots) and writes them into
+    the QP's slots with their bounds taken where the arm is headed: the servos
     lag the command by ``tau`` (``servo_lag_s``), so a pair closing at
     ``ddot = n . (J_b - J_a) qdot`` is, in effect, nearer than it is, and the
     bound is ``-xi (d' - d_s) / (d_i - d_s)`` with ``d' = d + HEADED_LAGS tau
@@ -79,7 +92,7 @@ class CollisionGuard:
     Args:
         arm: The loaded arm (its model holds any obstacles).
         pairs: The pairs to keep apart.
-        problem: The increment problem whose distance slots are written.
+        slots: The QP's distance slots, written each tick.
         dt: The control period [s].
         safety_m, detect_m, approach_speed: ``d_s`` [m], ``d_i`` [m], and the
             closing speed allowed at ``d_i`` [m/s].
@@ -91,7 +104,7 @@ class CollisionGuard:
         self,
         arm: ArmModel,
         pairs: tuple[CollisionPair, ...],
-        problem: object,
+        slots: DistanceSink,
         dt: float,
         *,
         safety_m: float = DEFAULT_SAFETY_M,
@@ -110,13 +123,13 @@ class CollisionGuard:
             gain_m=approach_speed * dt,
             self_detect_m=min(detect_m, SELF_DETECT_M) if min(detect_m, SELF_DETECT_M) > safety_m else detect_m,
         )
-        self.problem = problem
-        slots = int(problem.distance_slots)  # type: ignore[attr-defined]
+        self.slots = slots
+        """The QP's distance slots this guard writes."""
         n = arm.nq
-        self._slots = slots
+        self._slots = slots.slots
         self._lag = HEADED_LAGS * float(arm.servo_lag_s)
-        self._coeffs = np.zeros((slots, n))
-        self._lower = np.zeros(slots)
+        self._coeffs = np.zeros((self._slots, n))
+        self._lower = np.zeros(self._slots)
         self._lag_scale = (self.rows.scale * self._lag).tolist()  # xi HEADED_LAGS tau / (d_i - d_s) of each pair
         # Inside d_s the bound is min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) (d_s - d'): the damper's slope times this.
         self._recovery = np.maximum(1.0, min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) / self.rows.scale).tolist()
@@ -135,20 +148,20 @@ class CollisionGuard:
         """Measures the pairs in ``data`` and writes this tick's distance rows; returns how many were set."""
         rows = self.rows
         acting = rows.fill(data)
-        if rows._candidates:  # else nothing was measured: the minima are d_i's, as at the last fill
-            minima = rows._minima
+        if rows.measured:  # else nothing was measured: the minima are d_i's, as at the last fill
+            minima = rows.kind_minima
             best = self.min_m
             for k in range(len(best)):
                 if minima[k] < best[k]:
                     best[k] = minima[k]
-        problem = self.problem
+        sink = self.slots
         if acting == 0:
             self.nearest_now_m = rows.detect_m
-            if problem.distance_count:  # type: ignore[attr-defined]
-                problem.set_distance_rows(self._coeffs[:0], self._lower[:0])  # type: ignore[attr-defined]
+            if sink.count:
+                sink.set_rows(self._coeffs[:0], self._lower[:0])
             return 0
         self.active_ticks += 1
-        chosen = rows._acting
+        chosen = rows.acting
         distance = rows.distance
         if acting > self._slots:
             chosen = sorted(chosen, key=distance.__getitem__)[: self._slots]
@@ -159,7 +172,7 @@ class CollisionGuard:
         # this one's is that less xi HEADED_LAGS tau ddot / (d_i - d_s), ddot = coeffs @ qdot.
         lower = self._lower[:count]
         np.dot(coeffs, qdot, out=lower)
-        lag_scale, fill_lower, recovery = self._lag_scale, rows._lower_list, self._recovery
+        lag_scale, fill_lower, recovery = self._lag_scale, rows.lower_floats, self._recovery
         nearest = math.inf
         for slot, (i, rate) in enumerate(zip(chosen, lower.tolist(), strict=True)):
             bound = fill_lower[i] - lag_scale[i] * rate
@@ -167,7 +180,7 @@ class CollisionGuard:
             lower[slot] = bound * recovery[i] if bound > 0.0 else bound
             nearest = min(nearest, distance[i])
         self.nearest_now_m = float(nearest)
-        problem.set_distance_rows(coeffs, lower)  # type: ignore[attr-defined]
+        sink.set_rows(coeffs, lower)
         return count
 
     def count(self, relaxed: bool) -> None:

@@ -145,7 +145,8 @@ class DistanceRows:
         self.normal = np.zeros((k, 3))
         self.witness = np.zeros((k, 6))
         self.unresolved = 0
-        self._minima = [math.inf] * len(PAIR_KINDS)
+        self.kind_minima = [math.inf] * len(PAIR_KINDS)
+        """The smallest distance of each kind at the last fill [m] (``PAIR_KINDS`` order; ``d_i`` where farther)."""
         # A fill starts each kind at d_i (what 'farther' reads), a kind without pairs at inf.
         kinds = {p.kind for p in pairs}
         self._minima_start = [
@@ -165,9 +166,11 @@ class DistanceRows:
         self.scale = self.gain_m / (self._detect_arr - self.safety_m)
         """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
         self._scale_list = self.scale.tolist()
-        self._lower_list = [-math.inf] * k  # lower as Python floats, for the guard
+        self.lower_floats = [-math.inf] * k
+        """``lower`` as Python floats (the guard reads them a pair at a time)."""
         self._witness_rows = [self.witness[i] for i in range(k)]
-        self._acting: list[int] = []
+        self.acting: list[int] = []
+        """The rows the last fill set with a bound, in pair order."""
         # The motion bound (class docstring): L_j of each joint, the largest over the pairs it bounds.
         self._always = [False] * k
         self._lipschitz = np.zeros(n)
@@ -201,7 +204,8 @@ class DistanceRows:
         self._n3 = np.zeros(3)
         self._row_nv = np.zeros(nv)
         self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
-        self._candidates: list[int] = []
+        self.measured: list[int] = []
+        """The pairs the last fill measured (the others were known farther than ``d_i``)."""
         self._scratch_witness = np.zeros(6)
         self._scratch_jac = np.zeros((3, nv))
 
@@ -215,10 +219,10 @@ class DistanceRows:
         model = self._model
         geom_distance, jac = mujoco.mj_geomDistance, mujoco.mj_jac
         witness, scratch = self._scratch_witness, self._scratch_jac
-        for i in self._candidates:
+        for i in self.measured:
             g1, g2 = self._geoms[i]
             geom_distance(model, data, g1, g2, FAR_M, witness)
-        for i in self._acting:
+        for i in self.acting:
             (body1, body2), (moves1, moves2) = self._bodies[i], self._moves[i]
             point_a, point_b = self._points[i]
             if moves1:
@@ -229,7 +233,7 @@ class DistanceRows:
     @property
     def minima(self) -> ClassMinima:
         """The smallest distance of each kind of pair at the last fill (``inf`` before the first)."""
-        return ClassMinima(*self._minima)
+        return ClassMinima(*self.kind_minima)
 
     def fill(self, data: mujoco.MjData) -> int:
         """Measures the pairs in ``data`` that may be within ``d_i`` and rewrites their rows in place.
@@ -263,7 +267,7 @@ class DistanceRows:
             self._asked = list(range(len(self.pairs)))
         schedule, asked = self._schedule, self._asked
         if not asked and (not schedule or travel < schedule[0][0]):  # no pair can be within d_i yet
-            self._candidates = asked
+            self.measured = asked
             return 0
         model = self._model
         geom_distance = mujoco.mj_geomDistance
@@ -271,9 +275,9 @@ class DistanceRows:
         candidates = asked
         while schedule and schedule[0][0] <= travel:
             candidates.append(heapq.heappop(schedule)[1])
-        self._candidates = candidates
+        self.measured = candidates
         asked = self._asked = []
-        minima = self._minima
+        minima = self.kind_minima
         minima[:] = self._minima_start
         distance, active = self.distance, self.active
         acting: list[int] = []
@@ -303,7 +307,7 @@ class DistanceRows:
                 row = self._set_row(i, data, normal)
                 bound = self._scale_list[i] * (self.safety_m - d)
                 self.lower[i] = bound
-                self._lower_list[i] = bound
+                self.lower_floats[i] = bound
                 if max(map(abs, row.tolist())) >= INERT_ROW:
                     acting.append(i)
                 # else: no motion of the arm's joints changes this distance (link 1 over the floor: it only
@@ -313,7 +317,7 @@ class DistanceRows:
                 self.lower[i] = -np.inf
                 self.unresolved += 1
                 logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
-        self._acting = acting
+        self.acting = acting
         return len(acting)
 
     def _clear(self, i: int) -> None:
