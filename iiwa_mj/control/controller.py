@@ -126,6 +126,7 @@ class Controller:
             arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s, distance_rows
         )
         self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
+        self._box = self.problem.box
         self._base = self._q_cmd  # what the increment is added to: the command, or the measured angles
         self.build(first)
         self.solver = IncrementSolver(self.problem, solver_settings, solver_fault, secondary_fault)
@@ -174,9 +175,10 @@ class Controller:
         if solution.ok:
             q_cmd = self._q_cmd
             q_cmd += solution.dq
-            # The answer was clipped onto the bounds in z; this keeps rounding
-            # in s * z from stepping past a limit by an ulp.
-            _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
+            if not self._box.roomy:
+                # The answer was clipped onto the bounds in z; this keeps rounding in s * z from stepping past a
+                # limit by an ulp. With more than a step of room everywhere no increment in the box can.
+                _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
         return solution
 
     def _apply_measured(self, solution: Solution) -> Solution:

@@ -186,10 +186,9 @@ class IncrementProblem:
 
     def _init_blocks(self, layout: Layout, scaling: Scaling, weights: ObjectiveWeights) -> None:
         n, slots, k = layout.n, layout.slots, layout.faces
-        # The tip-step entries Jp S / f of the z columns, as a (3, n) view of the free A's data: G.
-        self.tip = TipStep(
-            self._free_A_z_block[:, 1:].T, self.c[n : n + 3], scaling, self.gain, weights.max_tip_speed * self.dt
-        )
+        # The tip-step entries Jp S / f of the z columns, as a (3, n) view of the free A's data.
+        max_step = weights.max_tip_speed * self.dt
+        self.tip = TipStep(self._free_A_z_block[:, 1:].T, self.c, n, scaling, self.gain, max_step)
         self.faces: FixtureFaces | None = None
         if self.fixture is not None:
             row0 = layout.face_row0

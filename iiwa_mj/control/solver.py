@@ -115,6 +115,7 @@ class IncrementSolver:
         # The faces' measure of an answer, bound once (the problem's own answers -inf without a fixture).
         self._faces_excess = p.faces.excess if p.faces is not None else p.face_excess
         self._distance = p.distance
+        self._box = p.box
         self._has_fixture = p.faces is not None
         self._f = p.fixture_scale
         # One tolerance in z for every joint: the strictest (fastest joint's).
@@ -259,27 +260,18 @@ class IncrementSolver:
         status_text = "solved"
         p = self.problem
         z = self._x[: self._n]
-        lower, upper = self._lower_z, self._upper_z
-        # min(z - l, u - z) >= -tol for every joint. Python's min of the list
-        # is cheaper than numpy's reduction for 7 numbers, but may step over a
-        # NaN: the sum catches any NaN (the bounds are finite, within [-1, 1]).
-        slack, other = self._slack, self._other
-        np.subtract(z, lower, out=slack)
-        np.subtract(upper, z, out=other)
-        np.minimum(slack, other, out=slack)
-        margins = slack.tolist()
-        margin = min(margins)
-        if not (margin >= -self._tol_z and _isfinite(sum(margins))):
-            if not np.all(np.isfinite(z)):
-                return self._hold(TickStatus.NOT_FINITE, status_text, iterations, solve_time, "answer not finite")
-            worst = float(np.max(np.maximum(lower - z, z - upper) * p.scale))
-            return self._hold(
-                TickStatus.OUT_OF_BOUNDS, status_text, iterations, solve_time, f"bound broken by {worst:.3g} rad"
-            )
-        clipped = margin < 0.0
+        # z - l >= -tol and u - z >= -tol for every joint, in Python floats (cheaper than numpy's calls for a
+        # few numbers, the same subtractions); a NaN fails both.
+        tol, clipped = self._tol_z, False
+        for value, low, high in zip(z.tolist(), self._box.lower_floats, self._box.upper_floats, strict=True):
+            below, above = value - low, high - value
+            if not (below >= -tol and above >= -tol):
+                return self._refused(z, iterations, solve_time)
+            if below < 0.0 or above < 0.0:
+                clipped = True
         if clipped:  # within tolerance, but outside: put it on the bounds
-            np.minimum(z, upper, out=z)  # z is the solution's own copy
-            np.maximum(z, lower, out=z)
+            np.minimum(z, self._upper_z, out=z)  # z is the solution's own copy
+            np.maximum(z, self._lower_z, out=z)
         excess = 0.0
         if self._has_fixture and self._faces_checked and not clipped:
             excess = self._face_excess * self._f  # the answer run() measured, unchanged
@@ -299,6 +291,15 @@ class IncrementSolver:
             return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
         return Solution(
             _SOLVED_TICK, z, status_text, iterations, solve_time, "", excess, int(_SOLVED), _SKIPPED, distance
+        )
+
+    def _refused(self, z: np.ndarray, iterations: int, solve_time: float) -> Solution:
+        """The hold of a solved answer that is not finite or breaks a bound beyond the tolerance."""
+        if not np.all(np.isfinite(z)):
+            return self._hold(TickStatus.NOT_FINITE, "solved", iterations, solve_time, "answer not finite")
+        worst = float(np.max(np.maximum(self._lower_z - z, z - self._upper_z) * self._scale))
+        return self._hold(
+            TickStatus.OUT_OF_BOUNDS, "solved", iterations, solve_time, f"bound broken by {worst:.3g} rad"
         )
 
     def _secondary(self, z1: np.ndarray, excess1: float, iterations: int, solve_time: float) -> Solution:
@@ -356,11 +357,11 @@ class IncrementSolver:
         n = self._n
         dz = z[:n]
         lower, upper = self._sec_lower_z, self._sec_upper_z
-        # Within tol of every bound, in Python floats (cheaper than numpy's
-        # calls for 7 numbers); a NaN fails every comparison and is refused.
+        # Within tol of every bound (stage 2's box is stage 1's), in Python floats (cheaper than numpy's calls
+        # for 7 numbers); a NaN fails every comparison and is refused.
         tol_z = self._tol_z
         clipped = False
-        for value, low, high in zip(dz.tolist(), lower.tolist(), upper.tolist(), strict=True):
+        for value, low, high in zip(dz.tolist(), self._box.lower_floats, self._box.upper_floats, strict=True):
             if not (low - tol_z <= value <= high + tol_z):
                 return None  # outside the box, or not finite
             if value < low or value > high:

@@ -49,6 +49,13 @@ class JointBox:
         self._ones = np.ones(n)
         self._minus_ones = -self._ones
         self._speed_box_builds = 0  # builds within a step that may keep the box [-1, 1] (fill)
+        self.lower_floats = [0.0] * n
+        """The box's lower bounds as Python floats (the solver's checks read them a joint at a time)."""
+        self.upper_floats = [0.0] * n
+        """The box's upper bounds as Python floats."""
+        self.roomy = False
+        """Whether every joint has more than a step of room to its limits this tick: a command moved by an
+        increment inside the box then stays inside the limits, and needs no clip."""
 
     def forget(self) -> None:
         """Makes the next fill write the box afresh (after the command moved without builds)."""
@@ -59,8 +66,9 @@ class JointBox:
         if within_a_step and self._speed_box_builds > 0:
             # At the last fill every joint had room for this build's step and
             # more, and each build since moved it at most a step: the box is
-            # still the speed box [-1, 1].
+            # still the speed box [-1, 1], and every joint still has more than a step of room.
             self._speed_box_builds -= 1
+            self.roomy = True
             return
         # Stage 2's box first, on contiguous slices, with the limits pre-divided by s; then copied into stage 1's.
         q_s = self._q_s
@@ -78,6 +86,8 @@ class JointBox:
         np.minimum(hi, self._ones, out=hi)
         np.copyto(self.lower, lo)
         np.copyto(self.upper, hi)
+        self.lower_floats, self.upper_floats = lo.tolist(), hi.tolist()
         # Python's max and min may step over a NaN; the sum does not: no room then.
         finite = math.isfinite(room + sum(below) + sum(above))
         self._speed_box_builds = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if finite else 0
+        self.roomy = finite and room >= 1.0 + BOX_ROOM_SLACK

@@ -75,7 +75,7 @@ class DistanceSlots:
         count = self.count
         if count == 0:
             return -math.inf
-        value = np.dot(self._rows[:count], z, out=self._value[:count])
+        value = self._rows[:count].dot(z, out=self._value[:count])
         np.subtract(self._bound[:count], value, out=value)
         return float(_max(value))
 

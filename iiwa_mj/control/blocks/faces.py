@@ -95,7 +95,7 @@ class FixtureFaces:
             ex, ey, ez: The tip error ``t - p`` [m].
         """
         ahead = self._ahead
-        vx, vy, vz = np.dot(jac_pos, qdot, out=ahead).tolist()
+        vx, vy, vz = jac_pos.dot(qdot, out=ahead).tolist()
         tau = self.servo_lag_s
         dx, dy, dz = ex + tau * vx, ey + tau * vy, ez + tau * vz
         inv_f = self._inv_f
@@ -109,7 +109,7 @@ class FixtureFaces:
             self.state = OFF
             return
         ahead[:] = self._ahead_f
-        np.dot(self._dirs, ahead, out=self._face_dist_f)
+        self._dirs.dot(ahead, out=self._face_dist_f)
         if _max(self._face_dist_f) <= self._offset_f:
             self.captured = True
             self.state = CAPTURED
@@ -130,7 +130,7 @@ class FixtureFaces:
         state = self.state
         if state == OFF:
             return -math.inf
-        sx, sy, sz = np.dot(self._G_pos, z, out=self._step).tolist()
+        sx, sy, sz = self._G_pos.dot(z, out=self._step).tolist()
         ax, ay, az = self._ahead_f
         px, py, pz = ax + sx, ay + sy, az + sz
         r_sq = px * px + py * py + pz * pz
@@ -140,7 +140,7 @@ class FixtureFaces:
         point = self._point
         point[:] = (px, py, pz)
         rows = self._face_rows_value
-        np.dot(self._dirs, point, out=rows)
+        self._dirs.dot(point, out=rows)
         if state == CAPTURED:
             return float(_max(rows)) - self._offset_f
         rows -= self._approach_rhs

@@ -237,7 +237,7 @@ class SecondaryStage:
             ``y1`` in units of ``f`` and alpha's lower bound, as floats (for the solver's check).
         """
         n = self._n
-        y0, y1_, y2 = np.dot(self._tip.G, z1, out=self._step).tolist()
+        y0, y1_, y2 = self._tip.G.dot(z1, out=self._step).tolist()
         self._A_z[:] = self._free_A_z_flat
         self._A_alpha[:] = (-y0, -y1_, -y2)
         # alpha's cost: Part B's position term on the ray alpha y1, 1/2 ||alpha y1 + c_y||^2.

@@ -17,18 +17,27 @@ class TipStep:
 
     Args:
         jac_entries: The rows' ``z`` entries in the free QP's ``A`` data, a
-            (3, n) view: ``Jp S / f`` is written straight into it.
-        c_y: The position term's linear part, a (3,) view of ``c``.
+            (3, n) strided view: ``Jp S / f`` is copied into it each tick.
+        c: Stage 1's linear term, whose entries ``y_index`` to ``y_index + 2`` are ``c_y``.
+        y_index: Where ``y`` starts in ``x`` (``n``).
         scaling: The variables' scaling.
         gain: The per-tick gain ``g`` in (0, 1].
         max_step_m: The longest tip step a tick asks for [m].
     """
 
-    def __init__(self, jac_entries: np.ndarray, c_y: np.ndarray, scaling: Scaling, gain: float, max_step_m: float):
-        self.G = jac_entries
-        """``Jp S / f``, (3, n): the tip step per unit of ``z``, in units of ``f`` (a view of ``A``'s data)."""
-        self.c_y = c_y
-        self._col_scale = scaling.col_scale
+    def __init__(
+        self, jac_entries: np.ndarray, c: np.ndarray, y_index: int, scaling: Scaling, gain: float, max_step_m: float
+    ) -> None:
+        n = jac_entries.shape[1]
+        self.G = np.zeros((3, n))
+        """``Jp S / f``, (3, n): the tip step per unit of ``z``, in units of ``f`` (contiguous; ``A`` holds a copy)."""
+        self.c_y = c[y_index : y_index + 3]
+        """``c_y``, a (3,) view of ``c``."""
+        self._entries = jac_entries
+        self._c = c
+        self._iy = y_index
+        # S / f in the Jacobian's shape: a product of two contiguous (3, n) arrays is numpy's fast path.
+        self._col_scale = np.tile(scaling.col_scale, (3, 1))
         self._inv_f = scaling.inv_f
         self.gain = gain
         self._max_step = max_step_m
@@ -41,7 +50,9 @@ class TipStep:
             tip: The measured tip [m], (3,).
             goal: The goal [m], (3,).
         """
-        np.multiply(jac_pos, self._col_scale, out=self.G)
+        G = self.G
+        np.multiply(jac_pos, self._col_scale, out=G)
+        self._entries[...] = G
         # Three-vectors in Python floats: a numpy call costs more than its arithmetic.
         ex, ey, ez = tip.tolist()
         gx, gy, gz = goal.tolist()
@@ -51,9 +62,12 @@ class TipStep:
         gain = self.gain
         step = gain * math.sqrt(ex * ex + ey * ey + ez * ez)
         factor = (gain if step <= self._max_step else gain * self._max_step / step) * self._inv_f
-        self.c_y[:] = (ex * factor, ey * factor, ez * factor)
+        c, iy = self._c, self._iy
+        c[iy] = ex * factor
+        c[iy + 1] = ey * factor
+        c[iy + 2] = ez * factor
         return ex, ey, ez
 
     def step(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The tip step ``Jp S z / f`` that ``z`` makes (in units of ``f``), into ``out`` (3,)."""
-        return np.dot(self.G, z, out=out)
+        return self.G.dot(z, out=out)
