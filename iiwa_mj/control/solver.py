@@ -13,6 +13,7 @@ commanded: stage 1's is. A tick whose stage 1 needed the full QP skips stage
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 import osqp
 
+from iiwa_mj.control.blocks.faces import OFF
 from iiwa_mj.control.osqp_instance import OSQP_SETTINGS, OsqpInstance
 from iiwa_mj.control.problem import IncrementProblem
 from iiwa_mj.control.solution import (  # noqa: F401  (OSQP_STATUS_NAMES and the rest re-exported until callers move)
@@ -45,7 +47,10 @@ logger = logging.getLogger(__name__)
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _SOLVED_TICK = TickStatus.SOLVED
 _SKIPPED, _COMMANDED, _REJECTED = Secondary.SKIPPED, Secondary.COMMANDED, Secondary.REJECTED
+_SOLVED_CODE = int(_SOLVED)
 _clock = time.perf_counter_ns
+# A Solution from all its fields at once: what NamedTuple's own __new__ does, without its Python frame (once a tick).
+_new_solution = functools.partial(tuple.__new__, Solution)
 _isfinite = math.isfinite
 
 
@@ -112,10 +117,10 @@ class IncrementSolver:
     def _init_checks(self, p: IncrementProblem) -> None:
         """The tolerances in the units of ``z`` and ``f``, and the views the checks read."""
         n = self._n = p.n
-        # The faces' measure of an answer, bound once (the problem's own answers -inf without a fixture).
-        self._faces_excess = p.faces.excess if p.faces is not None else p.face_excess
         self._distance = p.distance
         self._box = p.box
+        self._faces = p.faces
+        self._stage2 = p.stage2
         self._has_fixture = p.faces is not None
         self._f = p.fixture_scale
         # One tolerance in z for every joint: the strictest (fastest joint's).
@@ -187,22 +192,27 @@ class IncrementSolver:
         time_s = info.update_time + solve_s
         iterations = info.iter
         status_val = info.status_val
-        self._faces_checked = False
         self._full_ran = False
-        p = self.problem
         solved = status_val == _SOLVED
-        if self._has_fixture and solved and not p.faces_on:
-            # No face acts this tick: the free QP is the whole of it.
-            self._face_excess, self._faces_checked = -math.inf, True
+        z = x[: self._n]
+        faces = self._faces
+        if faces is None:
             faces_hold = True
+            self._faces_checked = False
+        elif not solved:
+            faces_hold = self._faces_checked = False
+        elif faces.state == OFF:  # no face acts this tick: the free QP is the whole of it
+            self._face_excess, self._faces_checked, faces_hold = -math.inf, True, True
         else:
-            faces_hold = not self._has_fixture or (solved and self._faces_hold(x))
+            self._face_excess = faces.excess(z)
+            self._faces_checked = True
+            faces_hold = self._face_excess <= self._face_tol
         # Distance rows, like the faces: the full QP only when the free answer breaks one.
         count = self._distance.count
-        self._dist_excess = self._distance.excess(x[: self._n]) if solved and count else -math.inf
+        self._dist_excess = self._distance.excess(z) if solved and count else -math.inf
         rows_hold = count == 0 or (solved and self._dist_excess <= self._dist_tol)
         if self._full is not None and not (solved and faces_hold and rows_hold):
-            p.sync_full()
+            self.problem.sync_full()
             start = _clock()
             self._full.update(*self._full_data)
             info, x = self._full.solve()
@@ -222,12 +232,6 @@ class IncrementSolver:
         self._iterations = iterations
         self._solve_time = solve_s  # both instances' when the full QP was solved too
         self._x = x
-
-    def _faces_hold(self, x: np.ndarray) -> bool:
-        """Whether the free answer ``x`` keeps every face (to FIXTURE_TOLERANCE_M)."""
-        self._face_excess = self._faces_excess(x[: self._n])
-        self._faces_checked = True
-        return self._face_excess <= self._face_tol
 
     def _run_with_fault(self) -> None:
         IncrementSolver.run(self)
@@ -257,40 +261,48 @@ class IncrementSolver:
             code = int(self._status_val)
             status_text = OSQP_STATUS_TEXT.get(code, f"status {code}")
             return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
-        status_text = "solved"
-        p = self.problem
         z = self._x[: self._n]
-        # z - l >= -tol and u - z >= -tol for every joint, in Python floats (cheaper than numpy's calls for a
-        # few numbers, the same subtractions); a NaN fails both.
-        tol, clipped = self._tol_z, False
-        for value, low, high in zip(z.tolist(), self._box.lower_floats, self._box.upper_floats, strict=True):
-            below, above = value - low, high - value
-            if not (below >= -tol and above >= -tol):
+        box, tol = self._box, self._tol_z
+        values = z.tolist()
+        if box.speed:
+            # The box [-1, 1]: min(z + 1, 1 - z) is 1 - |z| to the last bit, so the margin is 1 - max |z|; a NaN or
+            # an infinity makes the sum non-finite.
+            largest = max(map(abs, values))
+            if not (1.0 - largest >= -tol and _isfinite(sum(values))):
                 return self._refused(z, iterations, solve_time)
-            if below < 0.0 or above < 0.0:
-                clipped = True
+            clipped = largest > 1.0
+        else:
+            # z - l >= -tol and u - z >= -tol for every joint, in Python floats (the same subtractions); a NaN
+            # fails both.
+            clipped = False
+            for value, low, high in zip(values, box.lower_floats, box.upper_floats, strict=False):  # n each
+                below, above = value - low, high - value
+                if not (below >= -tol and above >= -tol):
+                    return self._refused(z, iterations, solve_time)
+                if below < 0.0 or above < 0.0:
+                    clipped = True
         if clipped:  # within tolerance, but outside: put it on the bounds
             np.minimum(z, self._upper_z, out=z)  # z is the solution's own copy
             np.maximum(z, self._lower_z, out=z)
-        excess = 0.0
-        if self._has_fixture and self._faces_checked and not clipped:
-            excess = self._face_excess * self._f  # the answer run() measured, unchanged
-        elif self._has_fixture:
+        faces, f = self._faces, self._f
+        if faces is None:
+            excess = 0.0
+        elif self._faces_checked and not clipped:
+            excess = self._face_excess * f  # the answer run() measured, unchanged
+        else:
             # The faces without the slack: how far the commanded increment breaks them.
-            excess = p.face_excess(z) * self._f
-        if p.secondary_active and not self._full_ran:
+            excess = faces.excess(z) * f
+        if self._stage2.active and not self._full_ran:
             return self._secondary(z, excess, iterations, solve_time)
-        if not p.distance_count:
+        if not self._distance.count:
             distance = -math.inf
         elif clipped or self._full_ran or math.isnan(self._dist_excess):
-            distance = p.distance_excess(z) * self._f
+            distance = self._distance.excess(z) * f
         else:
-            distance = self._dist_excess * self._f  # the answer run() measured, unchanged
+            distance = self._dist_excess * f  # the answer run() measured, unchanged
         z *= self._scale
-        if distance == -math.inf:
-            return Solution(_SOLVED_TICK, z, status_text, iterations, solve_time, "", excess)
-        return Solution(
-            _SOLVED_TICK, z, status_text, iterations, solve_time, "", excess, int(_SOLVED), _SKIPPED, distance
+        return _new_solution(
+            (_SOLVED_TICK, z, "solved", iterations, solve_time, "", excess, _SOLVED_CODE, _SKIPPED, distance)
         )
 
     def _refused(self, z: np.ndarray, iterations: int, solve_time: float) -> Solution:
@@ -361,7 +373,7 @@ class IncrementSolver:
         # for 7 numbers); a NaN fails every comparison and is refused.
         tol_z = self._tol_z
         clipped = False
-        for value, low, high in zip(dz.tolist(), self._box.lower_floats, self._box.upper_floats, strict=True):
+        for value, low, high in zip(dz.tolist(), self._box.lower_floats, self._box.upper_floats, strict=False):
             if not (low - tol_z <= value <= high + tol_z):
                 return None  # outside the box, or not finite
             if value < low or value > high:

@@ -56,38 +56,52 @@ class PhaseClock:
         s = [0] * STAMPS
         clock = time.perf_counter_ns
 
-        def before_and_after(method: Any, first: int, then: int) -> Any:
-            def timed(*args: Any) -> Any:
-                s[first] = clock()
-                result = method(*args)
-                s[then] = clock()
-                return result
+        # One wrapper a call, of the call's own arity: the stamps are the only work added to the tick.
+        read_state, read_jacobians = sensor.read_state, sensor.read_jacobians
+        build, update, run, write = controller.build, solver.update, solver.run, loop.write_command
 
-            return timed
+        def timed_read_state(data: Any) -> Any:
+            s[0] = clock()
+            meas = read_state(data)
+            s[1] = clock()
+            return meas
 
-        def after(method: Any, then: int) -> Any:
-            def timed(*args: Any) -> Any:
-                result = method(*args)
-                s[then] = clock()
-                return result
+        def timed_read_jacobians(data: Any) -> Any:
+            meas = read_jacobians(data)
+            s[2] = clock()
+            return meas
 
-            return timed
+        def timed_build(meas: Any) -> None:
+            s[7] = clock()
+            build(meas)
+            s[3] = clock()
 
-        def last(method: Any) -> Any:
-            def timed(*args: Any) -> Any:
-                result = method(*args)
-                s[6] = clock()
-                out[:] = s
-                return result
+        def timed_update() -> None:
+            update()
+            s[4] = clock()
 
-            return timed
+        def timed_run() -> None:
+            run()
+            s[5] = clock()
 
-        sensor.read_state = before_and_after(sensor.read_state, 0, 1)  # type: ignore[method-assign]
+        def timed_write() -> None:
+            write()
+            s[6] = clock()
+            out[:] = s
+
+        sensor.read_state = timed_read_state  # type: ignore[method-assign]
         if guard is not None:
-            guard.update = after(guard.update, 2)  # type: ignore[method-assign]
+            update_rows = guard.update
+
+            def timed_update_rows(data: Any, qdot: Any) -> int:
+                count = update_rows(data, qdot)
+                s[2] = clock()
+                return count
+
+            guard.update = timed_update_rows  # type: ignore[method-assign]
         else:
-            sensor.read_jacobians = after(sensor.read_jacobians, 2)  # type: ignore[method-assign]
-        controller.build = before_and_after(controller.build, 7, 3)  # type: ignore[method-assign]
-        solver.update = after(solver.update, 4)  # type: ignore[method-assign]
-        solver.run = after(solver.run, 5)  # type: ignore[method-assign]
-        loop.write_command = last(loop.write_command)  # type: ignore[method-assign]
+            sensor.read_jacobians = timed_read_jacobians  # type: ignore[method-assign]
+        controller.build = timed_build  # type: ignore[method-assign]
+        solver.update = timed_update  # type: ignore[method-assign]
+        solver.run = timed_run  # type: ignore[method-assign]
+        loop.write_command = timed_write  # type: ignore[method-assign]

@@ -53,6 +53,8 @@ class JointBox:
         """The box's lower bounds as Python floats (the solver's checks read them a joint at a time)."""
         self.upper_floats = [0.0] * n
         """The box's upper bounds as Python floats."""
+        self.speed = False
+        """Whether the box is the speed box ``[-1, 1]`` exactly (no joint within a step of a limit)."""
         self.roomy = False
         """Whether every joint has more than a step of room to its limits this tick: a command moved by an
         increment inside the box then stays inside the limits, and needs no clip."""
@@ -68,7 +70,7 @@ class JointBox:
             # more, and each build since moved it at most a step: the box is
             # still the speed box [-1, 1], and every joint still has more than a step of room.
             self._speed_box_builds -= 1
-            self.roomy = True
+            self.speed = self.roomy = True
             return
         # Stage 2's box first, on contiguous slices, with the limits pre-divided by s; then copied into stage 1's.
         q_s = self._q_s
@@ -90,4 +92,5 @@ class JointBox:
         # Python's max and min may step over a NaN; the sum does not: no room then.
         finite = math.isfinite(room + sum(below) + sum(above))
         self._speed_box_builds = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if finite else 0
+        self.speed = finite and room >= 1.0
         self.roomy = finite and room >= 1.0 + BOX_ROOM_SLACK

@@ -37,7 +37,8 @@ class DistanceSlots:
         """Distance-row slots of the full QP; 0: none."""
         self.count = 0
         """Rows set this tick (:meth:`set_rows`); slots past it have no bound."""
-        self._col_scale = scaling.col_scale
+        # S / f a row at a time: a product of same-shape arrays is numpy's fast path, a broadcast is not.
+        self._col_scale = np.tile(scaling.col_scale, (slots, 1))
         self._inv_f = scaling.inv_f
         self._entries = entries  # (C S / f)'
         self._lower = lower
@@ -45,6 +46,9 @@ class DistanceSlots:
         self._bound = np.zeros(slots)  # the rows' bounds / f, set rows first
         self._value = np.zeros(slots)
         self._stale = False  # the rows changed since they were last written into A and l
+        # The first c rows of the buffers for each count c, views made once.
+        self._rows_views = [self._rows[:c] for c in range(slots + 1)]
+        self._scale_views = [self._col_scale[:c] for c in range(slots + 1)]
         self._written = 0  # rows with a bound in l
 
     def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray) -> None:
@@ -60,8 +64,10 @@ class DistanceSlots:
         if count == 0 and before == 0:
             return
         rows = self._rows
-        np.multiply(coeffs, self._col_scale, out=rows[:count])  # c S / f: per unit of z, in units of f
-        np.multiply(lower_m, self._inv_f, out=self._bound[:count])
+        np.multiply(coeffs, self._scale_views[count], out=self._rows_views[count])  # c S / f: per unit of z
+        bound, inv_f = self._bound, self._inv_f
+        for j, value in enumerate(lower_m.tolist()):  # a few rows: Python floats, the same products
+            bound[j] = value * inv_f
         if before > count:
             rows[count:before] = 0.0
         self.count = count

@@ -130,6 +130,9 @@ class CollisionGuard:
         self._lag = HEADED_LAGS * float(arm.servo_lag_s)
         self._coeffs = np.zeros((self._slots, n))
         self._lower = np.zeros(self._slots)
+        # The first c slots' buffers for each count c, views made once.
+        self._coeffs_views = [self._coeffs[:c] for c in range(self._slots + 1)]
+        self._lower_views = [self._lower[:c] for c in range(self._slots + 1)]
         self._lag_scale = (self.rows.scale * self._lag).tolist()  # xi HEADED_LAGS tau / (d_i - d_s) of each pair
         # Inside d_s the bound is min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) (d_s - d'): the damper's slope times this.
         self._recovery = np.maximum(1.0, min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) / self.rows.scale).tolist()
@@ -149,8 +152,7 @@ class CollisionGuard:
         rows = self.rows
         acting = rows.fill(data)
         if rows.measured:  # else nothing was measured: the minima are d_i's, as at the last fill
-            minima = rows.kind_minima
-            best = self.min_m
+            minima, best = rows.kind_minima, self.min_m
             for k in range(len(best)):
                 if minima[k] < best[k]:
                     best[k] = minima[k]
@@ -158,27 +160,29 @@ class CollisionGuard:
         if acting == 0:
             self.nearest_now_m = rows.detect_m
             if sink.count:
-                sink.set_rows(self._coeffs[:0], self._lower[:0])
+                sink.set_rows(self._coeffs_views[0], self._lower_views[0])
             return 0
         self.active_ticks += 1
         chosen = rows.acting
-        distance = rows.distance
+        distance = rows.distance_floats
         if acting > self._slots:
             chosen = sorted(chosen, key=distance.__getitem__)[: self._slots]
         count = len(chosen)
-        coeffs = self._coeffs[:count]
+        coeffs, lower = self._coeffs_views[count], self._lower_views[count]
         rows.coeffs.take(chosen, axis=0, out=coeffs, mode="clip")
         # d' = d + HEADED_LAGS tau ddot: where the arm is headed. The fill's bound is -xi (d - d_s) / (d_i - d_s);
         # this one's is that less xi HEADED_LAGS tau ddot / (d_i - d_s), ddot = coeffs @ qdot.
-        lower = self._lower[:count]
-        np.dot(coeffs, qdot, out=lower)
+        coeffs.dot(qdot, out=lower)
         lag_scale, fill_lower, recovery = self._lag_scale, rows.lower_floats, self._recovery
+        rates = lower.tolist()
         nearest = math.inf
-        for slot, (i, rate) in enumerate(zip(chosen, lower.tolist(), strict=True)):
-            bound = fill_lower[i] - lag_scale[i] * rate
+        for slot in range(count):
+            i = chosen[slot]
+            bound = fill_lower[i] - lag_scale[i] * rates[slot]
             # Headed inside d_s: open at the recovery rate, not the damper's slope (RECOVERY_S).
             lower[slot] = bound * recovery[i] if bound > 0.0 else bound
-            nearest = min(nearest, distance[i])
+            if distance[i] < nearest:
+                nearest = distance[i]
         self.nearest_now_m = float(nearest)
         sink.set_rows(coeffs, lower)
         return count

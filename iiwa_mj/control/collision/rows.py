@@ -118,30 +118,26 @@ class DistanceRows:
             )
         )
         self.gain_m = finite_number(gain_m, "gain_m", minimum=0.0, strict=True, unit="m")
-        model = arm.model
-        pairs = tuple(pairs)
-        seen: set[frozenset[int]] = set()
-        for pair in pairs:
-            if not isinstance(pair, CollisionPair):
-                raise InvalidInputError("pairs", f"{pair!r}; accepted: CollisionPair items")
-            if max(pair.geom1, pair.geom2) >= model.ngeom:
-                raise InvalidInputError(
-                    "pairs", f"{pair} names a geom the model lacks; accepted: geom ids in [0, {model.ngeom})"
-                )
-            key = frozenset((pair.geom1, pair.geom2))
-            if key in seen:
-                raise InvalidInputError("pairs", f"{pair.label(model)} comes twice; accepted: each pair once")
-            seen.add(key)
-        self.pairs = pairs
-        self._model = model
-        k, n, nv = len(pairs), arm.nq, model.nv
-        self.coeffs = np.zeros((k, n))
+        self.pairs = _checked_pairs(arm.model, pairs)
+        self._model = arm.model
+        self._init_rows(arm)
+        self._init_pair_values(arm.model)
+        self._init_motion(arm)
+        self._init_buffers(arm)
+
+    def _init_rows(self, arm: ArmModel) -> None:
+        """The public arrays (class docstring) and their Python-float twins."""
+        pairs, k = self.pairs, len(self.pairs)
+        self.coeffs = np.zeros((k, arm.nq))
         self.lower = np.full(k, -np.inf)
         # d_i of each pair: the self pairs' own, the others' detect_m.
         self._detect = [self.self_detect_m if p.kind == "self" else self.detect_m for p in pairs]
         self._detect_arr = np.array(self._detect, dtype=float)
         self.distance = self._detect_arr.copy()
+        self.distance_floats = self.distance.tolist()
+        """``distance`` as Python floats (the guard reads them a pair at a time)."""
         self.active = np.zeros(k, dtype=bool)
+        self._active = [False] * k  # active as Python bools
         self.normal = np.zeros((k, 3))
         self.witness = np.zeros((k, 6))
         self.unresolved = 0
@@ -153,8 +149,24 @@ class DistanceRows:
             (self.self_detect_m if kind == "self" else self.detect_m) if kind in kinds else math.inf
             for kind in PAIR_KINDS
         ]
+        self.scale = self.gain_m / (self._detect_arr - self.safety_m)
+        """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
+        self._scale_list = self.scale.tolist()
+        self.lower_floats = [-math.inf] * k
+        """``lower`` as Python floats (the guard reads them a pair at a time)."""
+        self.acting: list[int] = []
+        """The rows the last fill set with a bound, in pair order."""
+        self.measured: list[int] = []
+        """The pairs the last fill measured (the others were known farther than ``d_i``)."""
+        # Row views made once: a view costs more than the few numbers written through it.
+        self._witness_rows = [self.witness[i] for i in range(k)]
+        self._normal_rows = [self.normal[i] for i in range(k)]
+        self._coeff_rows = [self.coeffs[i] for i in range(k)]
+        self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
 
-        # Per pair, as plain Python values for the loop.
+    def _init_pair_values(self, model: mujoco.MjModel) -> None:
+        """Per pair, as plain Python values for the fill's loop."""
+        pairs = self.pairs
         self._geoms = [(p.geom1, p.geom2) for p in pairs]
         self._bodies = [(int(model.geom_bodyid[p.geom1]), int(model.geom_bodyid[p.geom2])) for p in pairs]
         # A body welded to the world has a zero Jacobian: no call for it.
@@ -163,34 +175,34 @@ class DistanceRows:
         self._planes = [
             (int(model.geom_type[p.geom1]) == _PLANE, int(model.geom_type[p.geom2]) == _PLANE) for p in pairs
         ]
-        self.scale = self.gain_m / (self._detect_arr - self.safety_m)
-        """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
-        self._scale_list = self.scale.tolist()
-        self.lower_floats = [-math.inf] * k
-        """``lower`` as Python floats (the guard reads them a pair at a time)."""
-        self._witness_rows = [self.witness[i] for i in range(k)]
-        self.acting: list[int] = []
-        """The rows the last fill set with a bound, in pair order."""
-        # The motion bound (class docstring): L_j of each joint, the largest over the pairs it bounds.
+
+    def _init_motion(self, arm: ArmModel) -> None:
+        """The motion bound (class docstring): ``L_j`` of each joint, the largest over the pairs it bounds."""
+        k, n = len(self.pairs), arm.nq
         self._always = [False] * k
         self._lipschitz = np.zeros(n)
-        for i, pair in enumerate(pairs):
+        for i, pair in enumerate(self.pairs):
             motion = pair_motion(arm, pair)
             if motion.reason:
                 self._always[i] = True
                 continue
             for j, bound in zip(motion.joints, motion.lipschitz, strict=True):
                 self._lipschitz[j] = max(self._lipschitz[j], bound)
+        self._lipschitz_list = self._lipschitz.tolist()
+        self._joints = range(n)
         # (travel at which it may be within d_i, row) of each pair known farther than d_i; the others are asked.
         self._schedule: list[tuple[float, int]] = []
         self._asked = list(range(k))  # the pairs the next fill asks whatever the travel: within d_i, or always
         self._travel = 0.0
+        self._q_last: list[float] | None = None
+
+    def _init_buffers(self, arm: ArmModel) -> None:
+        """Where the arm's joints sit in ``qpos`` and the dofs, and the scratch of the Jacobian calls."""
+        n, nv = arm.nq, arm.model.nv
         adr = np.asarray(arm.qpos_adr)
         contiguous = bool(np.array_equal(adr, np.arange(adr[0], adr[0] + n))) if n else True
         self._q_slice = slice(int(adr[0]), int(adr[0]) + n) if contiguous and n else None
         self._qpos_adr = adr
-        self._lipschitz_list = self._lipschitz.tolist()
-        self._q_last: list[float] | None = None
         self._data: mujoco.MjData | None = None
         self._q_view: np.ndarray | None = None
         dofs = np.asarray(arm.dof_adr)
@@ -203,9 +215,6 @@ class DistanceRows:
         self._n6 = np.zeros(6)
         self._n3 = np.zeros(3)
         self._row_nv = np.zeros(nv)
-        self._points = [(self.witness[i, :3], self.witness[i, 3:]) for i in range(k)]
-        self.measured: list[int] = []
-        """The pairs the last fill measured (the others were known farther than ``d_i``)."""
         self._scratch_witness = np.zeros(6)
         self._scratch_jac = np.zeros((3, nv))
 
@@ -248,30 +257,11 @@ class DistanceRows:
             How many rows act: pairs closer than ``d_i`` whose distance the
             arm's joints can change (``INERT_ROW``), with a normal.
         """
-        if data is not self._data:  # a view of the arm's qpos, made once per data
-            self._data = data
-            self._q_view = data.qpos[self._q_slice] if self._q_slice is not None else None
-        view = self._q_view
-        q = (view if view is not None else data.qpos[self._qpos_adr]).tolist()
-        last = self._q_last
-        if last is not None:  # Python floats: cheaper than numpy's calls for a few joints
-            travel = self._travel
-            for now, before, bound in zip(q, last, self._lipschitz_list, strict=True):
-                travel += bound * abs(now - before)
-            self._travel = travel
-        self._q_last = q
-        travel = self._travel
-        if not travel < math.inf:  # a joint angle not finite: no bound holds, so ask every pair from here on
-            self._travel = travel = 0.0
-            self._schedule.clear()
-            self._asked = list(range(len(self.pairs)))
+        travel = self._travel_to(data)
         schedule, asked = self._schedule, self._asked
         if not asked and (not schedule or travel < schedule[0][0]):  # no pair can be within d_i yet
             self.measured = asked
             return 0
-        model = self._model
-        geom_distance = mujoco.mj_geomDistance
-        detect, always = self._detect, self._always
         candidates = asked
         while schedule and schedule[0][0] <= travel:
             candidates.append(heapq.heappop(schedule)[1])
@@ -279,50 +269,85 @@ class DistanceRows:
         asked = self._asked = []
         minima = self.kind_minima
         minima[:] = self._minima_start
-        distance, active = self.distance, self.active
+        model, geom_distance = self._model, mujoco.mj_geomDistance
+        geoms, witness_rows, detect, always, kinds = (
+            self._geoms,
+            self._witness_rows,
+            self._detect,
+            self._always,
+            self._kind,
+        )
+        distance, distance_floats, active, active_floats = (
+            self.distance,
+            self.distance_floats,
+            self.active,
+            self._active,
+        )
+        lower, lower_floats, scale, safety = self.lower, self.lower_floats, self._scale_list, self.safety_m
         acting: list[int] = []
         for i in candidates:
-            g1, g2 = self._geoms[i]
+            g1, g2 = geoms[i]
             detect_i = detect[i]
-            witness = self._witness_rows[i]
+            witness = witness_rows[i]
             d = geom_distance(model, data, g1, g2, FAR_M, witness)
             if d >= detect_i:
                 if always[i]:
                     asked.append(i)
                 else:  # the joints must travel d - d_i before it can be within d_i
                     heapq.heappush(schedule, (travel + (d - detect_i), i))
-                if active[i]:
+                if active_floats[i]:
                     self._clear(i)
                 else:
                     witness.fill(0.0)
                 continue
             asked.append(i)
-            distance[i] = d
-            kind = self._kind[i]
+            distance[i] = distance_floats[i] = d
+            kind = kinds[i]
             if d < minima[kind]:
                 minima[kind] = d
-            active[i] = True
+            if not active_floats[i]:
+                active[i] = active_floats[i] = True
             normal = self._set_normal(i, data, d)
             if normal is not None:
                 row = self._set_row(i, data, normal)
-                bound = self._scale_list[i] * (self.safety_m - d)
-                self.lower[i] = bound
-                self.lower_floats[i] = bound
-                if max(map(abs, row.tolist())) >= INERT_ROW:
+                lower[i] = lower_floats[i] = scale[i] * (safety - d)
+                values = row.tolist()
+                if max(values) >= INERT_ROW or min(values) <= -INERT_ROW:  # max |c_j| >= INERT_ROW
                     acting.append(i)
                 # else: no motion of the arm's joints changes this distance (link 1 over the floor: it only
                 # turns about the vertical), so the row is no constraint and takes no slot.
             else:
                 self.coeffs[i] = 0.0
-                self.lower[i] = -np.inf
+                lower[i] = -np.inf
                 self.unresolved += 1
                 logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
         self.acting = acting
         return len(acting)
 
+    def _travel_to(self, data: mujoco.MjData) -> float:
+        """Adds the joints' travel since the last fill, ``sum_j L_j |dq_j|``, to the run's and returns it."""
+        if data is not self._data:  # a view of the arm's qpos, made once per data
+            self._data = data
+            self._q_view = data.qpos[self._q_slice] if self._q_slice is not None else None
+        view = self._q_view
+        q = (view if view is not None else data.qpos[self._qpos_adr]).tolist()
+        last = self._q_last
+        if last is not None:  # Python floats by index: cheaper than numpy's calls, or a zip, for a few joints
+            travel, bounds = self._travel, self._lipschitz_list
+            for j in self._joints:
+                travel += bounds[j] * abs(q[j] - last[j])
+            self._travel = travel
+        self._q_last = q
+        travel = self._travel
+        if not travel < math.inf:  # a joint angle not finite: no bound holds, so ask every pair from here on
+            self._travel = travel = 0.0
+            self._schedule.clear()
+            self._asked = list(range(len(self.pairs)))
+        return travel
+
     def _clear(self, i: int) -> None:
-        self.active[i] = False
-        self.distance[i] = self._detect[i]
+        self.active[i] = self._active[i] = False
+        self.distance[i] = self.distance_floats[i] = self._detect[i]
         self.coeffs[i] = 0.0
         self.lower[i] = -np.inf
         self.normal[i] = 0.0
@@ -335,9 +360,10 @@ class DistanceRows:
         length = math.sqrt(nx * nx + ny * ny + nz * nz)
         if length >= NORMAL_MIN_M:
             scale = (1.0 if d > 0.0 else -1.0) / length  # b - a = d n
-            normal = (nx * scale, ny * scale, nz * scale)
-            self.normal[i] = normal
-            return normal
+            nx, ny, nz = nx * scale, ny * scale, nz * scale
+            row = self._normal_rows[i]
+            row[0], row[1], row[2] = nx, ny, nz
+            return nx, ny, nz
         g1, g2 = self._geoms[i]
         plane1, plane2 = self._planes[i]
         if plane1 or plane2:  # the plane's own z axis, turned to point from geom 1 to geom 2
@@ -359,22 +385,43 @@ class DistanceRows:
         body1, body2 = self._bodies[i]
         moves1, moves2 = self._moves[i]
         point_a, point_b = self._points[i]
-        out = self.coeffs[i] if self._direct else self._row_nv
+        out = self._coeff_rows[i] if self._direct else self._row_nv
         if moves1 and moves2:
             nx, ny, nz = normal
             self._n6[:] = (-nx, -ny, -nz, nx, ny, nz)
             mujoco.mj_jac(model, data, self._jac_a, None, point_a, body1)
             mujoco.mj_jac(model, data, self._jac_b, None, point_b, body2)
-            np.dot(self._n6, self._jac, out=out)
-        elif moves2:  # geom 1 is fixed (the floor, an obstacle): n . J_b
-            self._n3[:] = normal
+            self._n6.dot(self._jac, out=out)
+        elif moves2:  # geom 1 is fixed (the floor, an obstacle): n . J_b, n as normal[i] holds it
             mujoco.mj_jac(model, data, self._jac_b, None, point_b, body2)
-            np.dot(self._n3, self._jac_b, out=out)
+            self._normal_rows[i].dot(self._jac_b, out=out)
         else:  # geom 2 fixed: -n . J_a
             nx, ny, nz = normal
             self._n3[:] = (-nx, -ny, -nz)
             mujoco.mj_jac(model, data, self._jac_a, None, point_a, body1)
-            np.dot(self._n3, self._jac_a, out=out)
+            self._n3.dot(self._jac_a, out=out)
         if self._direct:
             return out
-        return np.take(self._row_nv, self._dofs, out=self.coeffs[i])
+        return np.take(self._row_nv, self._dofs, out=self._coeff_rows[i])
+
+
+def _checked_pairs(model: mujoco.MjModel, pairs: tuple[CollisionPair, ...]) -> tuple[CollisionPair, ...]:
+    """``pairs`` as a tuple, each a :class:`CollisionPair` of the model's geoms, each once.
+
+    Raises:
+        InvalidInputError: Naming 'pairs' and what is wrong.
+    """
+    pairs = tuple(pairs)
+    seen: set[frozenset[int]] = set()
+    for pair in pairs:
+        if not isinstance(pair, CollisionPair):
+            raise InvalidInputError("pairs", f"{pair!r}; accepted: CollisionPair items")
+        if max(pair.geom1, pair.geom2) >= model.ngeom:
+            raise InvalidInputError(
+                "pairs", f"{pair} names a geom the model lacks; accepted: geom ids in [0, {model.ngeom})"
+            )
+        key = frozenset((pair.geom1, pair.geom2))
+        if key in seen:
+            raise InvalidInputError("pairs", f"{pair.label(model)} comes twice; accepted: each pair once")
+        seen.add(key)
+    return pairs
