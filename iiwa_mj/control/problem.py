@@ -17,7 +17,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from iiwa_mj.arm.model import MAX_JOINT_SPEED, MIN_JOINT_SPEED
+from iiwa_mj.arm.spec import MAX_JOINT_SPEED, MIN_JOINT_SPEED
 from iiwa_mj.control.blocks.box import JointBox
 from iiwa_mj.control.blocks.distance import MAX_DISTANCE_ROWS, DistanceSlots
 from iiwa_mj.control.blocks.faces import FixtureFaces

@@ -7,7 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from iiwa_mj.arm.model import QDOT_MAX, ArmModel
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.spec import QDOT_MAX
 from iiwa_mj.control.blocks.faces import APPROACH_ZONE
 from iiwa_mj.control.fixture import grid_directions, inner_radius, min_angle_between, sphere_fixture
 from iiwa_mj.control.problem import IncrementProblem

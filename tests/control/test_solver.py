@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from iiwa_mj.arm.model import QDOT_MAX
+from iiwa_mj.arm.spec import QDOT_MAX
 from iiwa_mj.control.problem import IncrementProblem
 from iiwa_mj.control.solution import LIMIT_TOLERANCE_RAD, TickStatus
 from iiwa_mj.control.solver import IncrementSolver
