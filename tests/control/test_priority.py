@@ -11,9 +11,12 @@ import scipy.sparse as sp
 
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import QDOT_MAX
+from iiwa_mj.control.blocks.stage2 import POSTURE_BAND, TIP_STEP_MIN_SHARE
 from iiwa_mj.control.fixture import sphere_fixture
-from iiwa_mj.control.problem import POSTURE_BAND, TIP_STEP_MIN_SHARE, IncrementProblem, ObjectiveWeights
-from iiwa_mj.control.solver import TIP_STEP_TOLERANCE_M, IncrementSolver, RawAnswer, Secondary, TickStatus
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.solution import TIP_STEP_TOLERANCE_M, RawAnswer, Secondary, TickStatus
+from iiwa_mj.control.solver import IncrementSolver
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.scenarios import scenario
@@ -289,8 +292,9 @@ def test_no_tick_solves_more_than_two_qps(arm: ArmModel, name: str) -> None:
 def test_random_starts_at_r_1_keep_limits_and_the_fixture(arm: ArmModel) -> None:
     """From random starts to reachable goals at r = 1: commands inside the limits, within a step, and once
     within 3 mm the tip never leaves."""
-    from iiwa_mj.sim.simulate import simulate
     from iiwa_mj.sweep.core import goals_reachable, starts_random
+
+    from iiwa_mj.sim.simulate import simulate
 
     rng = np.random.default_rng(38)
     goals = goals_reachable(arm, 4, rng)

@@ -12,7 +12,7 @@ from iiwa_mj.arm.loader import load_model
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Sensor
 from iiwa_mj.control.controller import Controller
-from iiwa_mj.control.problem import ObjectiveWeights
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.record import RunRecord
 from iiwa_mj.sim.simulate import simulate
