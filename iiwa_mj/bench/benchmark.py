@@ -42,11 +42,6 @@ from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.bench.environment import environment
 from iiwa_mj.bench.peer_mink import PEER_SOLVERS, MinkPeer, StretchTimer
-
-# Re-exported: the report's home is bench.report, but the CLI and scripts/docs/bench_table.py import it from here.
-from iiwa_mj.bench.report import format_comparison as format_comparison
-from iiwa_mj.bench.report import format_report as format_report
-from iiwa_mj.bench.report import window_text as window_text
 from iiwa_mj.bench.result import BenchJson, BenchResult, PeerResult, Percentiles, SettingsJson
 from iiwa_mj.bench.task import (
     DEFAULT_GOAL_PERIOD_S,
@@ -62,11 +57,12 @@ from iiwa_mj.bench.timer import PHASES, TICK_PHASES, StretchFn, TickTimer
 from iiwa_mj.bench.tracking import tracking_at
 from iiwa_mj.control.collision.guard import DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.separation import run_pairs
-from iiwa_mj.control.solver import OSQP_SETTINGS
+from iiwa_mj.control.osqp_instance import OSQP_SETTINGS
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
-from iiwa_mj.sim.loop import ClosedLoop, PhaseClock
+from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.phases import PhaseClock
 from iiwa_mj.sim.recorder import Recorder
 
 ProgressFn = Callable[[str], None]

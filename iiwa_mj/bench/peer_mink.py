@@ -25,7 +25,7 @@ import numpy as np
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.collision.guard import DEFAULT_APPROACH_SPEED, DEFAULT_DETECT_M, DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.pairs import CollisionPair
-from iiwa_mj.control.problem import ObjectiveWeights
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SolverError
 
 PEER_SOLVERS: tuple[str, ...] = ("osqp", "daqp")

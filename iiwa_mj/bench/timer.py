@@ -18,7 +18,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from iiwa_mj.control.solver import Solution, TickStatus
+from iiwa_mj.control.solution import Solution, TickStatus
 from iiwa_mj.sim.loop import ClosedLoop
 
 PHASES: tuple[str, ...] = ("measure", "jacobian", "build", "solve", "check_command", "physics", "record")

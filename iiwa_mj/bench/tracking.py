@@ -15,7 +15,7 @@ import numpy as np
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.bench.task import arm_config, bench_goals
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
-from iiwa_mj.control.solver import FIXTURE_TOLERANCE_M
+from iiwa_mj.control.solution import FIXTURE_TOLERANCE_M
 from iiwa_mj.errors import IiwaMjError
 from iiwa_mj.sim.scenarios import SCENARIOS
 from iiwa_mj.sim.simulate import simulate

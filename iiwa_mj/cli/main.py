@@ -21,14 +21,13 @@ from iiwa_mj.cli.options import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
     EXIT_INTERRUPTED,
-    FIELD_FLAGS,
     Parser,
     Subparsers,
     error_line,
 )
 from iiwa_mj.errors import IiwaMjError, SimulationError, SolverError
 
-__all__ = ["FIELD_FLAGS", "build_parser", "main"]
+__all__ = ["build_parser", "main"]
 
 
 class Command(NamedTuple):

@@ -18,7 +18,7 @@ from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.control.collision.guard import DEFAULT_DETECT_M, DEFAULT_SAFETY_M, SELF_DETECT_M
 from iiwa_mj.control.fixture import DEFAULT_GRID, DEFAULT_RADIUS_M
-from iiwa_mj.control.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED
+from iiwa_mj.control.weights import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.sim.config import (
     DEFAULT_FIXTURE,
@@ -155,7 +155,7 @@ def add_arm_options(parser: argparse.ArgumentParser) -> None:
     """Adds the arm group (``--arm``, or ``--model`` with its ``--site``, ``--qdot-max`` and ``--joints``, and
     ``--scene-obstacles``); :func:`arm_spec` reads it back."""
     group = parser.add_argument_group(
-        "arm", "the built-in KUKA iiwa 14 unless one of these is given (see README, 'Your own arm')"
+        "arm", "the built-in KUKA iiwa 14 unless one of these is given (see docs/arms.md)"
     )
     group.add_argument(
         "--arm", type=Path, default=None, metavar="PROFILE", help="an arm profile (TOML): model, site, speed limits..."

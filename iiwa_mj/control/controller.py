@@ -1,31 +1,16 @@
 """The controller: measurement in, joint position command out, one tick at a time.
 
-Command law. The QP gives an increment ``dq`` toward a fraction ``g`` of the
-remaining tip error; the controller integrates it into the command,
-``q_cmd <- q_cmd + dq``, rather than commanding ``q_measured + dq``. Under
-gravity the position servos settle short of their command (about 0.012 rad on
-joint 2 at q0); a command rebuilt from the measurement each tick keeps that
-sag, while the integrated command keeps moving until the *measured* tip is at
-the goal, so it carries no steady-state error. With ``g = gain * dt`` well below
-one the loop is slower than the servos, so it does not overshoot.
-
-The other law, ``q_cmd <- q_measured + dq`` (``command_law="measured"``), is
-kept for the comparison in ``scripts/command_laws.py``.
-
-A transfer (:meth:`Controller.start_transfer`, the loop's recovery from a
-stall, :mod:`iiwa_mj.control.recovery`) replaces the QP for a while: the command moves
-along the straight line in joint space to a given pose, every joint at most a
-step (``qdot_max dt``) a tick and all arriving together, then the QP takes
-over again (at once if the measured tip comes within ``TRANSFER_HANDOVER_M`` of
-the goal on the way). The line lies inside the joint box, as its ends do. Its speed
-ramps up and down over ``TRANSFER_RAMP_S`` (a trapezoid: constant
-acceleration, ``v = min(1, t / T, sqrt(2 d / T))`` of the fastest joint's
-limit, ``d`` the distance left in seconds at full speed): a command that
-stopped dead at full speed would leave the lagging servos to carry the tip
-through the goal and out of the fixture's sphere before it could capture it.
-Where the tip is headed (``t + tau Jp qdot``, as for the fixture) within
-``TRANSFER_SLOW_M`` of the goal it also slows in proportion to the distance
-(down to ``TRANSFER_MIN_SHARE``), for the same reason.
+Each tick builds and solves the increment QP (:mod:`iiwa_mj.control.problem`,
+:mod:`iiwa_mj.control.solver`) and integrates a valid increment into the
+command, ``q_cmd <- q_cmd + dq``: the integrated command keeps moving until
+the *measured* tip is at the goal, so the servos' sag under gravity leaves no
+steady-state error (the other law, ``q_measured + dq``, is kept for
+``scripts/studies/command_laws.py``). A held answer leaves the command where
+it was. A transfer (:meth:`Controller.start_transfer`, the loop's recovery
+from a stall) replaces the QP for a while: the command moves along a straight
+joint-space line to a given pose on a speed trapezoid, then the QP takes over
+again. The command law and the transfer, with the reasons for their numbers:
+docs/controller.md.
 """
 
 from __future__ import annotations

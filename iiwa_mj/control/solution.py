@@ -127,7 +127,7 @@ _SOLVED_TICK = TickStatus.SOLVED
 
 
 class Secondary(enum.IntEnum):
-    """What became of a tick's stage 2 (module docstring)."""
+    """What became of a tick's stage 2 (:mod:`iiwa_mj.control.solver`)."""
 
     SKIPPED = 0
     """Not run: not asked for this tick, stage 1 held, or stage 1 needed the full QP."""

@@ -25,21 +25,17 @@ import osqp
 from iiwa_mj.control.blocks.faces import OFF
 from iiwa_mj.control.osqp_instance import OSQP_SETTINGS, OsqpInstance
 from iiwa_mj.control.problem import IncrementProblem
-from iiwa_mj.control.solution import (  # noqa: F401  (OSQP_STATUS_NAMES and the rest re-exported until callers move)
+from iiwa_mj.control.solution import (
     DISTANCE_TOLERANCE_M,
     FIXTURE_TOLERANCE_M,
     LIMIT_TOLERANCE_RAD,
-    OSQP_STATUS_NAMES,
     OSQP_STATUS_TEXT,
     TIP_STEP_TOLERANCE_M,
-    UNKNOWN_OSQP_STATUS,
     AnswerFault,
     RawAnswer,
     Secondary,
     Solution,
     TickStatus,
-    hold_reason,
-    osqp_status_name,
 )
 
 logger = logging.getLogger(__name__)

@@ -24,7 +24,7 @@ from iiwa_mj.control.fixture import (
     check_fixture_parameters,
     sphere_fixture,
 )
-from iiwa_mj.control.problem import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED, ObjectiveWeights
+from iiwa_mj.control.weights import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED, ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.physics import (
     PHYSICS_RATE_HZ,
@@ -44,7 +44,7 @@ MAX_TIME_S = 120.0
 """Longest accepted run [s]: a run that keeps every tick holds about 0.65 kB
 a tick (160 MB for 120 s at 2 kHz); longer studies keep every k-th tick or
 none (``record_every``), or loop over ``ClosedLoop`` themselves, as
-``scripts/soak.py`` does."""
+``iiwa_mj.sim.soak`` does."""
 MAX_NOISE_M = 0.01
 """Largest accepted measurement noise [m] (1 cm standard deviation)."""
 

@@ -21,11 +21,12 @@ import numpy as np
 
 from iiwa_mj.arm.loader import load_model
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
-from iiwa_mj.control.solver import Solution, TickStatus, hold_reason
+from iiwa_mj.control.solution import Solution, TickStatus, hold_reason
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
-from iiwa_mj.sim.loop import ClosedLoop, PhaseClock
+from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.phases import PhaseClock
 
 DEFAULT_TICKS = 1_000_000
 DEFAULT_RATE_HZ = 1000

@@ -28,8 +28,9 @@ from pathlib import Path
 from iiwa_mj.arm.loader import load_model
 from iiwa_mj.sim.scenarios import SCENARIOS
 from iiwa_mj.sim.simulate import simulate
+from iiwa_mj.view.gl import gl_backend
 from iiwa_mj.view.media import MediaOptions, write_media
-from iiwa_mj.view.renderer import RunRenderer, gl_backend
+from iiwa_mj.view.renderer import RunRenderer
 
 FPS_FRAMES = 60
 """Frames drawn to measure the renderer's frame rate."""

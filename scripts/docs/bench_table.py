@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-from iiwa_mj.bench.benchmark import window_text
+from iiwa_mj.bench.report import window_text
 
 RATE_COLUMNS = (
     "rate [Hz]",

@@ -14,7 +14,7 @@ from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.bench.peer_mink import PeerUnavailableError
-from iiwa_mj.control.solver import RawAnswer, TickStatus
+from iiwa_mj.control.solution import RawAnswer, TickStatus
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SimulationError, SolverError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
@@ -22,7 +22,7 @@ from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.recorder import BLOCK_TICKS, Recorder
 from iiwa_mj.sim.scenarios import SCENARIOS
 from iiwa_mj.sim.simulate import simulate
-from iiwa_mj.view.renderer import GLBackendError
+from iiwa_mj.view.gl import GLBackendError
 from tests.arms import ARM_PROFILES
 
 ARM_IDS = [p.stem for p in ARM_PROFILES]

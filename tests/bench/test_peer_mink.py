@@ -19,7 +19,7 @@ from iiwa_mj.bench.peer_mink import (
     PeerUnavailableError,
     StretchTimer,
 )
-from iiwa_mj.control.problem import ObjectiveWeights
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 
 # qpsolvers warns each OSQP call that mink's dense H and G were made sparse.

@@ -28,7 +28,8 @@ from iiwa_mj.arm.spec import Q0, QDOT_MAX, ArmSpec
 from iiwa_mj.cli.main import main as cli_main
 from iiwa_mj.control.controller import Controller
 from iiwa_mj.control.fixture import sphere_fixture
-from iiwa_mj.control.problem import IncrementProblem, ObjectiveWeights
+from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import Push, RunConfig
 from iiwa_mj.sim.record import RECORD_FILE, SUMMARY_FILE

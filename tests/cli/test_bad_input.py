@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from iiwa_mj.cli.main import FIELD_FLAGS, main
+from iiwa_mj.cli.main import main
+from iiwa_mj.cli.options import FIELD_FLAGS
 from iiwa_mj.errors import InvalidInputError
 from tests.cli import bad_input_cases as bad_inputs
 

@@ -1,51 +1,15 @@
-"""Collision pairs of an arm and their velocity-damper distance rows, filled in place each tick.
+"""Collision pairs of an arm: which geoms are kept apart, and how fast each joint can change their distance.
 
-Which pairs. The arm's links are the bodies on the path from the world to
-the tool tip's body, grouped into rigid links (bodies welded together,
-``body_weldid``, are one link; the bodies no joint moves, the iiwa's base,
-are link 0). Its geoms are the colliding geoms (``contype`` or
-``conaffinity`` set) of those bodies, planes left out, plus the tool rod
-(visual only in the physics, but it is what reaches the floor and the
-obstacles first). Three kinds of pair, geom 1 the one nearer the world:
-
-- ``floor``: each plane of the world with each arm geom a joint moves (the
-  base stands on the floor and never leaves it).
-- ``self``: two arm geoms on links that are not neighbours: a link and its
-  parent meet at their joint, where their shells are one continuous
-  surface and their capsules overlap by design; the model's own contact
-  exclusions (``<exclude>``) are left out too.
-- ``obstacle``: a geom the user marks with each arm geom a joint moves.
-
-The rows (SPEC "Beyond the report", collision-free motion). For a pair at
-signed distance ``d`` [m] (``mj_geomDistance``: negative by the depth where
-the geoms overlap) with witness points ``a`` on geom 1 and ``b`` on geom 2,
-``n`` is the unit normal from geom 1 to geom 2. MuJoCo writes the witness
-points as ``pos -+ d/2 n`` (its contact normal, from geom 1 to geom 2), so
-``b - a = d n``: ``n = (b - a) / |b - a|`` while the geoms are apart and the
-opposite, ``(a - b) / |a - b|``, while they overlap; ``n = (b - a) / d``
-either way. For convex geoms the distance moves, to first order, with the
-witness points' relative velocity along the normal (the points also slide
-over the surfaces, which changes nothing at first order):
-
-    d(q + dq)  ~  d + n . (J_b - J_a) dq
-
-``J_a`` and ``J_b`` being the linear Jacobians (3, n) of the points ``a``
-and ``b`` fixed in their bodies, over the arm's joints (zero for a body no
-arm joint moves: the world, the floor, the base). The velocity damper
-(Faverjon and Tournassoud) keeps the pair apart:
-
-    n . (J_b - J_a) dq  >=  -xi (d - d_s) / (d_i - d_s)        while d < d_i
-
-with ``d_s`` the safety distance [m], ``d_i`` the distance at which the row
-acts [m] and ``xi`` [m] the most the pair may close in one increment at
-``d_i``; at ``d_s`` it may not close at all, and below ``d_s`` the row asks
-it to open. Beyond ``d_i`` the row is all zeros with no bound, so that a QP
-keeps one sparsity pattern whichever rows act.
-
-Where the witness points coincide (the geoms just touch, ``d = 0``) MuJoCo
-gives no normal: the plane's normal stands in for a floor pair, else the
-line between the geoms' centres; where that is none either the row is left
-without a bound and counted (``DistanceRows.unresolved``).
+Three kinds of pair, geom 1 the one nearer the world: ``floor`` (each plane
+with each arm geom a joint moves), ``self`` (arm geoms on links that are not
+neighbours, less the model's ``<exclude>`` pairs) and ``obstacle`` (a marked
+geom with each arm geom a joint moves). The arm's links are the bodies from
+the world to the tool tip's body, welded bodies one link; its geoms are the
+colliding geoms of those bodies plus the tool rod. :func:`pair_motion` bounds
+how fast each joint can change a pair's distance, good in every pose (the
+separation proofs and the rows' motion bound rest on it). The rows these
+pairs get: :mod:`iiwa_mj.control.collision.rows`; the whole story:
+docs/collisions.md.
 """
 
 from __future__ import annotations
@@ -324,10 +288,10 @@ def model_digest(arm: ArmModel) -> bytes:
     Two arms with the same digest have the same pairs, motions and proofs: set-up work is kept per
     process under it, so that a sweep whose runs each load the arm anew does it once.
     """
-    memo = arm._setup
-    digest = memo.get(("digest",))
-    if isinstance(digest, bytes):
-        return digest
+    return arm.memo(("digest",), lambda: _digest(arm))
+
+
+def _digest(arm: ArmModel) -> bytes:
     model = arm.model
     h = hashlib.sha1()
     for name in _MODEL_FIELDS:
@@ -336,9 +300,7 @@ def model_digest(arm: ArmModel) -> bytes:
     # limits (ArmModel.with_limits) share this memo and its digest rightly.
     for values in (arm.joint_ids, arm.qpos_adr, arm.obstacle_geoms, (arm.tip_site_id,)):
         h.update(np.asarray(values, dtype=float).tobytes())
-    digest = h.digest()
-    memo[("digest",)] = digest
-    return digest
+    return h.digest()
 
 
 def pair_motion(arm: ArmModel, pair: CollisionPair) -> PairMotion:

@@ -46,7 +46,7 @@ class ClassMinima(NamedTuple):
 
 
 class DistanceRows:
-    """The velocity-damper rows of a fixed list of pairs, preallocated and refilled in place (module docstring).
+    """The velocity-damper rows of a fixed list of pairs, preallocated and refilled in place (docs/collisions.md).
 
     Each :meth:`fill` asks ``mj_geomDistance`` only for the pairs that may be
     within ``d_i``, and gives each pair within it the Jacobians of its
@@ -59,9 +59,9 @@ class DistanceRows:
     would read it; a pair within ``d_i`` is asked at every fill, and a pair
     that something besides the arm's hinges moves (``PairMotion.reason``) too.
     Distances are asked up to ``FAR_M``. A fill where no pair can be within
-    ``d_i`` costs one product of ``L`` with the step (``scripts/
-    distance_rows_cost.py`` times fills; README "Collisions" the tick's cost
-    with the rows). The arrays below are the evaluator's own, rewritten by
+    ``d_i`` costs one product of ``L`` with the step
+    (``scripts/costs/distance_rows_cost.py`` times fills; docs/collisions.md,
+    "The cost", the tick's cost with the rows). The arrays below are the evaluator's own, rewritten by
     each fill: copy what you keep. Row ``i`` is pair ``i``; ``k =
     len(pairs)``, ``n`` the arm's joints.
 

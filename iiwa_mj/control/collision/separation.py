@@ -1,36 +1,13 @@
 """Pairs of geoms proven to stay apart anywhere in the joint ranges: a branch and bound over the joints between them.
 
-Two links two apart on a serial arm (the iiwa's link 5 and link 7, say)
-often sit within a collision row's detection distance (in 40 % of random poses), yet
-their shapes can never come within the safety distance: the joint between
-them cannot fold them that far. A row for such a pair costs every tick it acts on and
-protects nothing. This module proves it, once per pair, so that the rows
-watch only the pairs that can close.
-
-The proof. ``collision.pair_motion`` gives the joints that change the
-pair's distance and, for each, a bound ``L_j`` [m/rad] on how fast, good
-in every pose; along the straight joint-space line between two
-configurations ``|d(q) - d(q')| <= sum_j L_j |q_j - q'_j|``,
-so a box of joint values with centre ``c`` and half-widths ``h`` holds no
-configuration closer than ``d(c) - sum_j L_j h_j``. The search splits boxes
-(the joint with the largest ``L_j h_j`` first) until every box is proven at
-least ``threshold_m`` apart, or a box's centre is itself closer (the pair
-can close: not separated), or the evaluation budget runs out (not proven:
-the pair keeps its row). ``d`` is ``mj_geomDistance``, exact for MuJoCo's
-primitives.
-
-The joint box is each joint's range widened by ``RANGE_MARGIN_RAD``: a
-servo can overshoot its command, and the proof must still hold there. The
-range is the model's own where the model limits the joint (the physics holds
-the joint there; a push can carry it past a software limit), else the arm's. Pairs
-that something other than the arm's hinges moves (a slide joint, a free
-body, a mocap body) are never proven: the bound above does not cover them.
-
-Results are kept per process by the pair's geometry (the two geoms' shapes
-and placements, the chain of bodies and joints between them, the box and the
-threshold): a sweep's worker proves each pair once, whatever obstacles or
-tool each run adds; :func:`run_pairs` keeps a whole model's answer by its
-digest on top of that.
+Along a straight joint-space line a pair's distance changes by at most
+``sum_j L_j |q_j - q'_j|`` (``pairs.pair_motion``), so a box of joint values
+with centre ``c`` and half-widths ``h`` holds no configuration closer than
+``d(c) - sum_j L_j h_j``. The search splits boxes until every one is proven at
+least ``threshold_m`` apart, or a centre is closer (the pair can close), or
+its budget runs out (the pair keeps its row). Results are kept per process by
+the pair's geometry, and a model's whole answer by its digest (:func:`run_pairs`).
+Why and how, with the iiwa's figures: docs/collisions.md, "Pairs proven apart take no row".
 """
 
 from __future__ import annotations

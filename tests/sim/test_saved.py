@@ -6,10 +6,18 @@ from pathlib import Path
 
 import pytest
 
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.errors import IiwaMjError
 from iiwa_mj.sim.record import save_run
 from iiwa_mj.sim.saved import load_run
-from iiwa_mj.sim.simulate import RunResult
+from iiwa_mj.sim.scenarios import scenario
+from iiwa_mj.sim.simulate import RunResult, simulate
+
+
+@pytest.fixture(scope="module")
+def short_run(arm: ArmModel) -> RunResult:
+    """A-close for 0.3 s (150 ticks at 500 Hz)."""
+    return simulate(scenario("A-close").config(max_time_s=0.3), arm)
 
 
 def test_load_run_of_a_folder_without_a_run_says_how_to_make_one(tmp_path: Path) -> None:
