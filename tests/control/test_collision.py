@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 import itertools
 from pathlib import Path
 
@@ -178,7 +177,7 @@ def _tight_ccd(arm: ArmModel) -> ArmModel:
     model = copy.copy(arm.model)
     model.opt.ccd_tolerance = 1e-10
     model.opt.ccd_iterations = 200
-    return dataclasses.replace(arm, model=model, _variants={})
+    return arm.with_model(model)
 
 
 def _analytic(model: mujoco.MjModel, pair: CollisionPair) -> bool:

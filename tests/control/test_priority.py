@@ -292,9 +292,8 @@ def test_no_tick_solves_more_than_two_qps(arm: ArmModel, name: str) -> None:
 def test_random_starts_at_r_1_keep_limits_and_the_fixture(arm: ArmModel) -> None:
     """From random starts to reachable goals at r = 1: commands inside the limits, within a step, and once
     within 3 mm the tip never leaves."""
-    from iiwa_mj.sweep.core import goals_reachable, starts_random
-
     from iiwa_mj.sim.simulate import simulate
+    from iiwa_mj.sweep.axes import goals_reachable, starts_random
 
     rng = np.random.default_rng(38)
     goals = goals_reachable(arm, 4, rng)

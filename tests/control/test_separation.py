@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 from pathlib import Path
 
 import mujoco
@@ -26,7 +25,7 @@ def _tight(arm: ArmModel) -> ArmModel:
     model = copy.copy(arm.model)
     model.opt.ccd_tolerance = 1e-10
     model.opt.ccd_iterations = 200
-    return dataclasses.replace(arm, model=model, _variants={}, _setup={})
+    return arm.with_model(model)
 
 
 def _box_q(arm: ArmModel, count: int, seed: int, margin: float = 0.0) -> np.ndarray:
