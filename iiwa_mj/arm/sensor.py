@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import mujoco
 import numpy as np
@@ -46,13 +47,16 @@ class Sensor:
 
     Args:
         arm: The loaded model.
+        copy_tip: Whether the measurement's ``tip`` is a copy (to add noise to
+            it) or, when False, a read-only view of the simulation's own.
     """
 
     _measurement: Measurement
     """:attr:`measurement` once bound (every read binds first): what the reads return."""
 
-    def __init__(self, arm: ArmModel) -> None:
+    def __init__(self, arm: ArmModel, copy_tip: bool = True) -> None:
         self._arm = arm
+        self._copy_tip = copy_tip
         n = arm.nq
         nv = arm.model.nv
         dofs = np.asarray(arm.dof_adr)
@@ -76,10 +80,13 @@ class Sensor:
         self._q = _readonly(data.qpos[self._qpos_slice]) if self._qpos_slice is not None else np.zeros(arm.nq)
         self._qdot = _readonly(data.qvel[self._dof_slice]) if self._dof_slice is not None else np.zeros(arm.nq)
         self._tip_src = data.site_xpos[arm.tip_site_id]
+        tip = self._tip if self._copy_tip else _readonly(data.site_xpos[arm.tip_site_id])
         # Column z of the row-major 3x3 site rotation: entries 2, 5, 8.
         axis = _readonly(data.site_xmat[arm.tip_site_id][2::3])
-        self.measurement = self._measurement = Measurement(
-            self._q, self._qdot, self._tip, axis, self._jac_pos, self._jac_rot
+        self.measurement = self._measurement = Measurement(self._q, self._qdot, tip, axis, self._jac_pos, self._jac_rot)
+        # mj_jacSite with its arguments bound: one C call a read.
+        self._jac_site = functools.partial(
+            mujoco.mj_jacSite, arm.model, data, self._jacp_full, self._jacr_full, arm.tip_site_id
         )
 
     def read(self, data: mujoco.MjData) -> Measurement:
@@ -95,16 +102,17 @@ class Sensor:
             np.take(data.qpos, self._arm.qpos_adr, out=self._q)
         if self._dof_slice is None:
             np.take(data.qvel, self._arm.dof_adr, out=self._qdot)
-        self._tip[:] = self._tip_src
+        if self._copy_tip:
+            self._tip[:] = self._tip_src
         return self._measurement
 
     def read_jacobians(self, data: mujoco.MjData) -> Measurement:
         """Fills the tip Jacobians ``Jp`` and ``Jr`` (``mj_jacSite``)."""
-        arm = self._arm
         if data is not self._data:
             self._bind(data)
-        mujoco.mj_jacSite(arm.model, data, self._jacp_full, self._jacr_full, arm.tip_site_id)
+        self._jac_site()
         if not self._direct:
+            arm = self._arm
             np.take(self._jacp_full, arm.dof_adr, axis=1, out=self._jac_pos)
             np.take(self._jacr_full, arm.dof_adr, axis=1, out=self._jac_rot)
         return self._measurement

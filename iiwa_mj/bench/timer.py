@@ -106,7 +106,7 @@ class TickTimer:
             self.times[5, k - warmup - 1] = s[0] - self._last_end
         if k >= warmup:
             i = k - warmup
-            self.times[:5, i] = (s[1] - s[0], s[2] - s[1], s[3] - s[7], s[5] - s[3], s[6] - s[5])
+            self.times[:5, i] = (s[1] - s[0], s[2] - s[1], s[4] - s[3], s[5] - s[4], s[6] - s[5])
             self.times[6, i] = t_record - s[6]  # the other observers: the record
             j0 = clock()
             mujoco.mj_jacSite(self._model, self._data, self._jacp, self._jacr, self._site)
@@ -115,7 +115,7 @@ class TickTimer:
                 d0 = clock()
                 self._rows.queries_alone(self._data)
                 self.dist_alone[i] = clock() - d0
-            self.osqp_calls[i] = (s[4] - s[3]) + self._solver.solve_calls_ns
+            self.osqp_calls[i] = self._solver.update_calls_ns + self._solver.solve_calls_ns
             self._fk_data.qpos[:] = self._data.qpos
             f0 = clock()
             mujoco.mj_kinematics(self._model, self._fk_data)

@@ -16,6 +16,7 @@ docs/controller.md.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -42,6 +43,9 @@ TRANSFER_MIN_SHARE = 0.02
 TRANSFER_HANDOVER_M = 3e-3
 """A transfer whose tip comes this close to the goal [m] (the fixture's radius) hands over to the QP at
 once: slowly, inside the sphere, where the fixture captures the tip and keeps it."""
+
+_SOLVED = TickStatus.SOLVED
+_clock = time.perf_counter_ns
 
 COMMAND_LAWS = ("integrated", "measured")
 """Accepted command laws: ``q_cmd += dq`` (the default) or ``q_cmd = q_measured + dq``."""
@@ -72,6 +76,10 @@ class Controller:
         command_law: 'integrated' (``q_cmd += dq``) or 'measured'
             (``q_cmd = q_measured + dq``, the QP's position limits then taken
             from the measured angles).
+        command: Where the command is kept and integrated, (n,) float64: the
+            arm's actuator inputs (a view of ``MjData.ctrl``), so that nothing
+            is copied to them each tick; a new array when None. It is set to
+            ``q_cmd0``.
 
     Raises:
         InvalidInputError: If ``goal`` is not 3 finite numbers (field 'goal'),
@@ -93,6 +101,7 @@ class Controller:
         command_law: str = "integrated",
         secondary_fault: AnswerFault | None = None,
         distance_rows: int = 0,
+        command: np.ndarray | None = None,
     ) -> None:
         if command_law not in COMMAND_LAWS:
             raise InvalidInputError("command_law", f"{command_law!r}; accepted: one of {list(COMMAND_LAWS)}")
@@ -104,7 +113,11 @@ class Controller:
         q_cmd0 = finite_vector(q_cmd0, "q_cmd0", arm.nq, "rad")
         within_limits(q_cmd0, arm.q_lower, arm.q_upper, "q_cmd0", arm.joint_names)
         self.goal = goal
-        self._q_cmd = q_cmd0.copy()
+        if command is None:
+            self._q_cmd = q_cmd0.copy()
+        else:  # the actuators' own inputs: the command reaches them as it is integrated
+            command[:] = q_cmd0
+            self._q_cmd = command
         self._q_cmd_view = self._q_cmd.view()
         self._q_cmd_view.setflags(write=False)
         self.problem = IncrementProblem(
@@ -121,6 +134,9 @@ class Controller:
         self._step_max = self.problem.scale
         self.transfer_ticks = 0
         """Ticks commanded by a transfer so far."""
+        self.stamps = [0] * 7
+        """Where :meth:`step` stamps ``perf_counter_ns`` before the build (3), after it (4) and after OSQP (5):
+        the loop's phase stamps (:mod:`iiwa_mj.sim.phases`), which the loop hands in."""
 
     @property
     def q_cmd(self) -> np.ndarray:
@@ -143,7 +159,7 @@ class Controller:
         """Builds this tick's QP from the measurement and the current command."""
         # within_a_step: the command moves only through apply(), by at most a step.
         self.problem.build(
-            meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, within_a_step=True
+            meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, True
         )
 
     def _build_measured(self, meas: Measurement) -> None:
@@ -157,7 +173,7 @@ class Controller:
         Returns:
             ``solution``, for chaining.
         """
-        if solution.ok:
+        if solution.status == _SOLVED:  # Solution.ok, without a property's call on the tick
             q_cmd = self._q_cmd
             q_cmd += solution.dq
             if not self._box.roomy:
@@ -197,8 +213,15 @@ class Controller:
                 if solution is not None:
                     return solution
             self._end_transfer()  # inside the fixture's sphere, or at a distance row: the QP takes over now
+        stamps = self.stamps
+        stamps[3] = _clock()
         self.build(meas)
-        return self.apply(self.solver.solve())
+        stamps[4] = _clock()
+        solver = self.solver  # IncrementSolver.solve's three calls, one frame fewer on the tick
+        solver.update()
+        solver.run()
+        stamps[5] = _clock()
+        return self.apply(solver.check())
 
     @property
     def transferring(self) -> bool:

@@ -77,6 +77,8 @@ class OsqpInstance:
         self._rho = float(rho) if isinstance(rho, int | float) else 0.1
         self.calls_ns = 0
         """Wall time of the last :meth:`solve`'s OSQP calls [ns] (the solve and the reading of its answer)."""
+        self.update_ns = 0
+        """Wall time of the last :meth:`update`'s OSQP calls [ns]."""
 
     @property
     def direct(self) -> bool:
@@ -88,6 +90,7 @@ class OsqpInstance:
     ) -> None:
         """Pushes new values in the fixed pattern: ``P``'s data (None: unchanged), ``A``'s, ``c``, ``l`` and ``u``."""
         core = self._core
+        start = _clock()
         if core is not None:
             core.update_data_vec(q=q, l=lower, u=upper)
             core.update_data_mat(P_x=P_x, P_i=None, A_x=A_x, A_i=None)
@@ -95,6 +98,7 @@ class OsqpInstance:
             self._osqp.update(Px=P_x, Ax=A_x, q=q, l=lower, u=upper)
         else:
             self._osqp.update(Ax=A_x, q=q, l=lower, u=upper)
+        self.update_ns = _clock() - start
 
     def solve(self) -> tuple[Any, np.ndarray]:
         """Solves from the last answer; returns OSQP's info (a live view, valid until the next update) and ``x``."""

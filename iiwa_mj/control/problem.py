@@ -269,16 +269,18 @@ class IncrementProblem:
                 (:class:`~iiwa_mj.control.blocks.box.JointBox`).
         """
         ex, ey, ez = self.tip.fill(jac_pos, tip, goal)
-        stage2 = self.stage2
-        if stage2.has_axis:
-            stage2.fill_axis(tool_axis, jac_rot)
-        if stage2.has_posture:
-            stage2.fill_posture(q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez))
+        if self.has_secondary:
+            stage2 = self.stage2
+            if stage2.has_axis:
+                stage2.fill_axis(tool_axis, jac_rot)
+            if stage2.has_posture:
+                stage2.fill_posture(q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez))
         self.box.fill(q_cmd, within_a_step)
-        if self.faces is not None:
+        faces = self.faces
+        if faces is not None:
             if qdot is None:
                 raise ValueError("qdot is needed to build the fixture rows")
-            self.faces.fill(jac_pos, qdot, ex, ey, ez)
+            faces.fill(jac_pos, qdot, ex, ey, ez)
 
     def sync_full(self) -> None:
         """Completes the full QP of this tick: the tip-step entries of A, the face bounds, the distance rows."""

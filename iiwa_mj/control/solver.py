@@ -16,8 +16,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
-import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import osqp
@@ -44,10 +43,26 @@ _SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _SOLVED_TICK = TickStatus.SOLVED
 _SKIPPED, _COMMANDED, _REJECTED = Secondary.SKIPPED, Secondary.COMMANDED, Secondary.REJECTED
 _SOLVED_CODE = int(_SOLVED)
-_clock = time.perf_counter_ns
 # A Solution from all its fields at once: what NamedTuple's own __new__ does, without its Python frame (once a tick).
 _new_solution = functools.partial(tuple.__new__, Solution)
 _isfinite = math.isfinite
+
+
+class _Answer(NamedTuple):
+    """The last run's answer before its check: what :meth:`IncrementSolver.check` reads."""
+
+    status_val: int
+    x: np.ndarray
+    z: np.ndarray  # x's joint step, a view
+    iterations: int
+    solve_time_s: float
+    face_excess: float  # the free answer's worst face [units of f], where faces_checked
+    faces_checked: bool
+    dist_excess: float  # the free answer's worst distance row [units of f]; NaN: not measured on this answer
+    full_ran: bool
+
+
+_new_answer = functools.partial(tuple.__new__, _Answer)  # likewise, for the answer a run leaves to its check
 
 
 class IncrementSolver:
@@ -121,6 +136,7 @@ class IncrementSolver:
         self._f = p.fixture_scale
         # One tolerance in z for every joint: the strictest (fastest joint's).
         self._tol_z = float(np.min(LIMIT_TOLERANCE_RAD / p.scale))
+        self._least_margin = -self._tol_z
         self._face_tol = FIXTURE_TOLERANCE_M / p.fixture_scale
         self._dist_tol = DISTANCE_TOLERANCE_M / p.fixture_scale
         self._step_tol = TIP_STEP_TOLERANCE_M / p.fixture_scale
@@ -134,21 +150,16 @@ class IncrementSolver:
 
     def _init_figures(self, p: IncrementProblem) -> None:
         """The last run's state and the counters the benchmark and the summaries read."""
-        self._x: np.ndarray = np.zeros(p.nx)
-        self._status_val = osqp.SolverStatus.OSQP_UNSOLVED
-        self._iterations = 0
-        self._solve_time = 0.0
+        x = np.zeros(p.nx)
+        self._answer = _Answer(int(osqp.SolverStatus.OSQP_UNSOLVED), x, x[: p.n], 0, 0.0, 0.0, False, -math.inf, False)
         self._info_free: Any = None
         self._info_full: Any = None
-        self._faces_checked = False
-        self._full_ran = False
-        self._face_excess = 0.0
-        self._dist_excess = -math.inf  # the free answer's worst distance row, in units of f (run)
         self._sec_dist_excess = -math.inf  # stage 2's (_rows_hold)
         self.osqp_time_s = 0.0
         """OSQP's own update + solve time of the last run, every instance that ran [s]."""
         self.solve_calls_ns = 0
-        """Wall time of the OSQP solve (and, when needed, full update + solve) calls of the last run [ns]."""
+        """Wall time of the OSQP calls of the last run but the free QP's update [ns]: its solve, and where they ran
+        the full QP's and stage 2's update and solve."""
         self.full_solves = 0
         """Runs that needed the full QP (the free answer broke a face or a distance row)."""
         self.secondary_runs = 0
@@ -173,73 +184,82 @@ class IncrementSolver:
         """Pushes the problem's buffers into OSQP (same sparsity, values in place): the free QP's."""
         self._free.update(*self._free_data)
 
+    @property
+    def update_calls_ns(self) -> int:
+        """Wall time of the OSQP calls of the last :meth:`update` [ns] (the free QP's)."""
+        return self._free.update_ns
+
     def run(self) -> None:
         """Runs OSQP on the data last pushed (warm started from the last answer).
 
         When the free answer breaks a face or a distance row (or is not
-        solved), the full QP is updated and solved too.
+        solved), the full QP is updated and solved too (:meth:`_run_full`).
         """
         info, x = self._free.solve()
-        calls_ns = self._free.calls_ns
         # OSQP's info is a live view of the solver's own (a restart adds to
         # its update_time): read what the figures need now.
-        self._info_free, self._info_full = info, None
-        solve_s = info.solve_time
-        time_s = info.update_time + solve_s
-        iterations = info.iter
-        status_val = info.status_val
-        self._full_ran = False
+        self._info_free = info
+        status_val, solve_s = info.status_val, info.solve_time
+        self.osqp_time_s = info.update_time + solve_s
+        self.solve_calls_ns = self._free.calls_ns
         solved = status_val == _SOLVED
         z = x[: self._n]
-        faces = self._faces
+        faces, face_excess, checked = self._faces, 0.0, False
         if faces is None:
             faces_hold = True
-            self._faces_checked = False
         elif not solved:
-            faces_hold = self._faces_checked = False
+            faces_hold = False
         elif faces.state == OFF:  # no face acts this tick: the free QP is the whole of it
-            self._face_excess, self._faces_checked, faces_hold = -math.inf, True, True
+            face_excess, checked, faces_hold = -math.inf, True, True
         else:
-            self._face_excess = faces.excess(z)
-            self._faces_checked = True
-            faces_hold = self._face_excess <= self._face_tol
+            face_excess, checked = faces.excess(z), True
+            faces_hold = face_excess <= self._face_tol
         # Distance rows, like the faces: the full QP only when the free answer breaks one.
         count = self._distance.count
-        self._dist_excess = self._distance.excess(z) if solved and count else -math.inf
-        rows_hold = count == 0 or (solved and self._dist_excess <= self._dist_tol)
+        dist_excess = self._distance.excess(z) if solved and count else -math.inf
+        rows_hold = count == 0 or (solved and dist_excess <= self._dist_tol)
         if self._full is not None and not (solved and faces_hold and rows_hold):
-            self.problem.sync_full()
-            start = _clock()
-            self._full.update(*self._full_data)
-            info, x = self._full.solve()
-            calls_ns += _clock() - start
-            self._info_full = info
-            full_solve_s = info.solve_time
-            solve_s += full_solve_s
-            time_s += info.update_time + full_solve_s
-            iterations += info.iter
-            status_val = info.status_val
-            self.full_solves += 1
-            self._faces_checked = False
-            self._full_ran = True
-        self.solve_calls_ns = calls_ns
-        self.osqp_time_s = time_s
-        self._status_val = status_val
-        self._iterations = iterations
-        self._solve_time = solve_s  # both instances' when the full QP was solved too
-        self._x = x
+            self._run_full(info.iter, solve_s, dist_excess)
+            return
+        self._info_full = None
+        self._answer = _new_answer((status_val, x, z, info.iter, solve_s, face_excess, checked, dist_excess, False))
+
+    def _run_full(self, iterations: int, solve_s: float, dist_excess: float) -> None:
+        """Solves the full QP, warm started from its last answer, after the free answer broke one of its rows."""
+        self.problem.sync_full()
+        full = self._full
+        assert full is not None  # run() calls this only where there is a full QP
+        full.update(*self._full_data)
+        info, x = full.solve()
+        self.solve_calls_ns += full.update_ns + full.calls_ns
+        self._info_full = info
+        full_solve_s = info.solve_time
+        self.osqp_time_s += info.update_time + full_solve_s
+        self.full_solves += 1
+        # Both instances' iterations and solve times; check() measures the faces and rows on the full answer.
+        self._answer = _Answer(
+            info.status_val,
+            x,
+            x[: self._n],
+            iterations + info.iter,
+            solve_s + full_solve_s,
+            0.0,
+            False,
+            dist_excess,
+            True,
+        )
 
     def _run_with_fault(self) -> None:
         IncrementSolver.run(self)
         fault = self._fault
         assert fault is not None  # run is this method only with a fault
-        raw = fault(RawAnswer(int(self._status_val), self._x, self._iterations, self._solve_time))
-        self._status_val = raw.status_val
-        self._x = np.array(raw.x, dtype=float)
-        self._faces_checked = False  # the faces were measured on OSQP's answer, not this one
-        self._dist_excess = math.nan  # and so were the distance rows
-        self._iterations = raw.iterations
-        self._solve_time = raw.solve_time_s
+        last = self._answer
+        raw = fault(RawAnswer(int(last.status_val), last.x, last.iterations, last.solve_time_s))
+        x = np.array(raw.x, dtype=float)
+        # The faces and the distance rows were measured on OSQP's answer, not this one.
+        self._answer = _Answer(
+            raw.status_val, x, x[: self._n], raw.iterations, raw.solve_time_s, 0.0, False, math.nan, last.full_ran
+        )
 
     def check(self) -> Solution:
         """Checks the last answer and turns it into what may be commanded.
@@ -252,25 +272,24 @@ class IncrementSolver:
             clipped onto the joint bounds, which are hard, and its fixture
             faces are measured.
         """
-        iterations, solve_time = self._iterations, self._solve_time
-        if self._status_val != _SOLVED:
-            code = int(self._status_val)
+        status_val, _, z, iterations, solve_time, face_excess, faces_checked, dist_excess, full_ran = self._answer
+        if status_val != _SOLVED:
+            code = int(status_val)
             status_text = OSQP_STATUS_TEXT.get(code, f"status {code}")
             return self._hold(TickStatus.NOT_SOLVED, status_text, iterations, solve_time, f"osqp: {status_text}")
-        z = self._x[: self._n]
-        box, tol = self._box, self._tol_z
+        box = self._box
         values = z.tolist()
         if box.speed:
-            # The box [-1, 1]: min(z + 1, 1 - z) is 1 - |z| to the last bit, so the margin is 1 - max |z|; a NaN or
-            # an infinity makes the sum non-finite.
-            largest = max(map(abs, values))
-            if not (1.0 - largest >= -tol and _isfinite(sum(values))):
+            # The box [-1, 1]: min(z + 1, 1 - z) is 1 - |z| to the last bit, so the margin is 1 - max |z|, that is
+            # the smaller of 1 - max z and 1 + min z; a NaN or an infinity makes the sum non-finite.
+            top, bottom, least = max(values), min(values), self._least_margin
+            if not (1.0 - top >= least and 1.0 + bottom >= least and _isfinite(sum(values))):
                 return self._refused(z, iterations, solve_time)
-            clipped = largest > 1.0
+            clipped = top > 1.0 or bottom < -1.0
         else:
             # z - l >= -tol and u - z >= -tol for every joint, in Python floats (the same subtractions); a NaN
             # fails both.
-            clipped = False
+            clipped, tol = False, self._tol_z
             for value, low, high in zip(values, box.lower_floats, box.upper_floats, strict=False):  # n each
                 below, above = value - low, high - value
                 if not (below >= -tol and above >= -tol):
@@ -283,19 +302,19 @@ class IncrementSolver:
         faces, f = self._faces, self._f
         if faces is None:
             excess = 0.0
-        elif self._faces_checked and not clipped:
-            excess = self._face_excess * f  # the answer run() measured, unchanged
+        elif faces_checked and not clipped:
+            excess = face_excess * f  # the answer run() measured, unchanged
         else:
             # The faces without the slack: how far the commanded increment breaks them.
             excess = faces.excess(z) * f
-        if self._stage2.active and not self._full_ran:
+        if self._stage2.active and not full_ran:
             return self._secondary(z, excess, iterations, solve_time)
         if not self._distance.count:
             distance = -math.inf
-        elif clipped or self._full_ran or math.isnan(self._dist_excess):
+        elif clipped or full_ran or math.isnan(dist_excess):
             distance = self._distance.excess(z) * f
         else:
-            distance = self._dist_excess * f  # the answer run() measured, unchanged
+            distance = dist_excess * f  # the answer run() measured, unchanged
         z *= self._scale
         return _new_solution(
             (_SOLVED_TICK, z, "solved", iterations, solve_time, "", excess, _SOLVED_CODE, _SKIPPED, distance)
@@ -320,11 +339,9 @@ class IncrementSolver:
         fixed = p.fix_tip_step(z1)
         sec = self._sec
         assert sec is not None  # secondary_active only where stage 2 exists
-        start = _clock()
         sec.update(*self._sec_data)
-        self.solve_calls_ns += _clock() - start
         info, x = sec.solve()
-        self.solve_calls_ns += sec.calls_ns
+        self.solve_calls_ns += sec.update_ns + sec.calls_ns
         sec_solve_s = info.solve_time
         self.osqp_time_s += info.update_time + sec_solve_s
         status_val, sec_iterations = info.status_val, info.iter
@@ -410,7 +427,8 @@ class IncrementSolver:
     def _hold(self, status: TickStatus, osqp_status: str, iterations: int, solve_time: float, reason: str) -> Solution:
         logger.debug("tick held: %s", reason)
         self._restart()
-        return Solution(status, self._zero, osqp_status, iterations, solve_time, reason, 0.0, int(self._status_val))
+        code = int(self._answer.status_val)
+        return Solution(status, self._zero, osqp_status, iterations, solve_time, reason, 0.0, code)
 
     def _restart(self) -> None:
         """Warm start every instance from zero and the configured rho: a failed run's iterate may be NaN or diverged."""

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import time
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
@@ -43,12 +44,14 @@ from iiwa_mj.control.recovery import GoalPoses
 from iiwa_mj.control.solution import AnswerFault, Solution
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource
-from iiwa_mj.sim.phases import PhaseClock
+from iiwa_mj.sim.phases import STAMPS, PhaseClock
 from iiwa_mj.sim.physics import PhysicsWatch, capture_mujoco_warnings, holding_command, physics_rate_for
 from iiwa_mj.sim.stop import StopRules, distance_beyond_reach, joints_on_limits
 from iiwa_mj.validation import within_limits
 
 logger = logging.getLogger(__name__)
+
+_clock = time.perf_counter_ns
 
 
 class Observer(Protocol):
@@ -130,7 +133,8 @@ class ClosedLoop:
         self._solver_fault = solver_fault
         self.phase_clock = phase_clock
         self.data = mujoco.MjData(self.model)
-        self.sensor = Sensor(arm)
+        # Without noise the controller sees the tip as the simulation holds it: no copy to add noise to.
+        self.sensor = Sensor(arm, copy_tip=config.noise_m > 0.0)
         self.true_tip = np.zeros(3)
         """The true tip this tick [m] (the record's; the controller may see it with noise)."""
         self.error = math.inf
@@ -150,7 +154,9 @@ class ClosedLoop:
             self._push_wrench[:3] = config.push.force
         # The arm's actuators in ctrl: a view when they are contiguous (one copy a tick), else indices.
         self._ctrl_slice = _as_slice(arm.ctrl_adr)
-        self._ctrl_view: np.ndarray | None = None
+        self._command_in_ctrl = False
+        # The tick's phase stamps (sim.phases), written every tick; a phase clock's own list where one is given.
+        self._stamps = phase_clock.stamps if phase_clock is not None else [0] * STAMPS
         self._q_cmd = np.zeros(arm.nq)
 
     @property
@@ -179,6 +185,8 @@ class ClosedLoop:
         config, arm, data = self.config, self.arm, self.data
         # The controller starts from the command the servos hold, as a real arm reports it.
         self.q_cmd0 = data.ctrl[arm.ctrl_adr].copy()
+        # Where the actuators' inputs are contiguous the command is integrated in them: nothing to copy a tick.
+        ctrl_view = data.ctrl[self._ctrl_slice] if self._ctrl_slice is not None else None
         controller = Controller(
             arm,
             self.dt,
@@ -190,6 +198,7 @@ class ClosedLoop:
             solver_fault=self._solver_fault,
             command_law=config.command_law,
             distance_rows=DISTANCE_SLOTS if config.collisions else 0,
+            command=ctrl_view,
         )
         self.controller, self.meas = controller, meas
         if config.collisions:
@@ -207,18 +216,22 @@ class ClosedLoop:
         goal = controller.goal  # the controller's copy: moved in place with the source
         self.rules = StopRules(arm, config, goal, _distance(self.true_tip, goal), self.guard)
         self._q_cmd = controller.q_cmd
-        self._ctrl_view = data.ctrl[self._ctrl_slice] if self._ctrl_slice is not None else None
-        if self.phase_clock is not None:  # the benchmark: the same calls, each phase timed
-            self.phase_clock.instrument(self)
+        self._command_in_ctrl = ctrl_view is not None
+        controller.stamps = self._stamps  # the controller stamps its build and solve there
 
     # --- a tick's parts ---------------------------------------------------------------------------
 
     def _measure(self) -> Measurement:
         """Reads the measurement and the collision pairs; the controller sees the tip through the noise."""
-        meas = self.sensor.read(self.data)
+        stamps, sensor, data = self._stamps, self.sensor, self.data
+        stamps[0] = _clock()
+        meas = sensor.read_state(data)
+        stamps[1] = _clock()
+        sensor.read_jacobians(data)
         guard = self.guard
         if guard is not None:
-            guard.update(self.data, meas.qdot)
+            guard.update(data, meas.qdot)
+        stamps[2] = _clock()
         self.true_tip[:] = meas.tip  # the record keeps the truth
         noise = self.config.noise_m
         if noise > 0.0:
@@ -232,11 +245,11 @@ class ClosedLoop:
         step(self.model, data)
 
     def write_command(self) -> None:
-        """Writes the controller's command to the arm's actuators, and only theirs."""
-        view = self._ctrl_view
-        if view is not None:
-            view[:] = self._q_cmd
-        else:
+        """Writes the controller's command to the arm's actuators, and only theirs.
+
+        Nothing to do where the controller integrates the command in their inputs (contiguous ``ctrl`` entries).
+        """
+        if not self._command_in_ctrl:
             self.data.ctrl[self.arm.ctrl_adr] = self._q_cmd
 
     # --- the loop ---------------------------------------------------------------------------------
@@ -277,6 +290,7 @@ class ClosedLoop:
         arm, data, model, meas = self.arm, self.data, self.model, self.meas
         goal_source, goal, true_tip = self.goal, controller.goal, self.true_tip
         measure, physics_step, step, write = self._measure, self._physics_step, controller.step, self.write_command
+        stamps, command_in_ctrl = self._stamps, self._command_in_ctrl
         observers, stop, moving, substeps = self.observers, self.stop, not goal_source.static, self.substeps
         for k in range(self.max_ticks):
             if k:
@@ -296,7 +310,9 @@ class ClosedLoop:
                 if rules.recovery_due(k, error, controller.transferring) and self._recover(goal):
                     rules.recoveries += 1
             solution = step(meas)  # type: ignore[arg-type]
-            write()
+            if not command_in_ctrl:
+                write()
+            stamps[6] = _clock()
             if guard is not None:
                 guard.count(solution.distance_relaxed)
             for obs in observers:
@@ -334,7 +350,9 @@ class ClosedLoop:
 
 
 def _distance(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.linalg.norm(a - b))
+    """``|a - b|`` for 3-vectors: what ``np.linalg.norm`` computes for a vector, ``sqrt(d . d)``, without its layers."""
+    d = a - b
+    return math.sqrt(d.dot(d))
 
 
 def _as_slice(index: np.ndarray) -> slice | None:

@@ -15,6 +15,8 @@ from iiwa_mj.errors import InvalidInputError, SimulationError
 
 logger = logging.getLogger(__name__)
 
+_any = np.logical_or.reduce  # what ndarray.any calls, without its Python layer (once a tick)
+
 PHYSICS_RATE_HZ = 1000
 """Physics rate for control rates up to 1 kHz [Hz]; faster control steps physics at its own rate."""
 
@@ -118,7 +120,7 @@ class PhysicsWatch:
                 then the goal is not a point the arm can mean (field 'goal'),
                 and the physics is not to blame.
         """
-        if self._counts.any() or not math.isfinite(error_m):
+        if _any(self._counts) or not math.isfinite(error_m):
             self._fail(error_m, tick)
 
     def _fail(self, error_m: float, tick: int) -> None:

@@ -217,7 +217,7 @@ class SoakChecks:
         s = self._stamps
         # The controller's tick (PhaseClock's stamps): the sensor read (0 to 2) and the QP build, solve and
         # command (7 to 6), not the loop's own checks between them.
-        elapsed = int((s[2] - s[0]) + (s[6] - s[7]))
+        elapsed = int((s[2] - s[0]) + (s[6] - s[3]))
         self.histogram[min(elapsed // 1000, HISTOGRAM_US)] += 1
         if elapsed > self.worst_ns:
             self.worst_ns, self.worst_tick = elapsed, k

@@ -68,9 +68,9 @@ class JointBox:
         if within_a_step and self._speed_box_builds > 0:
             # At the last fill every joint had room for this build's step and
             # more, and each build since moved it at most a step: the box is
-            # still the speed box [-1, 1], and every joint still has more than a step of room.
+            # still the speed box [-1, 1], and every joint still has more than a step of room (speed and roomy,
+            # as that fill found them: it counted builds only with two steps of room).
             self._speed_box_builds -= 1
-            self.speed = self.roomy = True
             return
         # Stage 2's box first, on contiguous slices, with the limits pre-divided by s; then copied into stage 1's.
         q_s = self._q_s

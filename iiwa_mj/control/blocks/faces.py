@@ -9,6 +9,8 @@ import numpy as np
 from iiwa_mj.control.fixture import SphereFixture
 from iiwa_mj.control.layout import INFINITY, Scaling
 
+_sqrt = math.sqrt
+
 APPROACH_ZONE = 5.0
 """The fixture's faces act within this many sphere radii of the goal (15 mm for
 3 mm): from there in, the tip may only approach. From farther, rows that let
@@ -136,7 +138,7 @@ class FixtureFaces:
         r_sq = px * px + py * py + pz * pz
         if r_sq <= self._ball_f_sq:
             # Every row's bound is at least b: offset b once captured, max(b, u . d) on approach.
-            return self._normal_max * math.sqrt(r_sq) - self._offset_f
+            return self._normal_max * _sqrt(r_sq) - self._offset_f
         point = self._point
         point[:] = (px, py, pz)
         rows = self._face_rows_value

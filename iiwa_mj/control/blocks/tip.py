@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+from operator import sub as _sub
 
 import numpy as np
 
 from iiwa_mj.control.layout import Scaling
+
+_sqrt = math.sqrt
 
 
 class TipStep:
@@ -54,13 +57,9 @@ class TipStep:
         np.multiply(jac_pos, self._col_scale, out=G)
         self._entries[...] = G
         # Three-vectors in Python floats: a numpy call costs more than its arithmetic.
-        ex, ey, ez = tip.tolist()
-        gx, gy, gz = goal.tolist()
-        ex -= gx
-        ey -= gy
-        ez -= gz
+        ex, ey, ez = map(_sub, tip.tolist(), goal.tolist())
         gain = self.gain
-        step = gain * math.sqrt(ex * ex + ey * ey + ez * ez)
+        step = gain * _sqrt(ex * ex + ey * ey + ez * ez)
         factor = (gain if step <= self._max_step else gain * self._max_step / step) * self._inv_f
         c, iy = self._c, self._iy
         c[iy] = ex * factor

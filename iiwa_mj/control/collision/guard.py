@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Protocol
 
 import mujoco
@@ -137,28 +136,25 @@ class CollisionGuard:
         # Inside d_s the bound is min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) (d_s - d'): the damper's slope times this.
         self._recovery = np.maximum(1.0, min(RECOVERY_MAX_SHARE, dt / RECOVERY_S) / self.rows.scale).tolist()
         self._safety = self.rows.safety_m
-        self.min_m = [math.inf] * len(PAIR_KINDS)
+        self.min_m = list(self.rows.minima_start)  # what the first fill (every pair measured) reads at the most
         """The smallest distance of each kind over the run [m] (``PAIR_KINDS`` order; ``d_i`` where never nearer)."""
         self.active_ticks = 0
         """Ticks at which a distance row acted."""
         self.relaxed_ticks = 0
         """Ticks whose commanded answer broke a distance row (its slack gave)."""
-        self.nearest_now_m = math.inf
-        """The smallest distance of any pair at the last update [m]."""
         self._kinds_present = {p.kind for p in pairs}
 
     def update(self, data: mujoco.MjData, qdot: np.ndarray) -> int:
         """Measures the pairs in ``data`` and writes this tick's distance rows; returns how many were set."""
         rows = self.rows
         acting = rows.fill(data)
-        if rows.measured:  # else nothing was measured: the minima are d_i's, as at the last fill
+        if rows.within:  # else every kind reads d_i (or nothing was measured): no minimum moves
             minima, best = rows.kind_minima, self.min_m
             for k in range(len(best)):
                 if minima[k] < best[k]:
                     best[k] = minima[k]
         sink = self.slots
         if acting == 0:
-            self.nearest_now_m = rows.detect_m
             if sink.count:
                 sink.set_rows(self._coeffs_views[0], self._lower_views[0])
             return 0
@@ -175,15 +171,11 @@ class CollisionGuard:
         coeffs.dot(qdot, out=lower)
         lag_scale, fill_lower, recovery = self._lag_scale, rows.lower_floats, self._recovery
         rates = lower.tolist()
-        nearest = math.inf
         for slot in range(count):
             i = chosen[slot]
             bound = fill_lower[i] - lag_scale[i] * rates[slot]
             # Headed inside d_s: open at the recovery rate, not the damper's slope (RECOVERY_S).
             lower[slot] = bound * recovery[i] if bound > 0.0 else bound
-            if distance[i] < nearest:
-                nearest = distance[i]
-        self.nearest_now_m = float(nearest)
         sink.set_rows(coeffs, lower)
         return count
 
@@ -191,6 +183,13 @@ class CollisionGuard:
         """Counts a tick's commanded answer (``Solution.distance_relaxed``)."""
         if relaxed:
             self.relaxed_ticks += 1
+
+    @property
+    def nearest_now_m(self) -> float:
+        """The smallest distance of any pair at the last update [m]: the nearest acting row's, else ``d_i``."""
+        rows = self.rows
+        distance = rows.distance_floats
+        return float(min((distance[i] for i in rows.acting), default=rows.detect_m))
 
     @property
     def blocked(self) -> bool:

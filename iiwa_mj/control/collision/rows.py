@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import heapq
 import logging
 import math
+from operator import add as _add
+from operator import mul as _mul
+from operator import sub as _sub
 from typing import NamedTuple
 
 import mujoco
@@ -124,6 +128,11 @@ class DistanceRows:
         self._init_pair_values(arm.model)
         self._init_motion(arm)
         self._init_buffers(arm)
+        self._fill_state = (
+            self._model, self._geoms, self._witness_rows, self._detect, self._always, self._kind, self.distance,
+            self.distance_floats, self.active, self._active, self.lower, self.lower_floats, self._scale_list,
+            self.safety_m, self._probe,
+        )  # fmt: skip
 
     def _init_rows(self, arm: ArmModel) -> None:
         """The public arrays (class docstring) and their Python-float twins."""
@@ -145,10 +154,11 @@ class DistanceRows:
         """The smallest distance of each kind at the last fill [m] (``PAIR_KINDS`` order; ``d_i`` where farther)."""
         # A fill starts each kind at d_i (what 'farther' reads), a kind without pairs at inf.
         kinds = {p.kind for p in pairs}
-        self._minima_start = [
+        self.minima_start = [
             (self.self_detect_m if kind == "self" else self.detect_m) if kind in kinds else math.inf
             for kind in PAIR_KINDS
         ]
+        """What a fill's ``kind_minima`` start at: ``d_i`` of each kind with pairs, ``inf`` of the others."""
         self.scale = self.gain_m / (self._detect_arr - self.safety_m)
         """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
         self._scale_list = self.scale.tolist()
@@ -158,6 +168,8 @@ class DistanceRows:
         """The rows the last fill set with a bound, in pair order."""
         self.measured: list[int] = []
         """The pairs the last fill measured (the others were known farther than ``d_i``)."""
+        self.within = False
+        """Whether the last fill found a pair within ``d_i`` (else its ``kind_minima`` are ``minima_start``)."""
         # Row views made once: a view costs more than the few numbers written through it.
         self._witness_rows = [self.witness[i] for i in range(k)]
         self._normal_rows = [self.normal[i] for i in range(k)]
@@ -189,7 +201,6 @@ class DistanceRows:
             for j, bound in zip(motion.joints, motion.lipschitz, strict=True):
                 self._lipschitz[j] = max(self._lipschitz[j], bound)
         self._lipschitz_list = self._lipschitz.tolist()
-        self._joints = range(n)
         # (travel at which it may be within d_i, row) of each pair known farther than d_i; the others are asked.
         self._schedule: list[tuple[float, int]] = []
         self._asked = list(range(k))  # the pairs the next fill asks whatever the travel: within d_i, or always
@@ -216,6 +227,7 @@ class DistanceRows:
         self._n3 = np.zeros(3)
         self._row_nv = np.zeros(nv)
         self._scratch_witness = np.zeros(6)
+        self._probe = np.zeros(6)  # a pair's witness points while it does not act
         self._scratch_jac = np.zeros((3, nv))
 
     def queries_alone(self, data: mujoco.MjData) -> None:
@@ -257,10 +269,26 @@ class DistanceRows:
             How many rows act: pairs closer than ``d_i`` whose distance the
             arm's joints can change (``INERT_ROW``), with a normal.
         """
-        travel = self._travel_to(data)
+        # The joints' travel since the last fill, sum_j L_j |dq_j|, added to the run's.
+        if data is not self._data:  # a view of the arm's qpos, made once per data
+            self._data = data
+            self._q_view = data.qpos[self._q_slice] if self._q_slice is not None else None
+        view = self._q_view
+        q = (view if view is not None else data.qpos[self._qpos_adr]).tolist()
+        last, travel = self._q_last, self._travel
+        if last is not None:
+            # travel + L_0 |dq_0| + L_1 |dq_1| + ..., added left to right as a loop would, iterated in C (cheaper
+            # than numpy's calls, or a Python loop, for a few joints).
+            travel = functools.reduce(_add, map(_mul, self._lipschitz_list, map(abs, map(_sub, q, last))), travel)
+            if not travel < math.inf:  # a joint angle not finite: no bound holds, so ask every pair from here on
+                travel = 0.0
+                self._schedule.clear()
+                self._asked = list(range(len(self.pairs)))
+        self._q_last, self._travel = q, travel
         schedule, asked = self._schedule, self._asked
         if not asked and (not schedule or travel < schedule[0][0]):  # no pair can be within d_i yet
             self.measured = asked
+            self.within = False
             return 0
         candidates = asked
         while schedule and schedule[0][0] <= travel:
@@ -268,44 +296,38 @@ class DistanceRows:
         self.measured = candidates
         asked = self._asked = []
         minima = self.kind_minima
-        minima[:] = self._minima_start
-        model, geom_distance = self._model, mujoco.mj_geomDistance
-        geoms, witness_rows, detect, always, kinds = (
-            self._geoms,
-            self._witness_rows,
-            self._detect,
-            self._always,
-            self._kind,
-        )
-        distance, distance_floats, active, active_floats = (
-            self.distance,
-            self.distance_floats,
-            self.active,
-            self._active,
-        )
-        lower, lower_floats, scale, safety = self.lower, self.lower_floats, self._scale_list, self.safety_m
+        minima[:] = self.minima_start
+        # What the loop reads, bound once at set-up (fixed objects, filled in place): one load, not thirteen.
+        (
+            model, geoms, witness_rows, detect, always, kinds, distance, distance_floats,
+            active, active_floats, lower, lower_floats, scale, safety, probe,
+        ) = self._fill_state  # fmt: skip
+        geom_distance = mujoco.mj_geomDistance
         acting: list[int] = []
+        within = False
         for i in candidates:
             g1, g2 = geoms[i]
             detect_i = detect[i]
-            witness = witness_rows[i]
-            d = geom_distance(model, data, g1, g2, FAR_M, witness)
+            # An acting pair's witness points go straight into its row; another's into a probe, which reaches the
+            # row only if the pair comes within d_i (a row that does not act stays zero).
+            was_active = active_floats[i]
+            d = geom_distance(model, data, g1, g2, FAR_M, witness_rows[i] if was_active else probe)
             if d >= detect_i:
                 if always[i]:
                     asked.append(i)
                 else:  # the joints must travel d - d_i before it can be within d_i
                     heapq.heappush(schedule, (travel + (d - detect_i), i))
-                if active_floats[i]:
+                if was_active:
                     self._clear(i)
-                else:
-                    witness.fill(0.0)
                 continue
             asked.append(i)
+            within = True
             distance[i] = distance_floats[i] = d
             kind = kinds[i]
             if d < minima[kind]:
                 minima[kind] = d
-            if not active_floats[i]:
+            if not was_active:
+                witness_rows[i][:] = probe
                 active[i] = active_floats[i] = True
             normal = self._set_normal(i, data, d)
             if normal is not None:
@@ -322,28 +344,8 @@ class DistanceRows:
                 self.unresolved += 1
                 logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
         self.acting = acting
+        self.within = within
         return len(acting)
-
-    def _travel_to(self, data: mujoco.MjData) -> float:
-        """Adds the joints' travel since the last fill, ``sum_j L_j |dq_j|``, to the run's and returns it."""
-        if data is not self._data:  # a view of the arm's qpos, made once per data
-            self._data = data
-            self._q_view = data.qpos[self._q_slice] if self._q_slice is not None else None
-        view = self._q_view
-        q = (view if view is not None else data.qpos[self._qpos_adr]).tolist()
-        last = self._q_last
-        if last is not None:  # Python floats by index: cheaper than numpy's calls, or a zip, for a few joints
-            travel, bounds = self._travel, self._lipschitz_list
-            for j in self._joints:
-                travel += bounds[j] * abs(q[j] - last[j])
-            self._travel = travel
-        self._q_last = q
-        travel = self._travel
-        if not travel < math.inf:  # a joint angle not finite: no bound holds, so ask every pair from here on
-            self._travel = travel = 0.0
-            self._schedule.clear()
-            self._asked = list(range(len(self.pairs)))
-        return travel
 
     def _clear(self, i: int) -> None:
         self.active[i] = self._active[i] = False
