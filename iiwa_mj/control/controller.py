@@ -215,7 +215,12 @@ class Controller:
             self._end_transfer()  # inside the fixture's sphere, or at a distance row: the QP takes over now
         stamps = self.stamps
         stamps[3] = _clock()
-        self.build(meas)
+        if self.integrated:  # build(), one frame fewer on the tick
+            self.problem.build(
+                meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, True
+            )
+        else:
+            self.build(meas)
         stamps[4] = _clock()
         solver = self.solver  # IncrementSolver.solve's three calls, one frame fewer on the tick
         solver.update()

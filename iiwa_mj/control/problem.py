@@ -275,7 +275,11 @@ class IncrementProblem:
                 stage2.fill_axis(tool_axis, jac_rot)
             if stage2.has_posture:
                 stage2.fill_posture(q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez))
-        self.box.fill(q_cmd, within_a_step)
+        box = self.box
+        if within_a_step and box.builds_left > 0:  # JointBox.fill's own first test, without its call
+            box.builds_left -= 1
+        else:
+            box.fill(q_cmd, within_a_step)
         faces = self.faces
         if faces is not None:
             if qdot is None:
@@ -336,7 +340,7 @@ class IncrementProblem:
         """Whether distance rows are set this tick."""
         return self.distance.count > 0
 
-    def set_distance_rows(self, coeffs: np.ndarray, lower_m: np.ndarray) -> None:
+    def set_distance_rows(self, coeffs: np.ndarray, lower_m: np.ndarray | list[float]) -> None:
         """Sets this tick's distance rows ``coeffs @ dq >= lower_m`` (:meth:`DistanceSlots.set_rows`)."""
         self.distance.set_rows(coeffs, lower_m)
 

@@ -48,7 +48,8 @@ class JointBox:
         self._q_s = np.zeros(n)
         self._ones = np.ones(n)
         self._minus_ones = -self._ones
-        self._speed_box_builds = 0  # builds within a step that may keep the box [-1, 1] (fill)
+        self.builds_left = 0
+        """Builds within a step of the last that may keep the box as it is, the speed box [-1, 1] (:meth:`fill`)."""
         self.lower_floats = [0.0] * n
         """The box's lower bounds as Python floats (the solver's checks read them a joint at a time)."""
         self.upper_floats = [0.0] * n
@@ -61,16 +62,16 @@ class JointBox:
 
     def forget(self) -> None:
         """Makes the next fill write the box afresh (after the command moved without builds)."""
-        self._speed_box_builds = 0
+        self.builds_left = 0
 
     def fill(self, q_cmd: np.ndarray, within_a_step: bool) -> None:
         """Writes the box for the command ``q_cmd`` [rad], (n,), unless it is still the speed box."""
-        if within_a_step and self._speed_box_builds > 0:
+        if within_a_step and self.builds_left > 0:
             # At the last fill every joint had room for this build's step and
             # more, and each build since moved it at most a step: the box is
             # still the speed box [-1, 1], and every joint still has more than a step of room (speed and roomy,
             # as that fill found them: it counted builds only with two steps of room).
-            self._speed_box_builds -= 1
+            self.builds_left -= 1
             return
         # Stage 2's box first, on contiguous slices, with the limits pre-divided by s; then copied into stage 1's.
         q_s = self._q_s
@@ -91,6 +92,6 @@ class JointBox:
         self.lower_floats, self.upper_floats = lo.tolist(), hi.tolist()
         # Python's max and min may step over a NaN; the sum does not: no room then.
         finite = math.isfinite(room + sum(below) + sum(above))
-        self._speed_box_builds = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if finite else 0
+        self.builds_left = max(0, math.floor(room - 1.0 - BOX_ROOM_SLACK)) if finite else 0
         self.speed = finite and room >= 1.0
         self.roomy = finite and room >= 1.0 + BOX_ROOM_SLACK

@@ -11,8 +11,6 @@ from iiwa_mj.control.layout import INFINITY, Scaling
 MAX_DISTANCE_ROWS = 32
 """Most distance-row slots a problem accepts (the full QP's extra rows)."""
 
-_max = np.maximum.reduce
-
 
 class DistanceSlots:
     """A fixed number of distance rows in the full QP, set each tick by the collision guard.
@@ -43,20 +41,21 @@ class DistanceSlots:
         self._entries = entries  # (C S / f)'
         self._lower = lower
         self._rows = np.zeros((slots, n))  # C S / f, row by row (a copy of A's entries, for the checks)
-        self._bound = np.zeros(slots)  # the rows' bounds / f, set rows first
+        self._bound = [0.0] * slots  # the rows' bounds / f, set rows first (Python floats)
         self._value = np.zeros(slots)
         self._stale = False  # the rows changed since they were last written into A and l
         # The first c rows of the buffers for each count c, views made once.
         self._rows_views = [self._rows[:c] for c in range(slots + 1)]
         self._scale_views = [self._col_scale[:c] for c in range(slots + 1)]
+        self._value_views = [self._value[:c] for c in range(slots + 1)]
         self._written = 0  # rows with a bound in l
 
-    def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray) -> None:
+    def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray | list[float]) -> None:
         """Sets this tick's rows ``coeffs @ dq >= lower_m`` in the first slots.
 
         Args:
             coeffs: The rows ``n . (J_b - J_a)`` [m/rad], (count, n), count at most :attr:`slots`.
-            lower_m: Their bounds [m], (count,).
+            lower_m: Their bounds [m], (count,): an array, or a list of floats.
         """
         count, before = len(lower_m), self.count
         if count > self.slots:
@@ -66,8 +65,8 @@ class DistanceSlots:
         rows = self._rows
         np.multiply(coeffs, self._scale_views[count], out=self._rows_views[count])  # c S / f: per unit of z
         bound, inv_f = self._bound, self._inv_f
-        for j, value in enumerate(lower_m.tolist()):  # a few rows: Python floats, the same products
-            bound[j] = value * inv_f
+        for j, value in enumerate(lower_m if isinstance(lower_m, list) else lower_m.tolist()):
+            bound[j] = value * inv_f  # a few rows: Python floats, the same products
         if before > count:
             rows[count:before] = 0.0
         self.count = count
@@ -81,9 +80,17 @@ class DistanceSlots:
         count = self.count
         if count == 0:
             return -math.inf
-        value = self._rows[:count].dot(z, out=self._value[:count])
-        np.subtract(self._bound[:count], value, out=value)
-        return float(_max(value))
+        # bound - c . z a row, their maximum; a NaN is the answer once met, as numpy's maximum has it. In Python
+        # floats after the one product: cheaper than numpy's calls for a few rows, the same subtractions.
+        worst = -math.inf
+        values = self._rows_views[count].dot(z, out=self._value_views[count]).tolist()
+        for bound, value in zip(self._bound, values, strict=False):  # the first count bounds
+            shortfall = bound - value
+            if shortfall > worst or shortfall != shortfall:
+                worst = shortfall
+                if worst != worst:
+                    break
+        return worst
 
     def sync(self) -> None:
         """Writes the rows set since the last sync into ``A`` and ``l`` (for the full QP)."""
@@ -91,7 +98,7 @@ class DistanceSlots:
             return
         count, before = self.count, self._written
         self._entries[:] = self._rows.T
-        self._lower[:count] = self._bound[:count]
+        self._lower[:count] = self._bound[:count]  # a list's first count floats
         if before > count:
             self._lower[count:before] = -INFINITY
         self._written = count

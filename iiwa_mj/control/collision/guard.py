@@ -64,7 +64,7 @@ class DistanceSink(Protocol):
     count: int
     """Rows set this tick."""
 
-    def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray) -> None:
+    def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray | list[float]) -> None:
         """Sets this tick's rows ``coeffs @ dq >= lower_m`` [m/rad, m] in the first slots; the others stay empty."""
 
 
@@ -170,13 +170,13 @@ class CollisionGuard:
         # this one's is that less xi HEADED_LAGS tau ddot / (d_i - d_s), ddot = coeffs @ qdot.
         coeffs.dot(qdot, out=lower)
         lag_scale, fill_lower, recovery = self._lag_scale, rows.lower_floats, self._recovery
-        rates = lower.tolist()
+        bounds = lower.tolist()  # the rates ddot, then the bounds, in Python floats
         for slot in range(count):
             i = chosen[slot]
-            bound = fill_lower[i] - lag_scale[i] * rates[slot]
+            bound = fill_lower[i] - lag_scale[i] * bounds[slot]
             # Headed inside d_s: open at the recovery rate, not the damper's slope (RECOVERY_S).
-            lower[slot] = bound * recovery[i] if bound > 0.0 else bound
-        sink.set_rows(coeffs, lower)
+            bounds[slot] = bound * recovery[i] if bound > 0.0 else bound
+        sink.set_rows(coeffs, bounds)
         return count
 
     def count(self, relaxed: bool) -> None:

@@ -129,8 +129,8 @@ class DistanceRows:
         self._init_motion(arm)
         self._init_buffers(arm)
         self._fill_state = (
-            self._model, self._geoms, self._witness_rows, self._detect, self._always, self._kind, self.distance,
-            self.distance_floats, self.active, self._active, self.lower, self.lower_floats, self._scale_list,
+            self._model, self._geoms, self._witness_rows, self._detect, self._always, self._kind,
+            self.distance_floats, self.active, self._active, self.lower_floats, self._scale_list,
             self.safety_m, self._probe,
         )  # fmt: skip
 
@@ -138,13 +138,11 @@ class DistanceRows:
         """The public arrays (class docstring) and their Python-float twins."""
         pairs, k = self.pairs, len(self.pairs)
         self.coeffs = np.zeros((k, arm.nq))
-        self.lower = np.full(k, -np.inf)
         # d_i of each pair: the self pairs' own, the others' detect_m.
         self._detect = [self.self_detect_m if p.kind == "self" else self.detect_m for p in pairs]
         self._detect_arr = np.array(self._detect, dtype=float)
-        self.distance = self._detect_arr.copy()
-        self.distance_floats = self.distance.tolist()
-        """``distance`` as Python floats (the guard reads them a pair at a time)."""
+        self.distance_floats = self._detect_arr.tolist()
+        """Each pair's distance (:attr:`distance`) as Python floats, written by each fill."""
         self.active = np.zeros(k, dtype=bool)
         self._active = [False] * k  # active as Python bools
         self.normal = np.zeros((k, 3))
@@ -163,7 +161,7 @@ class DistanceRows:
         """Each row's ``xi / (d_i - d_s)`` [1], (k,)."""
         self._scale_list = self.scale.tolist()
         self.lower_floats = [-math.inf] * k
-        """``lower`` as Python floats (the guard reads them a pair at a time)."""
+        """Each row's bound (:attr:`lower`) as Python floats, written by each fill."""
         self.acting: list[int] = []
         """The rows the last fill set with a bound, in pair order."""
         self.measured: list[int] = []
@@ -252,6 +250,16 @@ class DistanceRows:
                 jac(model, data, scratch, None, point_b, body2)
 
     @property
+    def distance(self) -> np.ndarray:
+        """Signed distance of each pair [m], (k,); ``d_i`` where the pair is at least that far apart (a new array)."""
+        return np.array(self.distance_floats)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """The rows' bounds [m], (k,): ``coeffs @ dq >= lower``; ``-inf`` while a row does not act (a new array)."""
+        return np.array(self.lower_floats)
+
+    @property
     def minima(self) -> ClassMinima:
         """The smallest distance of each kind of pair at the last fill (``inf`` before the first)."""
         return ClassMinima(*self.kind_minima)
@@ -299,8 +307,8 @@ class DistanceRows:
         minima[:] = self.minima_start
         # What the loop reads, bound once at set-up (fixed objects, filled in place): one load, not thirteen.
         (
-            model, geoms, witness_rows, detect, always, kinds, distance, distance_floats,
-            active, active_floats, lower, lower_floats, scale, safety, probe,
+            model, geoms, witness_rows, detect, always, kinds, distance_floats,
+            active, active_floats, lower_floats, scale, safety, probe,
         ) = self._fill_state  # fmt: skip
         geom_distance = mujoco.mj_geomDistance
         acting: list[int] = []
@@ -322,7 +330,7 @@ class DistanceRows:
                 continue
             asked.append(i)
             within = True
-            distance[i] = distance_floats[i] = d
+            distance_floats[i] = d
             kind = kinds[i]
             if d < minima[kind]:
                 minima[kind] = d
@@ -332,7 +340,7 @@ class DistanceRows:
             normal = self._set_normal(i, data, d)
             if normal is not None:
                 row = self._set_row(i, data, normal)
-                lower[i] = lower_floats[i] = scale[i] * (safety - d)
+                lower_floats[i] = scale[i] * (safety - d)
                 values = row.tolist()
                 if max(values) >= INERT_ROW or min(values) <= -INERT_ROW:  # max |c_j| >= INERT_ROW
                     acting.append(i)
@@ -340,7 +348,7 @@ class DistanceRows:
                 # turns about the vertical), so the row is no constraint and takes no slot.
             else:
                 self.coeffs[i] = 0.0
-                lower[i] = -np.inf
+                lower_floats[i] = -math.inf
                 self.unresolved += 1
                 logger.debug("%s: touching with no normal; row left without a bound", self.pairs[i].label(model))
         self.acting = acting
@@ -349,9 +357,9 @@ class DistanceRows:
 
     def _clear(self, i: int) -> None:
         self.active[i] = self._active[i] = False
-        self.distance[i] = self.distance_floats[i] = self._detect[i]
+        self.distance_floats[i] = self._detect[i]
         self.coeffs[i] = 0.0
-        self.lower[i] = -np.inf
+        self.lower_floats[i] = -math.inf
         self.normal[i] = 0.0
         self.witness[i] = 0.0
 
