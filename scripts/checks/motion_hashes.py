@@ -6,9 +6,11 @@ not depend on the package's inner layout): the four scenarios at 200, 500 and
 scene's own), a push, noise, ``--no-collisions``, the test arms through
 ``--arm``, an arm through ``--model``/``--site``, a two-link arm, a goal under
 the floor, a 2 kHz run without the fixture, other gains and limits, and a
-small sweep. For each run it hashes the ``t``, ``q``, ``qdot``, ``q_cmd``,
-``dq``, ``tip`` and ``error`` arrays of ``record.npz`` (dtype, shape and bytes)
-and the summary; for the sweep, its ``results.csv``. The hashes go to
+small sweep. For each run it hashes every field of ``record.npz`` but the
+solve times (dtype, shape and bytes: the motion arrays ``t``, ``q``,
+``qdot``, ``q_cmd``, ``dq``, ``tip`` and ``error``, and the rest: the
+Jacobians, statuses, iterations, fixture excess, final state) and the
+summary; for the sweep, its ``results.csv``. The hashes go to
 ``OUT/hashes.json``.
 
 Before a change, and after it, from the repository root:
@@ -36,8 +38,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 """The repository root: the runs' model paths are relative to it, and the runs run there."""
-KEYS = ("t", "q", "qdot", "q_cmd", "dq", "tip", "error")
-"""The record's motion arrays that are hashed."""
+KEYS = (
+    "t", "q", "qdot", "q_cmd", "dq", "tip", "tip_measured", "error", "tool_axis", "jac_pos", "jac_rot", "status",
+    "osqp_status", "iterations", "fixture_excess_m", "q_cmd0", "final_t", "final_q", "final_tip", "final_tool_axis",
+    "goal", "q_lower", "q_upper", "step_max",
+)  # fmt: skip
+"""The record's fields that are hashed: every one but ``solve_time_s`` (a timing), the motion arrays first."""
 HASHES_FILE = "hashes.json"
 
 
