@@ -302,6 +302,8 @@ class DistanceRows:
         while schedule and schedule[0][0] <= travel:
             candidates.append(heapq.heappop(schedule)[1])
         self.measured = candidates
+        if not asked and self._still_far(data, candidates, travel):
+            return 0
         asked = self._asked = []
         minima = self.kind_minima
         minima[:] = self.minima_start
@@ -354,6 +356,32 @@ class DistanceRows:
         self.acting = acting
         self.within = within
         return len(acting)
+
+    def _still_far(self, data: mujoco.MjData, candidates: list[int], travel: float) -> bool:
+        """Where only the schedule let pairs out (no pair was within ``d_i``, none is asked always): whether all
+        are still farther than ``d_i``; if so, puts them back as the full fill would and ends the fill there.
+
+        The common case kept short: no row, minimum or witness point changes. Else nothing is changed and the
+        full fill measures the pairs again.
+        """
+        model, geom_distance, geoms, detect, probe = (
+            self._model, mujoco.mj_geomDistance, self._geoms, self._detect, self._probe,
+        )  # fmt: skip
+        found = []
+        for i in candidates:
+            g1, g2 = geoms[i]
+            d = geom_distance(model, data, g1, g2, FAR_M, probe)
+            if d < detect[i]:
+                return False
+            found.append(d)
+        schedule = self._schedule
+        for i, d in zip(candidates, found, strict=False):  # one distance a candidate
+            heapq.heappush(schedule, (travel + (d - detect[i]), i))  # the joints must travel d - d_i first
+        self._asked = []
+        self.kind_minima[:] = self.minima_start
+        self.acting = []
+        self.within = False
+        return True
 
     def _clear(self, i: int) -> None:
         self.active[i] = self._active[i] = False
