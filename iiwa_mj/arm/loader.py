@@ -62,7 +62,7 @@ def models_dir() -> Path:
 def load_model(
     tip_offset: object = DEFAULT_TIP_OFFSET,
     scene: bool = True,
-    obstacles: tuple[Obstacle, ...] = (),
+    obstacles: object = (),
 ) -> ArmModel:
     """Compiles the built-in iiwa 14 with its tool tip at ``tip_offset`` from the flange.
 
@@ -71,16 +71,17 @@ def load_model(
             within ``MAX_TIP_OFFSET_M`` of the flange.
         scene: Load ``scene.xml`` (floor, lights, camera, goal) rather than the
             bare arm.
-        obstacles: Obstacles to add to the scene.
+        obstacles: Obstacles to add to the scene, as :func:`load_arm` takes
+            them (:func:`parse_obstacles`).
 
     Returns:
         The compiled model with ids and limits.
 
     Raises:
         InvalidInputError: If ``tip_offset`` is not 3 finite numbers within
-            ``MAX_TIP_OFFSET_M`` of the flange.
+            ``MAX_TIP_OFFSET_M`` of the flange, or the obstacles are malformed.
     """
-    return _builtin_arm(BUILTIN_ARM, check_tip_offset(tip_offset), obstacles, scene)
+    return _builtin_arm(BUILTIN_ARM, check_tip_offset(tip_offset), parse_obstacles(obstacles), scene)
 
 
 def load_arm(spec: ArmSpec = BUILTIN_ARM, tip_offset: object = None, obstacles: object = ()) -> ArmModel:

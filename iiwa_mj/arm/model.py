@@ -29,6 +29,16 @@ def readonly(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def contiguous_slice(index: np.ndarray) -> slice | None:
+    """The contiguous range ``index`` covers (a view of it then costs no copy), or None; None for no index."""
+    if len(index) == 0:
+        return None
+    lo = int(index[0])
+    if np.array_equal(index, np.arange(lo, lo + len(index))):
+        return slice(lo, lo + len(index))
+    return None
+
+
 @dataclasses.dataclass(frozen=True)
 class ArmModel:
     """A compiled model plus the ids, addresses, servos and limits the controller needs.

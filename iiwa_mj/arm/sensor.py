@@ -8,7 +8,7 @@ import functools
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.model import ArmModel, contiguous_slice, readonly
 
 
 @dataclasses.dataclass(frozen=True)
@@ -18,8 +18,8 @@ class Measurement:
     ``q``, ``qdot`` and ``tool_axis`` are read-only views into ``MjData``
     (where the model lays the arm out contiguously) and ``tip``, ``jac_pos``
     and ``jac_rot`` the sensor's own buffers, refilled by each read: copy what
-    you keep. ``tip`` is a copy so that measurement noise can be added to it
-    without touching the simulation.
+    you keep. ``tip`` is the sensor's copy where noise is to be added to it
+    (``Sensor(copy_tip=True)``), else a read-only view of the simulation's.
 
     Attributes:
         q: Joint angles [rad], (7,).
@@ -63,8 +63,8 @@ class Sensor:
         # The arm's joints are the model's first dofs: the Jacobian buffers
         # can then be the measurement's own (no copy). Otherwise copy columns.
         self._direct = nv == n and bool(np.all(dofs == np.arange(n)))
-        self._qpos_slice = _as_slice(np.asarray(arm.qpos_adr))
-        self._dof_slice = _as_slice(dofs)
+        self._qpos_slice = contiguous_slice(np.asarray(arm.qpos_adr))
+        self._dof_slice = contiguous_slice(dofs)
         self._jacp_full = np.zeros((3, nv))
         self._jacr_full = np.zeros((3, nv))
         self._jac_pos = self._jacp_full if self._direct else np.zeros((3, n))
@@ -77,12 +77,12 @@ class Sensor:
     def _bind(self, data: mujoco.MjData) -> None:
         arm = self._arm
         self._data = data
-        self._q = _readonly(data.qpos[self._qpos_slice]) if self._qpos_slice is not None else np.zeros(arm.nq)
-        self._qdot = _readonly(data.qvel[self._dof_slice]) if self._dof_slice is not None else np.zeros(arm.nq)
+        self._q = readonly(data.qpos[self._qpos_slice]) if self._qpos_slice is not None else np.zeros(arm.nq)
+        self._qdot = readonly(data.qvel[self._dof_slice]) if self._dof_slice is not None else np.zeros(arm.nq)
         self._tip_src = data.site_xpos[arm.tip_site_id]
-        tip = self._tip if self._copy_tip else _readonly(data.site_xpos[arm.tip_site_id])
+        tip = self._tip if self._copy_tip else readonly(data.site_xpos[arm.tip_site_id])
         # Column z of the row-major 3x3 site rotation: entries 2, 5, 8.
-        axis = _readonly(data.site_xmat[arm.tip_site_id][2::3])
+        axis = readonly(data.site_xmat[arm.tip_site_id][2::3])
         self.measurement = self._measurement = Measurement(self._q, self._qdot, tip, axis, self._jac_pos, self._jac_rot)
         # mj_jacSite with its arguments bound: one C call a read.
         self._jac_site = functools.partial(
@@ -116,16 +116,3 @@ class Sensor:
             np.take(self._jacp_full, arm.dof_adr, axis=1, out=self._jac_pos)
             np.take(self._jacr_full, arm.dof_adr, axis=1, out=self._jac_rot)
         return self._measurement
-
-
-def _readonly(view: np.ndarray) -> np.ndarray:
-    view.setflags(write=False)
-    return view
-
-
-def _as_slice(index: np.ndarray) -> slice | None:
-    """The contiguous range ``index`` covers, or None."""
-    lo = int(index[0])
-    if np.array_equal(index, np.arange(lo, lo + len(index))):
-        return slice(lo, lo + len(index))
-    return None

@@ -62,7 +62,6 @@ from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
 from iiwa_mj.sim.loop import ClosedLoop
-from iiwa_mj.sim.phases import PhaseClock
 from iiwa_mj.sim.recorder import Recorder
 
 ProgressFn = Callable[[str], None]
@@ -115,11 +114,10 @@ def bench_rate(
     period_ticks = max(1, int(round(goal_period_s * rate_hz)))
     cycle = itertools.cycle(goals[1:] + goals[:1])
     goal = SteppedGoal(goals[0], lambda: next(cycle), period_ticks)
-    clock = PhaseClock()
-    timer = TickTimer(clock.stamps, warmup, ticks, arm.nq, after_stretch)
+    timer = TickTimer(warmup, ticks, arm.nq, after_stretch)
     # The record a simulate() run keeps, so that the loop does the same work.
     recorder = Recorder(1, total, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
-    loop = ClosedLoop(config, arm, goal, (recorder, timer), stop=False, ticks=total, phase_clock=clock)
+    loop = ClosedLoop(config, arm, goal, (recorder, timer), stop=False, ticks=total)
     loop.run()
     controller = loop.controller
     if controller is None:

@@ -2,7 +2,7 @@
 
 :class:`TickTimer` rides a :class:`~iiwa_mj.sim.loop.ClosedLoop` as one of
 its observers. After each tick it reads the loop's
-:class:`~iiwa_mj.sim.loop.PhaseClock` stamps into per-phase durations, times
+phase stamps (``ClosedLoop.stamps``, :mod:`iiwa_mj.sim.phases`) into per-phase durations, times
 what no tick can avoid (``mj_jacSite`` again into scratch buffers, the
 collision rows' distance queries alone, forward kinematics for the peer's
 like-for-like), and keeps the measured joint angles and goals that a peer
@@ -43,7 +43,6 @@ class TickTimer:
     (``rows_set``), and the measured ``q_rows`` and ``goal_rows`` a peer replays.
 
     Args:
-        stamps: The loop's :class:`~iiwa_mj.sim.loop.PhaseClock` stamps, read each tick.
         warmup: Untimed ticks first.
         ticks: Timed ticks after them.
         n: Arm joints.
@@ -53,13 +52,12 @@ class TickTimer:
 
     def __init__(
         self,
-        stamps: np.ndarray,
         warmup: int,
         ticks: int,
         n: int,
         after_stretch: StretchFn | None,
     ) -> None:
-        self._stamps = stamps
+        self._stamps: list[int] = []  # the loop's (start)
         self._warmup = warmup
         self.ticks = ticks
         self.times = np.zeros((len(PHASES), ticks), dtype=np.int64)
@@ -80,6 +78,7 @@ class TickTimer:
         self._last_end = 0
 
     def start(self, loop: ClosedLoop) -> None:
+        self._stamps = loop.stamps
         self._model = loop.model
         self._data = loop.data
         self._site = loop.arm.tip_site_id

@@ -22,7 +22,7 @@ import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Measurement
-from iiwa_mj.control.fixture import SphereFixture
+from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
 from iiwa_mj.control.problem import IncrementProblem
 from iiwa_mj.control.solution import AnswerFault, Solution, TickStatus
 from iiwa_mj.control.solver import IncrementSolver
@@ -40,11 +40,11 @@ in proportion ..."""
 TRANSFER_MIN_SHARE = 0.02
 """... down to this share of its speed, so that the servos' lag carries the tip no more than a few mm."""
 
-TRANSFER_HANDOVER_M = 3e-3
-"""A transfer whose tip comes this close to the goal [m] (the fixture's radius) hands over to the QP at
+TRANSFER_HANDOVER_M = CAPTURE_RADIUS_M
+"""A transfer whose tip comes this close to the goal [m] (the 3 mm sphere) hands over to the QP at
 once: slowly, inside the sphere, where the fixture captures the tip and keeps it."""
 
-_SOLVED = TickStatus.SOLVED
+_SOLVED_TICK = TickStatus.SOLVED
 _clock = time.perf_counter_ns
 
 COMMAND_LAWS = ("integrated", "measured")
@@ -105,8 +105,7 @@ class Controller:
     ) -> None:
         if command_law not in COMMAND_LAWS:
             raise InvalidInputError("command_law", f"{command_law!r}; accepted: one of {list(COMMAND_LAWS)}")
-        self.integrated = command_law == "integrated"
-        if not self.integrated:  # instance attributes: the default law keeps its plain methods, no branch a tick
+        if command_law != "integrated":  # instance attributes: the default law keeps its plain methods
             self.build = self._build_measured  # type: ignore[method-assign]
             self.apply = self._apply_measured  # type: ignore[method-assign]
         goal = finite_vector(goal, "goal", 3, "m")
@@ -134,9 +133,10 @@ class Controller:
         self._step_max = self.problem.scale
         self.transfer_ticks = 0
         """Ticks commanded by a transfer so far."""
-        self.stamps = [0] * 7
+        self.stamps = [0] * 6
         """Where :meth:`step` stamps ``perf_counter_ns`` before the build (3), after it (4) and after OSQP (5):
-        the loop's phase stamps (:mod:`iiwa_mj.sim.phases`), which the loop hands in."""
+        the loop hands in its list of phase stamps (:mod:`iiwa_mj.sim.phases`); this one serves a controller
+        stepped alone."""
 
     @property
     def q_cmd(self) -> np.ndarray:
@@ -173,7 +173,7 @@ class Controller:
         Returns:
             ``solution``, for chaining.
         """
-        if solution.status == _SOLVED:  # Solution.ok, without a property's call on the tick
+        if solution.status == _SOLVED_TICK:  # Solution.ok, without a property's call on the tick
             q_cmd = self._q_cmd
             q_cmd += solution.dq
             if not self._box.roomy:
@@ -211,18 +211,15 @@ class Controller:
                 ahead = (meas.jac_pos @ meas.qdot) * self.problem.servo_lag_s + meas.tip
                 solution = self._transfer_step(math.dist(ahead.tolist(), goal))
                 if solution is not None:
+                    stamps = self.stamps  # no build, no QP: those phases take no time this tick
+                    stamps[3] = stamps[4] = stamps[5] = _clock()
                     return solution
             self._end_transfer()  # inside the fixture's sphere, or at a distance row: the QP takes over now
         stamps = self.stamps
         stamps[3] = _clock()
-        if self.integrated:  # build(), one frame fewer on the tick
-            self.problem.build(
-                meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, True
-            )
-        else:
-            self.build(meas)
+        self.build(meas)
         stamps[4] = _clock()
-        solver = self.solver  # IncrementSolver.solve's three calls, one frame fewer on the tick
+        solver = self.solver  # IncrementSolver.solve's three calls, with the OSQP phase stamped after the run
         solver.update()
         solver.run()
         stamps[5] = _clock()

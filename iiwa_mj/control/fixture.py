@@ -32,7 +32,7 @@ from iiwa_mj.validation import finite_number, whole_number
 CAPTURE_RADIUS_M = 3e-3
 """The 3 mm sphere: once the tip is this close it must stay this close."""
 
-DEFAULT_RADIUS_M = 3e-3
+DEFAULT_RADIUS_M = CAPTURE_RADIUS_M
 DEFAULT_GRID = (8, 8)
 MAX_GRID = 32
 """Largest accepted rings or directions per ring: 32 x 32 is already 1024 rows."""

@@ -8,6 +8,7 @@ where the installed osqp lays it out so, and the wrapper otherwise.
 
 from __future__ import annotations
 
+import numbers
 import time
 from typing import Any
 
@@ -74,7 +75,7 @@ class OsqpInstance:
         self._core = _compiled(self._osqp)
         self.nx, self.m = int(A.shape[1]), int(A.shape[0])
         rho = settings.get("rho", 0.1)
-        self._rho = float(rho) if isinstance(rho, int | float) else 0.1
+        self._rho = float(rho) if isinstance(rho, numbers.Real) else 0.1  # numpy's scalars too; OSQP took it
         self.calls_ns = 0
         """Wall time of the last :meth:`solve`'s OSQP calls [ns] (the solve and the reading of its answer)."""
         self.update_ns = 0

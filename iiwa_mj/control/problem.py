@@ -25,12 +25,7 @@ from iiwa_mj.control.blocks.stage2 import SecondaryStage
 from iiwa_mj.control.blocks.tip import TipStep
 from iiwa_mj.control.fixture import SphereFixture
 from iiwa_mj.control.layout import INFINITY, Layout, Scaling, free_A, stage_one_A, stage_one_P
-from iiwa_mj.control.weights import (  # noqa: F401  (re-exported until the callers import them from weights)
-    DEFAULT_DAMPING,
-    DEFAULT_GAIN_PER_S,
-    DEFAULT_MAX_TIP_SPEED,
-    ObjectiveWeights,
-)
+from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.validation import finite_number, joint_limits, positive_vector, whole_number
 
@@ -150,8 +145,6 @@ class IncrementProblem:
     def _init_buffers(self, layout: Layout, damping_diag: np.ndarray) -> None:
         """Stage 1's matrices and vectors; the free QP's are prefixes or views of them."""
         n = layout.n
-        self.distance_slots = layout.slots
-        """Distance-row slots of the full QP (:attr:`distance`); 0: none."""
         self.has_full = layout.has_full
         """Whether there is a full QP beside the free one (a fixture, or distance rows)."""
         self.nx, self.m, self.free_nx = layout.nx, layout.m, layout.free_nx
@@ -234,8 +227,6 @@ class IncrementProblem:
         self.sec_P_indices, self.sec_P_indptr, self.sec_P_data = stage2.P.indices, stage2.P.indptr, stage2.P.data
         self.sec_A_indices, self.sec_A_indptr, self.sec_A_data = stage2.A.indices, stage2.A.indptr, stage2.A.data
         self.sec_c, self.sec_lower, self.sec_upper = stage2.c, stage2.lower, stage2.upper
-        self.sec_P_changes = True
-        """Whether P2 changes from tick to tick (alpha's entry, the axis term, the posture weights)."""
 
     # --- per tick -------------------------------------------------------------------------------
 
@@ -276,10 +267,14 @@ class IncrementProblem:
             if stage2.has_posture:
                 stage2.fill_posture(q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez))
         box = self.box
-        if within_a_step and box.builds_left > 0:  # JointBox.fill's own first test, without its call
+        if within_a_step and box.builds_left > 0:
+            # At the box's last fill every joint had room for this build's step and more, and each build since
+            # moved it at most a step: the box is still the speed box [-1, 1], and every joint still has more
+            # than a step of room (speed and roomy, as that fill found them: it counted builds only with two
+            # steps of room).
             box.builds_left -= 1
         else:
-            box.fill(q_cmd, within_a_step)
+            box.fill(q_cmd)
         faces = self.faces
         if faces is not None:
             if qdot is None:
@@ -325,20 +320,10 @@ class IncrementProblem:
         """How far ``z`` (scaled, (n,)) breaks this tick's worst face, in units of ``f`` (``FixtureFaces.excess``)."""
         return self.faces.excess(z) if self.faces is not None else -np.inf
 
-    def face_bounds(self) -> None:
-        """Fills the face rows' right-hand sides and the slack's bound for this tick (for the full QP)."""
-        if self.faces is not None:
-            self.faces.bounds()
-
     @property
     def distance_count(self) -> int:
         """Distance rows set this tick (:meth:`set_distance_rows`); slots past it have no bound."""
         return self.distance.count
-
-    @property
-    def distance_on(self) -> bool:
-        """Whether distance rows are set this tick."""
-        return self.distance.count > 0
 
     def set_distance_rows(self, coeffs: np.ndarray, lower_m: np.ndarray | list[float]) -> None:
         """Sets this tick's distance rows ``coeffs @ dq >= lower_m`` (:meth:`DistanceSlots.set_rows`)."""
@@ -347,11 +332,6 @@ class IncrementProblem:
     def distance_excess(self, z: np.ndarray) -> float:
         """How far ``z`` (scaled, (n,)) breaks the worst distance row, in units of ``f`` (``DistanceSlots.excess``)."""
         return self.distance.excess(z)
-
-    @property
-    def secondary_active(self) -> bool:
-        """Whether stage 2 is to run after this tick's stage 1."""
-        return self.stage2.active
 
     def posture(self) -> tuple[np.ndarray, np.ndarray]:
         """This tick's posture weights [m^2/rad^2] and request [rad] (:meth:`SecondaryStage.posture`)."""

@@ -117,7 +117,8 @@ class IncrementSolver:
         # Each instance's data, views made once: (P's data or None when P is constant, A's data, c, l, u).
         self._free_data = (None, p.free_A_data, p.free_c, p.free_lower, p.free_upper)
         self._full_data = (None, p.A_data, p.c, p.lower, p.upper)
-        self._sec_data = (p.sec_P_data if p.sec_P_changes else None, p.sec_A_data, p.sec_c, p.sec_lower, p.sec_upper)
+        # P2 changes every tick (alpha's entry, the axis term, the posture weights); free and full P do not.
+        self._sec_data = (p.sec_P_data, p.sec_A_data, p.sec_c, p.sec_lower, p.sec_upper)
         self._fault, self._secondary_fault = fault, secondary_fault
         self._init_checks(p)
         self._init_figures(p)
@@ -132,7 +133,6 @@ class IncrementSolver:
         self._box = p.box
         self._faces = p.faces
         self._stage2 = p.stage2
-        self._has_fixture = p.faces is not None
         self._f = p.fixture_scale
         # One tolerance in z for every joint: the strictest (fastest joint's).
         self._tol_z = float(np.min(LIMIT_TOLERANCE_RAD / p.scale))
@@ -143,7 +143,7 @@ class IncrementSolver:
         self._lower_z, self._upper_z = p.lower[:n], p.upper[:n]  # views: the joint box in z
         self._sec_lower_z, self._sec_upper_z = p.sec_lower[:n], p.sec_upper[:n]  # stage 2's (the same box)
         self._scale = p.scale
-        self._slack, self._other, self._step_z = np.zeros(n), np.zeros(n), np.zeros(3)
+        self._step_z = np.zeros(3)
         self._tip_step = p.tip_step  # bound once: it runs every stage-2 tick
         self._zero = np.zeros(n)
         self._zero.setflags(write=False)
@@ -338,7 +338,7 @@ class IncrementSolver:
         p = self.problem
         fixed = p.fix_tip_step(z1)
         sec = self._sec
-        assert sec is not None  # secondary_active only where stage 2 exists
+        assert sec is not None  # stage 2 is active only where it exists
         sec.update(*self._sec_data)
         info, x = sec.solve()
         self.solve_calls_ns += sec.update_ns + sec.calls_ns
@@ -357,7 +357,7 @@ class IncrementSolver:
             self.secondary_rejected += 1
             logger.debug("stage 2 rejected: stage 1's answer commanded")
             sec.restart()
-            distance = p.distance_excess(z1) * self._f if p.distance_count else -math.inf
+            distance = self._distance.excess(z1) * self._f if self._distance.count else -math.inf
             z1 *= self._scale
             return Solution(
                 _SOLVED_TICK, z1, "solved", iterations, solve_time, "", excess1, int(_SOLVED), _REJECTED, distance
@@ -378,7 +378,6 @@ class IncrementSolver:
         """
         if status_val != _SOLVED:
             return None
-        p = self.problem
         n = self._n
         dz = z[:n]
         lower, upper = self._sec_lower_z, self._sec_upper_z
@@ -407,15 +406,15 @@ class IncrementSolver:
             return None
         if not self._rows_hold(dz):
             return None  # stage 1's answer kept every distance row (else the full QP had run): stage 2's must too
-        if not self._has_fixture:
+        if self._faces is None:
             return 0.0
-        excess = p.face_excess(dz) * self._f
+        excess = self._faces.excess(dz) * self._f
         return excess if excess <= max(excess1, 0.0) + FIXTURE_TOLERANCE_M else None
 
     def _rows_hold(self, z: np.ndarray) -> bool:
         """Whether the joint step ``z`` keeps every distance row set this tick (to DISTANCE_TOLERANCE_M)."""
-        p = self.problem
-        self._sec_dist_excess = p.distance_excess(z) if p.distance_count else -math.inf
+        distance = self._distance
+        self._sec_dist_excess = distance.excess(z) if distance.count else -math.inf
         return self._sec_dist_excess <= self._dist_tol
 
     def solve(self) -> Solution:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import logging
 import math
 from typing import Any
 
@@ -26,12 +25,8 @@ from iiwa_mj.control.fixture import (
 )
 from iiwa_mj.control.weights import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED, ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
-from iiwa_mj.sim.physics import (
-    PHYSICS_RATE_HZ,
-)
+from iiwa_mj.sim.physics import PHYSICS_RATE_HZ
 from iiwa_mj.validation import finite_number, finite_tuple, whole_number, within_limits
-
-logger = logging.getLogger(__name__)
 
 MIN_RATE_HZ, MAX_RATE_HZ = 100, 2000
 DEFAULT_RATE_HZ = 500
@@ -147,7 +142,7 @@ class RunConfig:
     ===============  ==========================================================
     goal             3 finite numbers [m] within 10 times the arm's reach of
                      its shoulder (``limits.GOAL_REACH_FACTOR``)
-    r                [0, 100] m^2/rad^2 (``problem.MAX_R``)
+    r                [0, 100] m^2/rad^2 (``control.weights.MAX_R``)
     rate_hz          one of :func:`accepted_rates` (100 ... 2000 Hz, dividing
                      the physics rate)
     tip_offset       3 finite numbers [m], at most 0.5 m from the site
@@ -155,7 +150,7 @@ class RunConfig:
     max_time_s       at least one tick, at most ``MAX_TIME_S`` (120 s)
     tolerance_m      [1e-6, 0.1] m
     gain_per_s       (0, rate_hz] 1/s (the per-tick gain in (0, 1])
-    damping          [0, 1e-2] m^2/rad^2 (``problem.MAX_DAMPING``)
+    damping          [0, 1e-2] m^2/rad^2 (``control.weights.MAX_DAMPING``)
     max_tip_speed    > 0 m/s
     fixture          'sphere' or 'none'
     fixture_radius   [1e-4, 0.1] m (checked even when the fixture is off)

@@ -35,7 +35,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.model import ArmModel, contiguous_slice
 from iiwa_mj.arm.sensor import Measurement, Sensor
 from iiwa_mj.control.collision.guard import DISTANCE_SLOTS, CollisionGuard
 from iiwa_mj.control.collision.separation import run_pairs
@@ -44,7 +44,7 @@ from iiwa_mj.control.recovery import GoalPoses
 from iiwa_mj.control.solution import AnswerFault, Solution
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource
-from iiwa_mj.sim.phases import STAMPS, PhaseClock
+from iiwa_mj.sim.phases import STAMPS
 from iiwa_mj.sim.physics import PhysicsWatch, capture_mujoco_warnings, holding_command, physics_rate_for
 from iiwa_mj.sim.stop import StopRules, distance_beyond_reach, joints_on_limits
 from iiwa_mj.validation import within_limits
@@ -101,7 +101,6 @@ class ClosedLoop:
             or a push never stops early: it records its recovery to the limit.
         ticks: Ticks to run at most; ``config.max_time_s`` of control if None.
         solver_fault: For fault-injection tests (:data:`iiwa_mj.control.solution.AnswerFault`).
-        phase_clock: Times each phase of every tick (the benchmark's loop, :mod:`iiwa_mj.sim.phases`).
 
     Raises:
         InvalidInputError: If the start pose is outside the arm's joint limits.
@@ -117,7 +116,6 @@ class ClosedLoop:
         stop: bool = True,
         ticks: int | None = None,
         solver_fault: AnswerFault | None = None,
-        phase_clock: PhaseClock | None = None,
     ) -> None:
         self.config = config
         self.arm = arm = arm.with_timestep(1.0 / physics_rate_for(config.rate_hz))
@@ -131,7 +129,6 @@ class ClosedLoop:
         self.q0 = np.asarray(config.q0, dtype=float)
         within_limits(self.q0, arm.q_lower, arm.q_upper, names=arm.joint_names)
         self._solver_fault = solver_fault
-        self.phase_clock = phase_clock
         self.data = mujoco.MjData(self.model)
         # Without noise the controller sees the tip as the simulation holds it: no copy to add noise to.
         self.sensor = Sensor(arm, copy_tip=config.noise_m > 0.0)
@@ -153,21 +150,9 @@ class ClosedLoop:
         if config.push is not None:
             self._push_wrench[:3] = config.push.force
         # The arm's actuators in ctrl: a view when they are contiguous (one copy a tick), else indices.
-        self._ctrl_slice = _as_slice(arm.ctrl_adr)
-        self._command_in_ctrl = False
-        # The tick's phase stamps (sim.phases), written every tick; a phase clock's own list where one is given.
-        self._stamps = phase_clock.stamps if phase_clock is not None else [0] * STAMPS
-        self._q_cmd = np.zeros(arm.nq)
-
-    @property
-    def stall(self) -> object:
-        """The run's stall watch (``rules.stall``), once it runs."""
-        return None if self.rules is None else self.rules.stall
-
-    @property
-    def recovery_watch(self) -> object:
-        """The recovery's watch (``rules.recovery``), once it runs."""
-        return None if self.rules is None else self.rules.recovery
+        self._ctrl_slice = contiguous_slice(arm.ctrl_adr)
+        self.stamps = [0] * STAMPS
+        """The last tick's phase stamps [ns] (:mod:`iiwa_mj.sim.phases`), rewritten in place every tick."""
 
     # --- set-up -----------------------------------------------------------------------------------
 
@@ -215,15 +200,13 @@ class ClosedLoop:
             self.guard.update(data, meas.qdot)
         goal = controller.goal  # the controller's copy: moved in place with the source
         self.rules = StopRules(arm, config, goal, _distance(self.true_tip, goal), self.guard)
-        self._q_cmd = controller.q_cmd
-        self._command_in_ctrl = ctrl_view is not None
-        controller.stamps = self._stamps  # the controller stamps its build and solve there
+        controller.stamps = self.stamps  # the controller stamps its build and solve there
 
     # --- a tick's parts ---------------------------------------------------------------------------
 
     def _measure(self) -> Measurement:
         """Reads the measurement and the collision pairs; the controller sees the tip through the noise."""
-        stamps, sensor, data = self._stamps, self.sensor, self.data
+        stamps, sensor, data = self.stamps, self.sensor, self.data
         stamps[0] = _clock()
         meas = sensor.read_state(data)
         stamps[1] = _clock()
@@ -243,14 +226,6 @@ class ClosedLoop:
         if push is not None:
             data.xfrc_applied[self.arm.push_body_id] = self._push_wrench if push.active(data.time) else 0.0
         step(self.model, data)
-
-    def write_command(self) -> None:
-        """Writes the controller's command to the arm's actuators, and only theirs.
-
-        Nothing to do where the controller integrates the command in their inputs (contiguous ``ctrl`` entries).
-        """
-        if not self._command_in_ctrl:
-            self.data.ctrl[self.arm.ctrl_adr] = self._q_cmd
 
     # --- the loop ---------------------------------------------------------------------------------
 
@@ -289,8 +264,11 @@ class ClosedLoop:
         assert controller is not None and rules is not None  # set up by run()
         arm, data, model, meas = self.arm, self.data, self.model, self.meas
         goal_source, goal, true_tip = self.goal, controller.goal, self.true_tip
-        measure, physics_step, step, write = self._measure, self._physics_step, controller.step, self.write_command
-        stamps, command_in_ctrl = self._stamps, self._command_in_ctrl
+        measure, physics_step, step, stamps = self._measure, self._physics_step, controller.step, self.stamps
+        # Where the arm's actuators are contiguous in ctrl the controller integrates the command there; else it
+        # is copied to them (and only them) each tick.
+        ctrl_adr = None if self._ctrl_slice is not None else arm.ctrl_adr
+        q_cmd = controller.q_cmd
         observers, stop, moving, substeps = self.observers, self.stop, not goal_source.static, self.substeps
         for k in range(self.max_ticks):
             if k:
@@ -310,8 +288,8 @@ class ClosedLoop:
                 if rules.recovery_due(k, error, controller.transferring) and self._recover(goal):
                     rules.recoveries += 1
             solution = step(meas)  # type: ignore[arg-type]
-            if not command_in_ctrl:
-                write()
+            if ctrl_adr is not None:
+                data.ctrl[ctrl_adr] = q_cmd
             stamps[6] = _clock()
             if guard is not None:
                 guard.count(solution.distance_relaxed)
@@ -353,10 +331,3 @@ def _distance(a: np.ndarray, b: np.ndarray) -> float:
     """``|a - b|`` for 3-vectors: what ``np.linalg.norm`` computes for a vector, ``sqrt(d . d)``, without its layers."""
     d = a - b
     return math.sqrt(d.dot(d))
-
-
-def _as_slice(index: np.ndarray) -> slice | None:
-    lo = int(index[0])
-    if np.array_equal(index, np.arange(lo, lo + len(index))):
-        return slice(lo, lo + len(index))
-    return None

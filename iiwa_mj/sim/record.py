@@ -48,7 +48,7 @@ class RunRecord:
         jac_pos: Tip linear Jacobian ``Jp`` the tick used [m/rad], (N, 3, 7).
         jac_rot: Tip angular Jacobian ``Jr`` the tick used, (N, 3, 7).
         status: :class:`TickStatus` code, (N,): 0 commanded, else held.
-        osqp_status: OSQP's status value, (N,) (``solver.OSQP_STATUS_NAMES``; 1 is solved).
+        osqp_status: OSQP's status value, (N,) (``control.solution.OSQP_STATUS_NAMES``; 1 is solved).
         iterations: OSQP iterations, (N,).
         solve_time_s: OSQP's internal solve time [s], (N,).
         fixture_excess_m: How far the commanded answer broke the worst fixture
@@ -141,7 +141,8 @@ class RunRecord:
         return cls(**values)
 
     def holds_by_reason(self) -> dict[str, int]:
-        """Held ticks counted by why (``solver.hold_reason``: OSQP's status name, 'not_finite', 'out_of_bounds')."""
+        """Held ticks counted by why (``control.solution.hold_reason``: OSQP's status name, 'not_finite',
+        'out_of_bounds')."""
         held = np.flatnonzero(self.status != TickStatus.SOLVED)
         counts: dict[str, int] = {}
         for status, code in zip(self.status[held].tolist(), self.osqp_status[held].tolist(), strict=True):
@@ -187,7 +188,7 @@ class RunSummary:
         rate_hz: Control rate [Hz].
         best_error_m: Smallest tip distance to the goal over the run [m].
         limited_joints: The joints commanded on a limit (within
-            ``progress.ON_LIMIT_RAD``) at the end.
+            ``sim.stop.ON_LIMIT_RAD``) at the end.
         recoveries: Recoveries started (transfers to a goal pose after a stall).
         min_distance_floor_m: Smallest distance of a floor pair over the run
             [m] (:mod:`iiwa_mj.control.collision`; the detection distance where none

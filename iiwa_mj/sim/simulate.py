@@ -7,9 +7,7 @@ import logging
 
 import numpy as np
 
-from iiwa_mj.arm.model import (
-    ArmModel,
-)
+from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.solution import AnswerFault
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
@@ -90,7 +88,7 @@ def simulate(
             to it. Never changed: a run at another physics step uses a copy.
         goal: A goal source read every tick; a fixed ``config.goal`` if None.
         solver_fault: For fault-injection tests: a replacement of OSQP's raw
-            answer each tick (:data:`iiwa_mj.control.solver.AnswerFault`).
+            answer each tick (:data:`iiwa_mj.control.solution.AnswerFault`).
 
     Returns:
         The run's config, record and summary.

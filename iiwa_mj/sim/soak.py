@@ -26,7 +26,6 @@ from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
 from iiwa_mj.sim.loop import ClosedLoop
-from iiwa_mj.sim.phases import PhaseClock
 
 DEFAULT_TICKS = 1_000_000
 DEFAULT_RATE_HZ = 1000
@@ -128,10 +127,10 @@ class SoakReport:
         return [f"{k:<{width}}  {v}" for k, v in rows]
 
 
-def resident_kib() -> int:
-    """This process's resident set size [KiB] (``VmRSS``), or -1 where /proc is not there."""
+def resident_kib(pid: int | str = "self") -> int:
+    """A process's resident set size [KiB] (``VmRSS``; this one's by default), or -1 where it or /proc is gone."""
     try:
-        for line in Path("/proc/self/status").read_text().splitlines():
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
             if line.startswith("VmRSS:"):
                 return int(line.split()[1])
     except OSError:
@@ -173,12 +172,11 @@ class SoakChecks:
 
     Args:
         period_ticks: Ticks between goal moves.
-        clock: The loop's phase clock, read after each tick.
     """
 
-    def __init__(self, period_ticks: int, clock: PhaseClock) -> None:
+    def __init__(self, period_ticks: int) -> None:
         self._period = period_ticks
-        self._stamps = clock.stamps
+        self._stamps: list[int] = []
         self.histogram = np.zeros(HISTOGRAM_US + 1, dtype=np.int64)
         self.limit_violations = self.fixture_ticks = self.holds = 0
         self.goals, self.goals_captured = 1, 0
@@ -201,6 +199,7 @@ class SoakChecks:
         self._lower, self._upper = arm.q_lower, arm.q_upper
         self._step_limit = arm.qdot_max * loop.dt + STEP_TOLERANCE_RAD
         self._q_cmd = controller.q_cmd
+        self._stamps = loop.stamps
         gc.collect()
         self._wall_start = time.perf_counter()
 
@@ -215,8 +214,8 @@ class SoakChecks:
             self.goals += 1
             self.captured = False
         s = self._stamps
-        # The controller's tick (PhaseClock's stamps): the sensor read (0 to 2) and the QP build, solve and
-        # command (7 to 6), not the loop's own checks between them.
+        # The controller's tick (the loop's phase stamps): the sensor read (0 to 2) and the QP build, solve and
+        # command (3 to 6), not the loop's own checks between them.
         elapsed = int((s[2] - s[0]) + (s[6] - s[3]))
         self.histogram[min(elapsed // 1000, HISTOGRAM_US)] += 1
         if elapsed > self.worst_ns:
@@ -288,9 +287,8 @@ def soak(
     period_ticks = max(1, int(round(goal_period_s * config.rate_hz)))
     rng = np.random.default_rng(seed)
     goal = SteppedGoal(random_goal(rng, arm.shoulder), lambda: random_goal(rng, arm.shoulder), period_ticks)
-    clock = PhaseClock()
-    checks = SoakChecks(period_ticks, clock)
-    loop = ClosedLoop(config, arm, goal, (checks,), stop=False, ticks=ticks, phase_clock=clock)
+    checks = SoakChecks(period_ticks)
+    loop = ClosedLoop(config, arm, goal, (checks,), stop=False, ticks=ticks)
     loop.run()
     gc.collect()
     rss_end, objects_end = resident_kib(), len(gc.get_objects())

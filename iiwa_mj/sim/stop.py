@@ -233,13 +233,13 @@ class StopRules:
             q_cmd: The command now [rad] (joints on a limit name a stall ``joint_limits``).
             transferring: Whether a recovery's transfer is under way (no stall is judged then).
         """
-        np.matmul(meas.jac_pos, meas.qdot, out=self._tip_vel)
-        if (
-            error_m <= self._tolerance
-            and np.linalg.norm(self._tip_vel) <= REST_TIP_SPEED_M_S
-            and np.max(np.abs(meas.qdot)) <= REST_JOINT_SPEED_RAD_S
-        ):
-            return CONVERGED
+        if error_m <= self._tolerance:  # the tip speed is asked only there
+            np.matmul(meas.jac_pos, meas.qdot, out=self._tip_vel)
+            if (
+                np.linalg.norm(self._tip_vel) <= REST_TIP_SPEED_M_S
+                and np.max(np.abs(meas.qdot)) <= REST_JOINT_SPEED_RAD_S
+            ):
+                return CONVERGED
         if error_m < self.best_error_m:
             self.best_error_m = error_m
         stall = self.stall

@@ -29,7 +29,8 @@ BOX_DEFAULT = (-0.8, 0.8, -0.8, 0.8, 0.1, 1.0)
 """The default box of ``--goals-random`` [m]: around the iiwa's shoulder, above the floor."""
 
 
-def _goal(values: Sequence[float] | np.ndarray) -> Goal:
+def as_goal(values: Sequence[float] | np.ndarray) -> Goal:
+    """Three coordinates [m] as a goal tuple of Python floats."""
     return (float(values[0]), float(values[1]), float(values[2]))
 
 
@@ -53,7 +54,7 @@ def goals_grid(values: Sequence[float]) -> tuple[Goal, ...]:
             ) from err
         axes.append((lo, hi, n))
     count = math.prod(n for _, _, n in axes)
-    if count > MAX_RUNS:
+    if count > MAX_AXIS:
         raise InvalidInputError("goals_grid", f"{count} points; accepted: at most {MAX_AXIS} goals")
     grids = [np.linspace(lo, hi, n) for lo, hi, n in axes]
     return tuple((float(x), float(y), float(z)) for x, y, z in itertools.product(*grids))
@@ -85,7 +86,7 @@ def goals_csv(path: str | Path) -> tuple[Goal, ...]:
                 "goals_csv",
                 f"{path}, line {reader.line_num}: {[values.get(a) for a in 'xyz']}; accepted: 3 finite numbers [m]",
             ) from err
-        goals.append(_goal(goal))
+        goals.append(as_goal(goal))
     if not goals:
         raise InvalidInputError("goals_csv", f"{path}: no rows; accepted: one goal a row")
     return tuple(goals)
@@ -95,7 +96,7 @@ def goals_random_box(n: int, box: Sequence[float], rng: np.random.Generator) -> 
     """``n`` goals uniform in the box ``X0 X1 Y0 Y1 Z0 Z1`` [m]."""
     lo = np.array(box[0::2], dtype=float)
     hi = np.array(box[1::2], dtype=float)
-    return tuple(_goal(rng.uniform(lo, hi)) for _ in range(n))
+    return tuple(as_goal(rng.uniform(lo, hi)) for _ in range(n))
 
 
 def goals_random_shell(
@@ -114,7 +115,7 @@ def goals_random_shell(
         radius = (rng.uniform(r0**3, r1**3)) ** (1 / 3)
         goal = centre_arr + radius * direction
         if goal[2] >= min_z:
-            goals.append(_goal(goal))
+            goals.append(as_goal(goal))
             if len(goals) == n:
                 return tuple(goals)
     raise InvalidInputError("goals_shell", f"the shell [{r0:g}, {r1:g}] m holds no goals {min_z:g} m above the floor")
@@ -150,7 +151,7 @@ def goals_reachable(
         mujoco.mj_kinematics(arm.model, data)
         tip = data.site_xpos[arm.tip_site_id]
         if tip[2] >= min_z and math.hypot(*(tip[:2] - arm.shoulder[:2])) >= min_axis_distance:
-            goals.append(_goal(tip))
+            goals.append(as_goal(tip))
             if len(goals) == n:
                 return tuple(goals)
     raise InvalidInputError("goals_reachable", f"found fewer than {n} reachable goals above the floor")

@@ -23,6 +23,7 @@ from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sweep.axes import (
     BOX_DEFAULT,
     MAX_RANDOM_M,
+    as_goal,
     goals_csv,
     goals_grid,
     goals_random_box,
@@ -140,7 +141,7 @@ def _goals(
 ) -> tuple[Goal, ...]:
     """The goal axis the one goal option ``kind`` gives."""
     if options.goal is not None:
-        return tuple(_goal(finite_vector(g, "goal", 3, "m")) for g in options.goal)
+        return tuple(as_goal(finite_vector(g, "goal", 3, "m")) for g in options.goal)
     if options.goals_csv is not None:
         path = Path(str(options.goals_csv))
         return goals_csv(path if path.is_absolute() or base is None else base / path)
@@ -165,11 +166,6 @@ def _goals(
         return goals_random_box(n, box, rng)
     n = whole_number(options.goals_reachable, "goals_reachable", minimum=1, maximum=MAX_RUNS)
     return goals_reachable(arm_model(), n, rng)
-
-
-def _goal(values: np.ndarray) -> Goal:
-    x, y, z = values.tolist()
-    return (x, y, z)
 
 
 def _starts(

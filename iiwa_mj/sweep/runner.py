@@ -206,4 +206,4 @@ def make_engine(
         from iiwa_mj.sweep.ray_engine import RayEngine
 
         return RayEngine(address=address, workers=workers, batch_size=batch_size)
-    raise InvalidInputError("engine", f"{engine!r}; accepted: 'local' or 'ray'")
+    raise InvalidInputError("engine", f"{engine!r}; accepted: {' or '.join(map(repr, ENGINES))}")

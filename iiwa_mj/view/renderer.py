@@ -10,7 +10,6 @@ the cameras :mod:`iiwa_mj.view.cameras`', the markers :mod:`iiwa_mj.view.markers
 from __future__ import annotations
 
 import copy
-import dataclasses
 import logging
 from collections.abc import Sequence
 
@@ -109,7 +108,7 @@ class RunRenderer:
             raise ValueError(f"frame size must be positive, got {width} x {height}")
         backend = gl_backend()
         model = _render_model(arm, width, height, antialias)
-        self._arm = dataclasses.replace(arm, model=model)
+        self._arm = arm.with_model(model)
         self._model = model
         self._data = mujoco.MjData(model)
         self._sensor = Sensor(self._arm)

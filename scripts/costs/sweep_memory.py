@@ -17,22 +17,12 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from iiwa_mj.sim.soak import resident_kib
 from iiwa_mj.sweep.local_engine import LocalEngine, pool_worker_pids
 from iiwa_mj.sweep.options import SweepOptions, build_spec
 from iiwa_mj.sweep.rows import BatchResult
 from iiwa_mj.sweep.runner import run_sweep
 from iiwa_mj.sweep.spec import Run
-
-
-def rss_kib(pid: int | str = "self") -> int:
-    """The resident set of a process [KiB], -1 if it is gone."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except OSError:
-        pass
-    return -1
 
 
 class SampledEngine(LocalEngine):
@@ -49,7 +39,7 @@ class SampledEngine(LocalEngine):
         for result in super().run(runs):
             done += len(result.rows)
             if done >= next_sample:
-                self.samples.append((done, rss_kib(), [rss_kib(p) for p in pool_worker_pids()]))
+                self.samples.append((done, resident_kib(), [resident_kib(p) for p in pool_worker_pids()]))
                 next_sample += self.every
             yield result
 

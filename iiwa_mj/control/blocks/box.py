@@ -64,15 +64,11 @@ class JointBox:
         """Makes the next fill write the box afresh (after the command moved without builds)."""
         self.builds_left = 0
 
-    def fill(self, q_cmd: np.ndarray, within_a_step: bool) -> None:
-        """Writes the box for the command ``q_cmd`` [rad], (n,), unless it is still the speed box."""
-        if within_a_step and self.builds_left > 0:
-            # At the last fill every joint had room for this build's step and
-            # more, and each build since moved it at most a step: the box is
-            # still the speed box [-1, 1], and every joint still has more than a step of room (speed and roomy,
-            # as that fill found them: it counted builds only with two steps of room).
-            self.builds_left -= 1
-            return
+    def fill(self, q_cmd: np.ndarray) -> None:
+        """Writes the box for the command ``q_cmd`` [rad], (n,), and how many builds may keep it (:attr:`builds_left`).
+
+        The build skips the call while :attr:`builds_left` lasts (:meth:`IncrementProblem.build`).
+        """
         # Stage 2's box first, on contiguous slices, with the limits pre-divided by s; then copied into stage 1's.
         q_s = self._q_s
         np.multiply(q_cmd, self._inv_scale, out=q_s)

@@ -122,7 +122,7 @@ class CollisionGuard:
             gain_m=approach_speed * dt,
             self_detect_m=min(detect_m, SELF_DETECT_M) if min(detect_m, SELF_DETECT_M) > safety_m else detect_m,
         )
-        self.slots = slots
+        self.sink = slots
         """The QP's distance slots this guard writes."""
         n = arm.nq
         self._slots = slots.slots
@@ -153,7 +153,7 @@ class CollisionGuard:
             for k in range(len(best)):
                 if minima[k] < best[k]:
                     best[k] = minima[k]
-        sink = self.slots
+        sink = self.sink
         if acting == 0:
             if sink.count:
                 sink.set_rows(self._coeffs_views[0], self._lower_views[0])

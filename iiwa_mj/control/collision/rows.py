@@ -14,7 +14,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.arm.model import ArmModel, contiguous_slice
 from iiwa_mj.control.collision.pairs import PAIR_KINDS, CollisionPair, pair_motion
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.validation import finite_number
@@ -65,9 +65,10 @@ class DistanceRows:
     Distances are asked up to ``FAR_M``. A fill where no pair can be within
     ``d_i`` costs one product of ``L`` with the step
     (``scripts/costs/distance_rows_cost.py`` times fills; docs/collisions.md,
-    "The cost", the tick's cost with the rows). The arrays below are the evaluator's own, rewritten by
-    each fill: copy what you keep. Row ``i`` is pair ``i``; ``k =
-    len(pairs)``, ``n`` the arm's joints.
+    "The cost", the tick's cost with the rows). ``coeffs``, ``normal`` and ``witness`` are the
+    evaluator's own, rewritten in place by each fill: copy what you keep; ``distance``, ``lower`` and
+    ``active`` are new arrays at each read. Row ``i`` is pair ``i``; ``k = len(pairs)``, ``n`` the arm's
+    joints.
 
     Attributes:
         pairs: The pairs, in row order.
@@ -128,10 +129,10 @@ class DistanceRows:
         self._init_pair_values(arm.model)
         self._init_motion(arm)
         self._init_buffers(arm)
+        # What a fill reads, bound once (its lists are written in place, never rebound).
         self._fill_state = (
             self._model, self._geoms, self._witness_rows, self._detect, self._always, self._kind,
-            self.distance_floats, self.active, self._active, self.lower_floats, self._scale_list,
-            self.safety_m, self._probe,
+            self.distance_floats, self._active, self.lower_floats, self._scale_list, self.safety_m, self._probe,
         )  # fmt: skip
 
     def _init_rows(self, arm: ArmModel) -> None:
@@ -143,8 +144,7 @@ class DistanceRows:
         self._detect_arr = np.array(self._detect, dtype=float)
         self.distance_floats = self._detect_arr.tolist()
         """Each pair's distance (:attr:`distance`) as Python floats, written by each fill."""
-        self.active = np.zeros(k, dtype=bool)
-        self._active = [False] * k  # active as Python bools
+        self._active = [False] * k  # whether each row acts (:attr:`active`)
         self.normal = np.zeros((k, 3))
         self.witness = np.zeros((k, 6))
         self.unresolved = 0
@@ -209,8 +209,7 @@ class DistanceRows:
         """Where the arm's joints sit in ``qpos`` and the dofs, and the scratch of the Jacobian calls."""
         n, nv = arm.nq, arm.model.nv
         adr = np.asarray(arm.qpos_adr)
-        contiguous = bool(np.array_equal(adr, np.arange(adr[0], adr[0] + n))) if n else True
-        self._q_slice = slice(int(adr[0]), int(adr[0]) + n) if contiguous and n else None
+        self._q_slice = contiguous_slice(adr)
         self._qpos_adr = adr
         self._data: mujoco.MjData | None = None
         self._q_view: np.ndarray | None = None
@@ -260,6 +259,11 @@ class DistanceRows:
         return np.array(self.lower_floats)
 
     @property
+    def active(self) -> np.ndarray:
+        """Whether each row acts (``d < d_i``), (k,) (a new array)."""
+        return np.array(self._active, dtype=bool)
+
+    @property
     def minima(self) -> ClassMinima:
         """The smallest distance of each kind of pair at the last fill (``inf`` before the first)."""
         return ClassMinima(*self.kind_minima)
@@ -295,8 +299,7 @@ class DistanceRows:
         self._q_last, self._travel = q, travel
         schedule, asked = self._schedule, self._asked
         if not asked and (not schedule or travel < schedule[0][0]):  # no pair can be within d_i yet
-            self.measured = asked
-            self.within = False
+            self.measured = asked  # (none; the last fill found none within d_i, so minima and acting stand)
             return 0
         candidates = asked
         while schedule and schedule[0][0] <= travel:
@@ -307,10 +310,10 @@ class DistanceRows:
         asked = self._asked = []
         minima = self.kind_minima
         minima[:] = self.minima_start
-        # What the loop reads, bound once at set-up (fixed objects, filled in place): one load, not thirteen.
+        # What the loop reads, bound once at set-up (fixed objects, filled in place): one load, not twelve.
         (
             model, geoms, witness_rows, detect, always, kinds, distance_floats,
-            active, active_floats, lower_floats, scale, safety, probe,
+            active, lower_floats, scale, safety, probe,
         ) = self._fill_state  # fmt: skip
         geom_distance = mujoco.mj_geomDistance
         acting: list[int] = []
@@ -320,7 +323,7 @@ class DistanceRows:
             detect_i = detect[i]
             # An acting pair's witness points go straight into its row; another's into a probe, which reaches the
             # row only if the pair comes within d_i (a row that does not act stays zero).
-            was_active = active_floats[i]
+            was_active = active[i]
             d = geom_distance(model, data, g1, g2, FAR_M, witness_rows[i] if was_active else probe)
             if d >= detect_i:
                 if always[i]:
@@ -338,7 +341,7 @@ class DistanceRows:
                 minima[kind] = d
             if not was_active:
                 witness_rows[i][:] = probe
-                active[i] = active_floats[i] = True
+                active[i] = True
             normal = self._set_normal(i, data, d)
             if normal is not None:
                 row = self._set_row(i, data, normal)
@@ -377,14 +380,11 @@ class DistanceRows:
         schedule = self._schedule
         for i, d in zip(candidates, found, strict=False):  # one distance a candidate
             heapq.heappush(schedule, (travel + (d - detect[i]), i))  # the joints must travel d - d_i first
-        self._asked = []
-        self.kind_minima[:] = self.minima_start
-        self.acting = []
-        self.within = False
-        return True
+        self._asked = []  # the candidates were appended to it; none is asked next time
+        return True  # the last fill found no pair within d_i either: its minima, acting and within stand
 
     def _clear(self, i: int) -> None:
-        self.active[i] = self._active[i] = False
+        self._active[i] = False
         self.distance_floats[i] = self._detect[i]
         self.coeffs[i] = 0.0
         self.lower_floats[i] = -math.inf
