@@ -10,7 +10,7 @@ import iiwa_mj
 PACKAGE = Path(iiwa_mj.__file__).resolve().parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("iiwa_mj._version", "iiwa_mj.errors", "iiwa_mj.validation"),
+    ("iiwa_mj._version", "iiwa_mj.errors", "iiwa_mj.out_dir", "iiwa_mj.validation"),
     ("iiwa_mj.arm",),
     ("iiwa_mj.control",),
     ("iiwa_mj.sim",),
@@ -41,7 +41,9 @@ def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+        elif isinstance(node, ast.ImportFrom) and node.level > 0:
+            raise AssertionError(f"{path}:{node.lineno}: a relative import (these checks read absolute ones)")
+        elif isinstance(node, ast.ImportFrom) and node.module:
             # 'from a.b import c' imports a.b, and a.b.c when c is a module.
             names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
         else:

@@ -13,8 +13,8 @@ from iiwa_mj.bench.task import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S
 from iiwa_mj.cli.options import Subparsers, add_arm_options, add_fixture_grid, arm_spec
 from iiwa_mj.cli.output import json_ready
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.out_dir import probe_folder
 from iiwa_mj.sim.config import DEFAULT_FIXTURE, DEFAULT_RATE_HZ, FIXTURE_KINDS
-from iiwa_mj.sweep.out_dir import probe_folder
 
 
 def add_parser(sub: Subparsers) -> None:

@@ -15,9 +15,9 @@ from iiwa_mj.cli.options import (
     media_options,
 )
 from iiwa_mj.cli.output import ProgressBar
+from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.config import DEFAULT_RATE_HZ, RunConfig
 from iiwa_mj.sim.scenarios import SCENARIOS
-from iiwa_mj.sweep.out_dir import check_out_dir
 from iiwa_mj.view.media import MEDIA_FILES, write_demo
 
 

@@ -101,7 +101,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except IiwaMjError as err:
         print(error_line(err), file=sys.stderr)
         return EXIT_FAILED if isinstance(err, SimulationError | SolverError) else EXIT_BAD_INPUT
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from iiwa_mj.cli.options import Subparsers, add_media_options, add_overwrite, media_options
 from iiwa_mj.cli.output import ProgressBar
-from iiwa_mj.sweep.out_dir import check_out_dir
+from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.view.media import MEDIA_FILES, write_run_media
 
 

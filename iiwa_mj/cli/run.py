@@ -18,10 +18,10 @@ from iiwa_mj.cli.options import (
     controller_overrides,
 )
 from iiwa_mj.cli.output import fmt_mm, json_ready
+from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.config import Push, RunConfig
 from iiwa_mj.sim.record import RunSummary, save_run
 from iiwa_mj.sim.simulate import simulate
-from iiwa_mj.sweep.out_dir import check_out_dir
 
 
 def add_parser(sub: Subparsers) -> None:

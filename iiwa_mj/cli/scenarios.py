@@ -9,10 +9,10 @@ from pathlib import Path
 from iiwa_mj.arm.loader import load_model
 from iiwa_mj.cli.options import RUN_FILES, Subparsers, add_controller_options, add_overwrite, controller_overrides
 from iiwa_mj.cli.output import fmt_mm, json_ready
+from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.record import RunSummary, save_run
 from iiwa_mj.sim.scenarios import SCENARIOS
 from iiwa_mj.sim.simulate import RunResult, simulate
-from iiwa_mj.sweep.out_dir import check_out_dir
 
 SCENARIO_HEADER = (
     f"{'name':<8} {'status':<10} {'ticks':>6} {'sim [s]':>8} {'final [mm]':>10} {'worst<3mm [mm]':>14} "

@@ -13,14 +13,10 @@ from pathlib import Path
 
 from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.cli.options import Subparsers
-from iiwa_mj.cli.sweep_plot import print_plots
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.sweep.engine import ENGINES
 from iiwa_mj.sweep.files import load_sweep_file
-from iiwa_mj.sweep.journal import check_sweep_dir
 from iiwa_mj.sweep.options import SweepOptions, build_spec
-from iiwa_mj.sweep.out_dir import probe_folder
-from iiwa_mj.sweep.rows import input_row
-from iiwa_mj.sweep.runner import ENGINES, check_runs, make_engine, run_sweep
 from iiwa_mj.sweep.spec import PARAMS
 
 SWEEP_AXIS_OPTIONS = (
@@ -191,6 +187,13 @@ def sweep_options(args: argparse.Namespace) -> SweepOptions:
 
 def execute(args: argparse.Namespace) -> int:
     """``iiwa-mj sweep``: the sweep checked, then run on the engine asked for (or only counted, ``--dry-run``)."""
+    # The journal, the engines and the plots are imported here: every other command starts without them.
+    from iiwa_mj.cli.sweep_plot import print_plots
+    from iiwa_mj.out_dir import probe_folder
+    from iiwa_mj.sweep.journal import check_sweep_dir
+    from iiwa_mj.sweep.rows import input_row
+    from iiwa_mj.sweep.runner import check_runs, make_engine, run_sweep
+
     spec = build_spec(sweep_options(args), base=Path.cwd())
     check_runs(spec)
     check_sweep_dir(args.out, spec)

@@ -6,9 +6,6 @@ import argparse
 from pathlib import Path
 
 from iiwa_mj.cli.options import Subparsers
-from iiwa_mj.sweep.plots.results import load_results
-from iiwa_mj.sweep.plots.stats import summary_table
-from iiwa_mj.sweep.plots.write import plot_sweep
 
 
 def add_parser(sub: Subparsers) -> None:
@@ -25,6 +22,10 @@ def add_parser(sub: Subparsers) -> None:
 
 def print_plots(sweep_dir: Path, out: Path | None) -> None:
     """Draws a sweep's figures (into ``out``, else ``sweep_dir/plots``), then prints each PNG and the summary table."""
+    from iiwa_mj.sweep.plots.results import load_results  # here: every other command starts without them
+    from iiwa_mj.sweep.plots.stats import summary_table
+    from iiwa_mj.sweep.plots.write import plot_sweep
+
     for path in plot_sweep(sweep_dir, out):
         print(path)
     print(summary_table(load_results(sweep_dir)))

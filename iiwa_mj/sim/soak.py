@@ -22,10 +22,11 @@ import numpy as np
 from iiwa_mj.arm.loader import load_model
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.control.solution import Solution, TickStatus, hold_reason
-from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
 from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.scenarios import CLOSE_GOAL
+from iiwa_mj.validation import finite_number, whole_number
 
 DEFAULT_TICKS = 1_000_000
 DEFAULT_RATE_HZ = 1000
@@ -278,11 +279,9 @@ def soak(
         InvalidInputError: If an input is out of range.
         SimulationError: If the physics diverged.
     """
-    config = RunConfig(goal=(-0.5, 0.0, 0.1), r=r, rate_hz=rate_hz, fixture=fixture, collisions=collisions)
-    if isinstance(ticks, bool) or not isinstance(ticks, int) or ticks < 1:
-        raise InvalidInputError("ticks", f"{ticks!r} is out of range; accepted: a whole number >= 1")
-    if not math.isfinite(goal_period_s) or goal_period_s <= 0.0:
-        raise InvalidInputError("goal_period_s", f"{goal_period_s!r} is out of range; accepted: > 0 s")
+    ticks = whole_number(ticks, "ticks", minimum=1)
+    goal_period_s = finite_number(goal_period_s, "goal_period_s", minimum=0.0, strict=True, unit="s")
+    config = RunConfig(goal=CLOSE_GOAL, r=r, rate_hz=rate_hz, fixture=fixture, collisions=collisions)
     arm = load_model()
     period_ticks = max(1, int(round(goal_period_s * config.rate_hz)))
     rng = np.random.default_rng(seed)

@@ -32,6 +32,9 @@ MAX_RETRIES = 3
 """Times a task whose worker died is run again (split into single runs after the first) before its runs
 become rows of error kind ``WorkerDied``."""
 
+ENGINES = ("local", "ray")
+"""The engines :func:`~iiwa_mj.sweep.runner.make_engine` makes, by name."""
+
 
 BatchTask = Callable[[Sequence[Run]], BatchResult]
 """What a worker runs on a batch of runs: :func:`~iiwa_mj.sweep.rows.run_batch`, or a fault test's stand-in."""

@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import TextIO
 
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.record import RUN_STATUSES
-from iiwa_mj.sweep.out_dir import check_out_dir
 from iiwa_mj.sweep.rows import ERROR_COLUMNS, INPUT_COLUMNS, SUMMARY_COLUMNS, Row
 from iiwa_mj.sweep.spec import SweepSpec
 

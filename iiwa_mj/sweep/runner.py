@@ -17,16 +17,13 @@ from typing import TYPE_CHECKING, Any
 from iiwa_mj.arm.loader import arm_limits
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
-from iiwa_mj.sweep.engine import Engine
+from iiwa_mj.sweep.engine import ENGINES, Engine
 from iiwa_mj.sweep.journal import Journal
 from iiwa_mj.sweep.local_engine import LocalEngine
 from iiwa_mj.sweep.spec import SweepSpec, normalized
 
 if TYPE_CHECKING:
     from tqdm import tqdm
-
-ENGINES = ("local", "ray")
-"""The engines :func:`make_engine` makes, by name."""
 
 
 @dataclasses.dataclass(frozen=True)

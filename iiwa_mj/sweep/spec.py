@@ -232,7 +232,8 @@ class SweepSpec:
 
     def runs(self) -> Iterator[Run]:
         """Every run, in a fixed order (arms, then goal and start, then the params, last fastest)."""
-        names = [field for field, _ in self.params]
+        params = self._normalized_params()  # each value normalised once, not once per run
+        names = [field for field, _ in params]
         places: Iterable[tuple[Goal, Start | None]] = (
             zip(self.goals, self.starts, strict=True)
             if self.pair_starts
@@ -242,7 +243,7 @@ class SweepSpec:
         for arm in self.arms:
             arm_dict = arm.to_dict()
             for goal, start in places:
-                for values in itertools.product(*(v for _, v in self.params)):
+                for values in itertools.product(*(v for _, v in params)):
                     inputs: dict[str, Any] = {
                         "arm": arm_dict,
                         "goal": [float(x) for x in goal],
@@ -250,7 +251,6 @@ class SweepSpec:
                         "seed": self.seed,
                     }
                     for field, value in zip(names, values, strict=True):
-                        value = normalized(field, value)
                         if value != PARAM_DEFAULTS[field]:  # a default stated or not is the same run
                             inputs[field] = value
                     yield Run(run_id(inputs), inputs)

@@ -13,16 +13,12 @@ import mujoco
 import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
-from iiwa_mj.arm.spec import WORKSPACE_CAMERA
 from iiwa_mj.sim.record import RunRecord
 from iiwa_mj.view.markers import ELLIPSOID_SCALE_RAD
 from iiwa_mj.view.metrics import RunMetrics, run_metrics
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT = 480, 360
 """Default frame size [px]."""
-
-DEFAULT_CAMERA = WORKSPACE_CAMERA
-"""The built-in iiwa scene's fixed camera framing the arm's workspace (any arm's: :func:`workspace_camera`)."""
 
 WORKSPACE_AZIMUTH_DEG = 137.6
 WORKSPACE_ELEVATION_DEG = -16.4

@@ -149,7 +149,8 @@ def hash_runs(exe: str, out: Path) -> dict[str, str]:
         done = subprocess.run(
             [exe, "run", *args, "--out", str(folder), "--json"], capture_output=True, text=True, cwd=ROOT
         )
-        if done.returncode not in (0, 1):
+        # Exit 1 is a run that ended short of its goal, saved; a failed run saves nothing.
+        if done.returncode not in (0, 1) or not (folder / "record.npz").exists():
             hashes[name] = f"rc={done.returncode} {done.stderr.strip()[-200:]}"
         else:
             hashes[name] = record_hash(folder)

@@ -12,7 +12,7 @@ above the floor, one fill each (each a jump that has every pair asked).
 Prints the median and 90th percentile [us] with the number of acting rows,
 for ``d_i`` 0.05 and 0.1 m.
 
-Run: ``python scripts/distance_rows_cost.py [--calls N] [--configs N]``.
+Run: ``python scripts/costs/distance_rows_cost.py [--calls N] [--configs N]``.
 """
 
 from __future__ import annotations
@@ -25,11 +25,12 @@ import numpy as np
 
 from iiwa_mj.arm.loader import load_model
 from iiwa_mj.arm.spec import Q0
+from iiwa_mj.control.collision.guard import DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.rows import DistanceRows
 from iiwa_mj.control.collision.separation import run_pairs
 
-SAFETY_M = 0.01
-GAIN_M = 0.001
+SAFETY_M = DEFAULT_SAFETY_M
+GAIN_M = 0.001  # xi: the fill's cost does not depend on it
 
 
 def fill_us(rows: DistanceRows, data: mujoco.MjData) -> tuple[float, int]:

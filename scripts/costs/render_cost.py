@@ -11,7 +11,7 @@ Then, as a user meets them: the wall time of the commands ``iiwa-mj run
 --goal ... --r ... --out DIR`` and ``iiwa-mj render DIR`` per scenario, each
 a fresh process (imports, model, GL probe and all), medians too.
 
-Run: ``python scripts/render_cost.py [--repeat N] [--out DIR]``.
+Run: ``python scripts/costs/render_cost.py [--repeat N] [--out DIR]``.
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ Exits 1 if a case was not refused (or an accepted input did not run) as it must.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from tests.cli.bad_input_cases import table  # noqa: E402
 
 def main() -> int:
     """Prints the table; returns 1 if a case did not fail as it must."""
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     lines, failures = table()
     print("\n".join(lines))
     return 1 if failures else 0

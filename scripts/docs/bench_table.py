@@ -1,12 +1,12 @@
-"""Markdown tables of saved benchmark results (``iiwa-mj bench --json FILE``), as the README shows them.
+"""Markdown tables of saved benchmark results (``iiwa-mj bench --json FILE``), as docs/benchmark.md shows them.
 
-Run: ``python scripts/bench_table.py FILE [FILE ...]``.
+Run: ``python scripts/docs/bench_table.py FILE [FILE ...]``.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 
 from iiwa_mj.bench.report import window_text
 
@@ -101,7 +101,9 @@ def table(path: str, result: dict) -> None:
 
 
 def main() -> None:
-    for path in sys.argv[1:]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("files", nargs="+", metavar="FILE", help="a saved benchmark (iiwa-mj bench --json FILE)")
+    for path in parser.parse_args().files:
         with open(path) as f:
             table(path, json.load(f))
 

@@ -1,7 +1,7 @@
 """Does the built-in iiwa's collision geometry overlap itself where the real arm does not?
 
 Samples ``--configs`` joint configurations uniformly inside the joint limits
-(seeded) and, for every self pair of ``iiwa_mj.control.collision.default_pairs``
+(seeded) and, for every self pair of ``iiwa_mj.control.collision.pairs.default_pairs``
 (arm geoms on links at least two apart: a link and its parent meet at their
 joint and are left out; the base and link 1 are links 0 and 1, the tool rod
 belongs to link 7), measures the signed distance with ``mj_geomDistance``.
@@ -21,7 +21,7 @@ Two kinds of overlap mean two different things:
 Exits 1 if a pair two links apart overlaps anywhere, or any self pair in a
 pose above the floor; else 0.
 
-Run: ``python scripts/collision_geometry.py [--configs N] [--seed S]``.
+Run: ``python scripts/docs/collision_geometry.py [--configs N] [--seed S]``.
 """
 
 from __future__ import annotations

@@ -1,14 +1,14 @@
-"""The README's table of the committed media: per scenario, ticks, final error, isotropy and condition number.
+"""The table of the committed media in docs/media.md: per scenario, ticks, final error, isotropy and condition number.
 
 Reads the runs ``iiwa-mj demo`` saved (``media/<name>/record.npz``) and
 prints, for the linear (Jp) and angular (Jr) Jacobians, the isotropy and
 condition number at the start, their worst over the run and at the end.
-Run: ``python scripts/media_table.py [MEDIA_DIR]``.
+Run: ``python scripts/docs/media_table.py [MEDIA_DIR]``.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,9 @@ from iiwa_mj.view.metrics import run_metrics
 
 
 def main() -> None:
-    media = Path(sys.argv[1] if len(sys.argv) > 1 else "media")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("media", nargs="?", type=Path, default=Path("media"), help="the media folder (default media)")
+    media = parser.parse_args().media
     print(
         "| scenario | ticks | sim [s] | final [mm] | tilt [deg] | isotropy Jp start / worst / end "
         "| condition Jp start / worst / end | isotropy Jr start / worst / end | condition Jr start / worst / end |"

@@ -27,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
+from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.sweep.journal import RESULTS_FILE
 
 STATUSES = ("converged", "blocked", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
 LIMIT_TOLERANCE_RAD = 1e-9
 """A margin to a joint limit below minus this [rad], or a speed ratio above 1 plus it, is a violation."""
-FIXTURE_RADIUS_M = 3e-3
+FIXTURE_RADIUS_M = CAPTURE_RADIUS_M
 
 
 def read_rows(folder: Path) -> list[dict[str, str]]:

@@ -2,10 +2,12 @@
 
 The loop, the QP and its solver are the package's (:class:`iiwa_mj.sim.loop.ClosedLoop`);
 only what is sent to the position servos differs (``RunConfig.command_law``).
-Run: ``python scripts/command_laws.py``.
+Run: ``python scripts/studies/command_laws.py``.
 """
 
 from __future__ import annotations
+
+import argparse
 
 from iiwa_mj.arm.loader import load_model
 from iiwa_mj.sim.config import RunConfig
@@ -25,6 +27,7 @@ def final_error(goal: tuple[float, float, float], law: str) -> float:
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     print(f"tip error after {SECONDS:g} s at {RATE_HZ} Hz, position objective (r = 0), fixture off")
     print(f"{'goal':<18} {'q_cmd += dq [mm]':>17} {'q_meas + dq [mm]':>17}")
     for goal in (CLOSE_GOAL, FAR_GOAL):

@@ -7,7 +7,7 @@ The largest push held is the largest force F such that every force up to F
 (in steps of --step newtons) is held. Also times OSQP per tick for fixture
 grids 4x4, 8x8 and 12x12 on the four scenarios.
 
-Run: ``python scripts/disturbances.py`` (a few minutes on 2 cores).
+Run: ``python scripts/studies/disturbances.py`` (a few minutes on 2 cores).
 """
 
 from __future__ import annotations

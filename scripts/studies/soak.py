@@ -21,6 +21,7 @@ import json
 import sys
 from collections.abc import Sequence
 
+from iiwa_mj.sim.config import FIXTURE_KINDS
 from iiwa_mj.sim.soak import DEFAULT_GOAL_PERIOD_S, DEFAULT_RATE_HZ, DEFAULT_TICKS, SoakReport, soak
 
 
@@ -44,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> SoakReport:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the goals (default 0)")
     parser.add_argument("--r", type=float, default=0.0, help="axis weight (default 0)")
-    parser.add_argument("--fixture", choices=("sphere", "none"), default="sphere", help="virtual fixture")
+    parser.add_argument("--fixture", choices=FIXTURE_KINDS, default="sphere", help="virtual fixture")
     parser.add_argument(
         "--collisions",
         action=argparse.BooleanOptionalAction,

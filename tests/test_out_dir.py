@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sweep.journal import JOURNAL_FILE, check_sweep_dir
 from iiwa_mj.sweep.options import SweepOptions, build_spec
-from iiwa_mj.sweep.out_dir import check_out_dir
 
 SPEC = build_spec(SweepOptions(goal=[[-0.5, 0.0, 0.3]]))
 
