@@ -45,6 +45,7 @@ TRANSFER_HANDOVER_M = CAPTURE_RADIUS_M
 once: slowly, inside the sphere, where the fixture captures the tip and keeps it."""
 
 _SOLVED_TICK = TickStatus.SOLVED
+_AT_REST = np.zeros(3)
 _clock = time.perf_counter_ns
 
 COMMAND_LAWS = ("integrated", "measured")
@@ -123,6 +124,7 @@ class Controller:
             arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s, distance_rows
         )
         self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
+        self._jump_sq = (fixture.radius if fixture is not None else CAPTURE_RADIUS_M) ** 2
         self._box = self.problem.box
         self._base = self._q_cmd  # what the increment is added to: the command, or the measured angles
         self.build(first)
@@ -144,16 +146,33 @@ class Controller:
         return self._q_cmd_view
 
     def set_goal(self, goal: np.ndarray) -> None:
-        """Moves the goal; the fixture goes back to its approach rows unless the goal stayed put.
+        """Moves the goal to a point at rest; a jump (:meth:`follow`) sends the fixture back to its approach rows.
 
         Raises:
             InvalidInputError: If ``goal`` is not 3 finite numbers; the old goal is kept.
         """
         new = finite_vector(goal, "goal", 3, "m")
-        if np.array_equal(new, self.goal):
-            return
-        self.goal[:] = new
-        self.problem.reset_capture()
+        self.follow(new, _AT_REST, _AT_REST)
+
+    def follow(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> None:
+        """Moves the goal to ``position`` [m], moving at ``velocity`` [m/s] with ``acceleration`` [m/s^2] (3 each).
+
+        The builds from now on lead the tip step by the goal's motion and judge
+        the fixture on the tip's motion relative to it
+        (:meth:`~iiwa_mj.control.problem.IncrementProblem.set_goal_motion`). A
+        move of more than the fixture's radius in one call is a jump: the
+        fixture goes back to its approach rows; a goal that moves on
+        continuously keeps its capture. The values are trusted (a goal
+        source's, checked there).
+        """
+        goal = self.goal
+        gx, gy, gz = goal.tolist()
+        px, py, pz = position.tolist()
+        dx, dy, dz = px - gx, py - gy, pz - gz
+        if dx * dx + dy * dy + dz * dz > self._jump_sq:
+            self.problem.reset_capture()
+        goal[:] = position
+        self.problem.set_goal_motion(velocity, acceleration)
 
     def build(self, meas: Measurement) -> None:
         """Builds this tick's QP from the measurement and the current command."""

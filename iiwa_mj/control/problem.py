@@ -141,6 +141,9 @@ class IncrementProblem:
         self._init_buffers(layout, weights.damping * scaling.col_scale**2)
         self._init_blocks(layout, scaling, weights)
         self._captured_without_fixture = False
+        self._motion: tuple[float, ...] | None = None  # the goal's velocity and acceleration, or None at rest
+        self._jac_last: np.ndarray | None = None
+        self._jac_change = np.zeros((3, n))
 
     def _init_buffers(self, layout: Layout, damping_diag: np.ndarray) -> None:
         """Stage 1's matrices and vectors; the free QP's are prefixes or views of them."""
@@ -259,6 +262,8 @@ class IncrementProblem:
                 the joint box is then refilled only near a limit
                 (:class:`~iiwa_mj.control.blocks.box.JointBox`).
         """
+        if self._motion is not None:
+            self._lead(jac_pos, qdot)
         ex, ey, ez = self.tip.fill(jac_pos, tip, goal)
         if self.has_secondary:
             stage2 = self.stage2
@@ -296,6 +301,50 @@ class IncrementProblem:
     def reset_capture(self) -> None:
         """Back to the approach rows (for a new goal)."""
         self.captured = False
+
+    def set_goal_motion(self, velocity: np.ndarray, acceleration: np.ndarray) -> None:
+        """The goal's velocity [m/s] and acceleration [m/s^2], (3,) each, for the builds from now on.
+
+        Stage 1's tip step then aims at ``w + g (p - t)`` with the feedforward
+        ``w = (v + tau (a - Jdot qdot)) dt`` (:meth:`_lead`, docs/controller.md),
+        and the fixture's faces judge the tip's motion relative to the goal's
+        (:class:`~iiwa_mj.control.blocks.faces.FixtureFaces`). Both zero (a goal at
+        rest) leave the builds as they are without a goal motion.
+        """
+        vx, vy, vz = velocity.tolist()
+        ax, ay, az = acceleration.tolist()
+        if not (vx or vy or vz or ax or ay or az):
+            self._motion = None
+            self._jac_last = None
+            self.tip.feedforward = None
+            if self.faces is not None:
+                self.faces.goal_motion = None
+            return
+        self._motion = (vx, vy, vz, ax, ay, az)
+
+    def _lead(self, jac_pos: np.ndarray, qdot: np.ndarray | None) -> None:
+        """This tick's feedforward ``w`` (:meth:`set_goal_motion`), into the tip step and the faces.
+
+        The servos follow the command ``tau`` late: the command's rate ``qdot + tau qddot`` is what
+        the tip step must ask for, and ``Jp qddot = a - Jdot qdot``. ``Jdot qdot dt`` is the change of
+        ``Jp`` since the last build times ``qdot`` (none at the first build of a motion).
+        """
+        vx, vy, vz, ax, ay, az = self._motion  # type: ignore[misc]
+        dt, tau, inv_f = self.dt, self.servo_lag_s, self.scaling.inv_f
+        wx, wy, wz = (vx + tau * ax) * dt, (vy + tau * ay) * dt, (vz + tau * az) * dt
+        last = self._jac_last
+        if qdot is not None:
+            if last is not None:
+                np.subtract(jac_pos, last, out=self._jac_change)
+                cx, cy, cz = self._jac_change.dot(qdot).tolist()
+                wx, wy, wz = wx - tau * cx, wy - tau * cy, wz - tau * cz
+                last[:] = jac_pos
+            else:
+                self._jac_last = jac_pos.copy()
+                self._jac_change = np.zeros_like(jac_pos)
+        self.tip.feedforward = (wx * inv_f, wy * inv_f, wz * inv_f)
+        if self.faces is not None:
+            self.faces.goal_motion = (tau * vx + wx, tau * vy + wy, tau * vz + wz)
 
     @property
     def captured(self) -> bool:

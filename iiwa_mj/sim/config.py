@@ -25,7 +25,9 @@ from iiwa_mj.control.fixture import (
 )
 from iiwa_mj.control.weights import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED, ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
 from iiwa_mj.sim.physics import PHYSICS_RATE_HZ
+from iiwa_mj.sim.trajectory import TrajectorySpec
 from iiwa_mj.validation import finite_number, finite_tuple, whole_number, within_limits
 
 MIN_RATE_HZ, MAX_RATE_HZ = 100, 2000
@@ -36,6 +38,10 @@ MIN_TOLERANCE_M, MAX_TOLERANCE_M = 1e-6, 0.1
 tolerance can still resolve) to 10 cm."""
 DEFAULT_MAX_TIME_S = 10.0
 MAX_TIME_S = 120.0
+DEFAULT_TRACK_FROM_S = 0.5
+"""When the tracking figures of a moving goal start [s]: after the start's transient."""
+MAX_TRAJECTORY_S = 600.0
+"""The longest trajectory a run takes [s]."""
 """Longest accepted run [s]: a run that keeps every tick holds about 0.65 kB
 a tick (160 MB for 120 s at 2 kHz); longer studies keep every k-th tick or
 none (``record_every``), or loop over ``ClosedLoop`` themselves, as
@@ -101,7 +107,8 @@ class RunConfig:
     """The inputs of one run.
 
     Attributes:
-        goal: Tip goal in the world [m], 3 numbers.
+        goal: Tip goal in the world [m], 3 numbers; with a trajectory, its
+            first point (set from it when None).
         r: Axis weight [m^2/rad^2] (0: position only).
         rate_hz: Control rate [Hz]; one of :func:`accepted_rates`.
         tip_offset: Tool tip in the control site's frame (the iiwa's flange)
@@ -135,6 +142,11 @@ class RunConfig:
             (:class:`~iiwa_mj.arm.obstacles.Obstacle`).
         safety_distance_m: ``d_s``, the distance every pair is kept at [m].
         detect_distance_m: ``d_i``, the distance at which a pair's row acts [m].
+        trajectory: A goal that moves along a trajectory known ahead
+            (:class:`~iiwa_mj.sim.trajectory.TrajectorySpec`: waypoints or a
+            named path), or None for a fixed goal. ``max_time_s`` then counts
+            from the trajectory's end.
+        track_from_s: When the tracking figures of a moving goal start [s].
 
     Every field is checked here, so that bad input fails before any work,
     naming the field and its accepted values:
@@ -168,13 +180,17 @@ class RunConfig:
                      command-line words, or dicts)
     safety_distance  [0, 0.1] m
     detect_distance  (safety_distance_m, 0.5] m
+    trajectory       a :class:`~iiwa_mj.sim.trajectory.TrajectorySpec` (or its
+                     dict) of at most ``MAX_TRAJECTORY_S`` (600 s), every
+                     point within the goal's distance of the shoulder
+    track_from_s     [0, ``MAX_TRAJECTORY_S``] s
     ===============  ==========================================================
 
     Raises:
         InvalidInputError: Naming the first field that is wrong and what it accepts.
     """
 
-    goal: tuple[float, ...]
+    goal: tuple[float, ...] | None = None
     r: float = 0.0
     rate_hz: int = DEFAULT_RATE_HZ
     tip_offset: tuple[float, ...] | None = None
@@ -199,6 +215,8 @@ class RunConfig:
     obstacles: tuple[Obstacle, ...] = ()
     safety_distance_m: float = DEFAULT_SAFETY_M
     detect_distance_m: float = DEFAULT_DETECT_M
+    trajectory: TrajectorySpec | None = None
+    track_from_s: float = DEFAULT_TRACK_FROM_S
 
     def __post_init__(self) -> None:
         limits = self._check_arm_and_goal()
@@ -214,6 +232,17 @@ class RunConfig:
 
     def _check_arm_and_goal(self) -> ArmLimits:
         """The goal, the arm, the tip and the start pose; returns what the arm's limits are."""
+        trajectory = self.trajectory
+        if isinstance(trajectory, dict):
+            trajectory = TrajectorySpec.from_dict(trajectory)
+            self._set("trajectory", trajectory)
+        if trajectory is not None:
+            if not isinstance(trajectory, TrajectorySpec):
+                raise InvalidInputError("trajectory", f"expected a TrajectorySpec or None, got {trajectory!r}")
+            if self.goal is None:
+                self._set("goal", tuple(trajectory.trajectory().start.tolist()))
+        elif self.goal is None:
+            raise InvalidInputError("goal", "missing; accepted: 3 finite numbers [m], or a trajectory")
         self._set("goal", finite_tuple(self.goal, "goal", 3, "m"))
         if not isinstance(self.arm, ArmSpec):
             raise InvalidInputError("arm", f"expected an ArmSpec, got {self.arm!r}")
@@ -231,10 +260,38 @@ class RunConfig:
                 f"reach; accepted: 3 finite numbers [m] within {farthest:.4g} m of the shoulder "
                 f"{[round(x, 4) for x in limits.shoulder]} (a goal merely out of reach runs and ends 'unreachable')",
             )
+        if trajectory is not None:
+            self._check_trajectory(trajectory, limits, farthest)
         # The run's start: its own q0, or the arm's (a model file's keyframe is checked nowhere before).
         n = len(limits.joint_names)
         self._set("q0", finite_tuple(limits.q_start if self.q0 is None else self.q0, "q0", n, "rad"))
         return limits
+
+    def _check_trajectory(self, spec: TrajectorySpec, limits: ArmLimits, farthest: float) -> None:
+        """Its length, and every point within the goal's distance of the shoulder (a file in mm, say)."""
+        trajectory = spec.trajectory()
+        if trajectory.duration_s > MAX_TRAJECTORY_S:
+            raise InvalidInputError(
+                "trajectory", f"{trajectory.duration_s:.4g} s long; accepted: at most {MAX_TRAJECTORY_S:g} s"
+            )
+        points = np.asarray(spec.points) if spec.kind == "waypoints" else _path_points(trajectory)
+        far = np.flatnonzero(np.linalg.norm(points - np.asarray(limits.shoulder), axis=1) > farthest)
+        if far.size:
+            i = int(far[0])
+            where = f"waypoint {i + 1}" if spec.kind == "waypoints" else f"the {spec.kind}"
+            if spec.file is not None:
+                where = f"{spec.file}, {where}" + (f" (line {spec.lines[i]})" if i < len(spec.lines) else "")
+            raise InvalidInputError(
+                "waypoints" if spec.kind == "waypoints" else "path",
+                f"{where}: {np.round(points[i], 4).tolist()} is over {GOAL_REACH_FACTOR:g} times the arm's reach "
+                f"from its shoulder; accepted: points within {farthest:.4g} m of it (metres, not millimetres)",
+            )
+
+    def goal_source(self) -> GoalSource:
+        """The run's goal source: its trajectory's, or the fixed goal."""
+        if self.trajectory is not None:
+            return TrajectoryGoal(self.trajectory.trajectory())
+        return GoalSource(self.goal)
 
     def _check_time(self) -> None:
         """The control rate and the time limit: at least one tick."""
@@ -265,6 +322,10 @@ class RunConfig:
             raise InvalidInputError(
                 "fixture", f"{self.fixture!r} is not a fixture kind; accepted: {' or '.join(map(repr, FIXTURE_KINDS))}"
             )
+        self._set(
+            "track_from_s",
+            finite_number(self.track_from_s, "track_from_s", minimum=0.0, maximum=MAX_TRAJECTORY_S, unit="s"),
+        )
         radius, grid = check_fixture_parameters(self.fixture_radius, self.fixture_grid)
         self._set("fixture_radius", radius)
         self._set("fixture_grid", grid)
@@ -373,6 +434,7 @@ class RunConfig:
         out = {name: _builtins(value) for name, value in dataclasses.asdict(self).items()}
         out["arm"] = self.arm.to_dict()
         out["obstacles"] = [o.to_dict() for o in self.obstacles]
+        out["trajectory"] = None if self.trajectory is None else self.trajectory.to_dict()
         return out
 
     @classmethod
@@ -396,6 +458,19 @@ class RunConfig:
         if "fixture_grid" in fields:
             fields["fixture_grid"] = tuple(fields["fixture_grid"])
         return cls(**fields)
+
+
+def _path_points(trajectory: object) -> np.ndarray:
+    """A named path's points, sampled finely enough to find one beyond reach."""
+    from iiwa_mj.sim.trajectory import NamedPath
+
+    assert isinstance(trajectory, NamedPath)
+    p, v, a = np.zeros(3), np.zeros(3), np.zeros(3)
+    points = []
+    for s in np.linspace(0.0, trajectory.duration_s, 64):
+        trajectory.sample(float(s), p, v, a)
+        points.append(p.copy())
+    return np.array(points)
 
 
 def _builtins(obj: object) -> object:

@@ -8,8 +8,11 @@ quantities current:
 
 1. read the measurement (joint state, tip, tool axis, Jacobians), adding any
    noise to the tip the controller sees;
-2. move the goal if its source says so (the fixture goes back to its
-   approach rows, and the stall rule starts afresh, only when the goal moved);
+2. move the goal if its source says so, with its velocity and acceleration
+   (:mod:`iiwa_mj.sim.goals`; a trajectory known ahead has its clock slowed
+   to fit the joint speed limits, :mod:`iiwa_mj.control.time_scale`): the
+   fixture goes back to its approach rows only on a jump, and the stop rules
+   judge nothing while the goal moves and start afresh once it rests;
 3. check the physics (MuJoCo's warnings, a non-finite tip) and the stop rules
    (converged: within tolerance and at rest; stalled), trying a recovery
    (:mod:`iiwa_mj.control.recovery`) after the first window without progress;
@@ -42,8 +45,9 @@ from iiwa_mj.control.collision.separation import run_pairs
 from iiwa_mj.control.controller import TRANSFER_RAMP_S, Controller
 from iiwa_mj.control.recovery import GoalPoses
 from iiwa_mj.control.solution import AnswerFault, Solution
+from iiwa_mj.control.time_scale import TimeScaler
 from iiwa_mj.sim.config import RunConfig
-from iiwa_mj.sim.goals import GoalSource
+from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
 from iiwa_mj.sim.phases import STAMPS
 from iiwa_mj.sim.physics import PhysicsWatch, capture_mujoco_warnings, holding_command, physics_rate_for
 from iiwa_mj.sim.stop import StopRules, distance_beyond_reach, joints_on_limits
@@ -95,11 +99,12 @@ class ClosedLoop:
             time limit, tolerance).
         arm: The arm, with the config's tip offset and software limits
             applied; run on its copy at the physics step the rate needs.
-        goal: Where the tip should be; a fixed ``config.goal`` if None.
+        goal: Where the tip should be; ``config``'s trajectory if it has one, else a fixed ``config.goal``, if None.
         observers: Told of every tick (a recorder, a timer, checks).
         stop: Whether the run ends when converged or stalled. A run with noise
             or a push never stops early: it records its recovery to the limit.
-        ticks: Ticks to run at most; ``config.max_time_s`` of control if None.
+        ticks: Ticks to run at most; ``config.max_time_s`` of control if None (after the end of a
+            trajectory known ahead, ``GoalSource.end_s``).
         solver_fault: For fault-injection tests (:data:`iiwa_mj.control.solution.AnswerFault`).
 
     Raises:
@@ -122,10 +127,11 @@ class ClosedLoop:
         self.model = arm.model
         self.dt = config.dt
         self.substeps = physics_rate_for(config.rate_hz) // config.rate_hz
-        self.goal = GoalSource(config.goal) if goal is None else goal
+        self.goal = config.goal_source() if goal is None else goal
         self.observers = tuple(observers)
         self.stop = stop and not config.disturbed
-        self.max_ticks = int(round(config.max_time_s * config.rate_hz)) if ticks is None else int(ticks)
+        run_s = config.max_time_s + (self.goal.end_s or 0.0)
+        self.max_ticks = int(round(run_s * config.rate_hz)) if ticks is None else int(ticks)
         self.q0 = np.asarray(config.q0, dtype=float)
         within_limits(self.q0, arm.q_lower, arm.q_upper, names=arm.joint_names)
         self._solver_fault = solver_fault
@@ -153,6 +159,8 @@ class ClosedLoop:
         self._ctrl_slice = contiguous_slice(arm.ctrl_adr)
         self.stamps = [0] * STAMPS
         """The last tick's phase stamps [ns] (:mod:`iiwa_mj.sim.phases`), rewritten in place every tick."""
+        self.scaler: TimeScaler | None = None
+        """The time scaling of a trajectory known ahead (:mod:`iiwa_mj.control.time_scale`), once it runs."""
 
     # --- set-up -----------------------------------------------------------------------------------
 
@@ -162,6 +170,7 @@ class ClosedLoop:
         if arm.keyframe is not None:
             mujoco.mj_resetDataKeyframe(self.model, data, arm.keyframe)
         data.ctrl[arm.ctrl_adr] = holding_command(arm, data, self.q0)
+        self.goal.start(self.model, data)
         if arm.goal_mocap_id >= 0:
             data.mocap_pos[arm.goal_mocap_id] = self.goal.position
 
@@ -200,6 +209,9 @@ class ClosedLoop:
             self.guard.update(data, meas.qdot)
         goal = controller.goal  # the controller's copy: moved in place with the source
         self.rules = StopRules(arm, config, goal, _distance(self.true_tip, goal), self.guard)
+        self.rules.following = not self.goal.settled
+        if isinstance(self.goal, TrajectoryGoal):
+            self.scaler = TimeScaler(arm.qdot_max, self.dt, arm.servo_lag_s, config.max_tip_speed)
         controller.stamps = self.stamps  # the controller stamps its build and solve there
 
     # --- a tick's parts ---------------------------------------------------------------------------
@@ -275,10 +287,7 @@ class ClosedLoop:
                 physics_step(mujoco.mj_step1)
                 meas = self.meas = measure()
             if moving and goal_source.update(k, data.time):
-                controller.set_goal(goal_source.position)
-                if arm.goal_mocap_id >= 0:
-                    data.mocap_pos[arm.goal_mocap_id] = goal
-                rules.restart(k, _distance(true_tip, goal))  # a new goal: progress is counted from it
+                self._goal_moved(k, meas)  # type: ignore[arg-type]
             error = self.error = _distance(true_tip, goal)
             physics.check(error, k)
             if stop:
@@ -303,6 +312,24 @@ class ClosedLoop:
         self.error = _distance(true_tip, goal)
         physics.check(self.error, self.max_ticks)
         return "time_limit", self.max_ticks
+
+    def _goal_moved(self, k: int, meas: Measurement) -> None:
+        """Hands the goal's new position, velocity and acceleration to the controller, the marker and the rules.
+
+        A trajectory known ahead first has its clock's rate for this tick chosen (:attr:`scaler`).
+        """
+        source, controller, rules = self.goal, self.controller, self.rules
+        assert controller is not None and rules is not None  # set up by run()
+        scaler = self.scaler
+        if scaler is not None and not source.settled:
+            source.set_scale(  # type: ignore[attr-defined]
+                scaler.step(meas.jac_pos, source.nominal_velocity, source.nominal_acceleration)  # type: ignore[attr-defined]
+            )
+        controller.follow(source.position, source.velocity, source.acceleration)
+        goal = controller.goal
+        if self.arm.goal_mocap_id >= 0:
+            self.data.mocap_pos[self.arm.goal_mocap_id] = goal
+        rules.goal_moved(k, _distance(self.true_tip, goal), source.settled)
 
     def _recover(self, goal: np.ndarray) -> bool:
         """Starts a transfer to a goal pose after a window without progress (:mod:`iiwa_mj.control.recovery`).

@@ -64,6 +64,10 @@ class RunRecord:
         q_lower: Joint lower limits [rad], (7,).
         q_upper: Joint upper limits [rad], (7,).
         step_max: Largest allowed ``|dq|`` per tick, ``qdot_max dt`` [rad], (7,).
+        goal_pos: The goal at each tick [m], (N, 3) (``goal`` is the last).
+        goal_vel: The goal's velocity at each tick [m/s], (N, 3); 0 for a goal at rest.
+        goal_moving: Whether the goal moved at each tick (a trajectory before
+            its end, a dragged marker), (N,) bool: the stop rules judged nothing then.
     """
 
     t: np.ndarray
@@ -91,6 +95,9 @@ class RunRecord:
     q_lower: np.ndarray
     q_upper: np.ndarray
     step_max: np.ndarray
+    goal_pos: np.ndarray
+    goal_vel: np.ndarray
+    goal_moving: np.ndarray
 
     @property
     def ticks(self) -> int:
@@ -133,6 +140,11 @@ class RunRecord:
         """
         with np.load(path) as npz:
             values = {f.name: npz[f.name] for f in dataclasses.fields(cls) if f.name in npz.files}
+        ticks = len(values["t"])
+        if "goal_pos" not in values:  # saved before goals moved: the one goal, at rest
+            values["goal_pos"] = np.tile(values["goal"], (ticks, 1))
+            values["goal_vel"] = np.zeros((ticks, 3))
+            values["goal_moving"] = np.zeros(ticks, dtype=bool)
         if "osqp_status" not in values:
             solved = values["status"] == TickStatus.SOLVED
             values["osqp_status"] = np.where(solved, _OSQP_SOLVED, UNKNOWN_OSQP_STATUS).astype(np.int8)
@@ -169,7 +181,9 @@ class RunSummary:
         sim_time_s: Simulated time at the end [s].
         final_error_m: Tip distance to the goal at the end [m].
         max_error_after_capture_m: Largest distance after the tip first came
-            within 3 mm [m]; None if it never did.
+            within 3 mm of the goal [m] (a goal that jumps further than that in
+            one tick starts the capture afresh; one that moves on keeps it);
+            None if it never did.
         tilt_deg: Angle between the tool axis at the end and at the start [deg].
         max_tilt_deg: Largest such angle over the run [deg].
         min_limit_margin_rad: Smallest distance of any commanded joint angle
@@ -201,6 +215,20 @@ class RunSummary:
         separated_pairs: Pairs left unwatched because they are proven to stay
             at least the safety distance apart anywhere in the joint ranges
             (:mod:`iiwa_mj.control.collision.separation`); the minima above are over the others.
+        tracking_ticks: For a goal that moves: the ticks the tracking figures
+            cover, from ``track_from_s`` to the end of the goal's motion.
+            The tracking keys are in :meth:`to_dict` only for such a run.
+        tracking_rms_m: RMS tip error over those ticks [m].
+        tracking_p95_m: Its 95th percentile [m].
+        tracking_max_m: Its largest [m].
+        tracking_lag_s: How far the tip trails the goal in time [s], the least
+            squares ``-sum(e . v) / sum(|v|^2)`` (``e`` tip minus goal, ``v`` the
+            goal's velocity); negative: ahead.
+        tracking_outside_ticks: Ticks of those outside the 3 mm tube after the
+            tip was captured in it.
+        time_scale_min: The slowest rate of a trajectory's clock (1: never slowed,
+            :mod:`iiwa_mj.control.time_scale`); None without a trajectory known ahead.
+        time_delay_s: How far the trajectory's clock fell behind [s].
     """
 
     status: str
@@ -230,10 +258,35 @@ class RunSummary:
     distance_active_ticks: int = 0
     distance_relaxed_ticks: int = 0
     separated_pairs: int = 0
+    tracking_ticks: int | None = None
+    tracking_rms_m: float | None = None
+    tracking_p95_m: float | None = None
+    tracking_max_m: float | None = None
+    tracking_lag_s: float | None = None
+    tracking_outside_ticks: int | None = None
+    time_scale_min: float | None = None
+    time_delay_s: float | None = None
 
     def to_dict(self) -> dict[str, object]:
-        """The summary as JSON-ready builtins."""
-        return dataclasses.asdict(self)
+        """The summary as JSON-ready builtins (the tracking keys only for a goal that moved)."""
+        out = dataclasses.asdict(self)
+        if self.tracking_ticks is None:
+            for key in TRACKING_KEYS:
+                del out[key]
+        return out
+
+
+TRACKING_KEYS = (
+    "tracking_ticks",
+    "tracking_rms_m",
+    "tracking_p95_m",
+    "tracking_max_m",
+    "tracking_lag_s",
+    "tracking_outside_ticks",
+    "time_scale_min",
+    "time_delay_s",
+)
+"""The summary's keys for a goal that moves."""
 
 
 class SummaryAccumulator:
@@ -249,7 +302,22 @@ class SummaryAccumulator:
         q_upper: Joint upper limits [rad], (n,).
     """
 
-    def __init__(self, step_max: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray) -> None:
+    def __init__(
+        self,
+        step_max: np.ndarray,
+        q_lower: np.ndarray,
+        q_upper: np.ndarray,
+        track_from_s: float = 0.0,
+        radius_m: float | None = None,
+    ) -> None:
+        self._track_from = float(track_from_s)
+        self._radius = CAPTURE_RADIUS_M if radius_m is None else float(radius_m)
+        self._last_goal: np.ndarray | None = None
+        self._moved = False
+        self._track_errors: list[np.ndarray] = []
+        self._lag_num = 0.0
+        self._lag_den = 0.0
+        self._outside = 0
         self._step_max = step_max
         self._q_lower = q_lower
         self._q_upper = q_upper
@@ -275,12 +343,33 @@ class SummaryAccumulator:
         osqp_status: np.ndarray,
         iterations: np.ndarray,
         fixture_excess_m: np.ndarray,
+        t: np.ndarray | None = None,
+        tip: np.ndarray | None = None,
+        goal_pos: np.ndarray | None = None,
+        goal_vel: np.ndarray | None = None,
+        goal_moving: np.ndarray | None = None,
     ) -> None:
-        """Adds a block of consecutive ticks (rows of the record's arrays, in order)."""
+        """Adds a block of consecutive ticks (rows of the record's arrays, in order).
+
+        The goal's rows (with ``t`` and ``tip``) add the tracking figures of a goal that moves
+        and the jumps that start the capture afresh; without them the goal is one point at rest.
+        """
         if not len(error):
             return
         self.ticks += len(error)
-        self._fold_errors(error)
+        if goal_pos is not None and goal_moving is not None and t is not None and tip is not None:
+            jumps = self._fold_goal(error, t, tip, goal_pos, goal_vel, goal_moving)
+        else:
+            jumps = ()
+        if len(jumps):
+            start = 0
+            for i in jumps.tolist():
+                self._fold_errors(error[start:i])
+                self._captured = False  # a jump: the capture starts afresh
+                start = i
+            self._fold_errors(error[start:])
+        else:
+            self._fold_errors(error)
         self._fold_axes(tool_axis)
         self._margin = min(self._margin, float(min((q_cmd - self._q_lower).min(), (self._q_upper - q_cmd).min())))
         self._speed_ratio = max(self._speed_ratio, float(np.max(np.abs(dq) / self._step_max)))
@@ -291,7 +380,67 @@ class SummaryAccumulator:
             self._holds[reason] = self._holds.get(reason, 0) + 1
         self._slack_ticks += int(np.count_nonzero(fixture_excess_m > FIXTURE_TOLERANCE_M))
 
+    def _fold_goal(
+        self,
+        error: np.ndarray,
+        t: np.ndarray,
+        tip: np.ndarray,
+        goal_pos: np.ndarray,
+        goal_vel: np.ndarray | None,
+        goal_moving: np.ndarray,
+    ) -> np.ndarray:
+        """The tracking figures of a block; returns the indices of its ticks where the goal jumped."""
+        previous = goal_pos[:1] if self._last_goal is None else self._last_goal[None, :]
+        steps = np.linalg.norm(np.diff(np.concatenate([previous, goal_pos]), axis=0), axis=1)
+        jumps = np.flatnonzero(steps > self._radius)
+        self._last_goal = np.array(goal_pos[-1])
+        if not goal_moving.any() and not self._moved:
+            return jumps
+        self._moved = True
+        window = goal_moving & (t >= self._track_from)
+        if not window.any():
+            return jumps
+        e = error[window]
+        self._track_errors.append(e.copy())
+        if goal_vel is not None:
+            v = goal_vel[window]
+            self._lag_num -= float(np.sum((tip[window] - goal_pos[window]) * v))
+            self._lag_den += float(np.sum(v * v))
+        # Outside the tube: after the tip was first within the radius since the last jump.
+        inside = error <= self._radius
+        captured = np.zeros(len(error), dtype=bool)
+        state, start = self._captured, 0
+        for i in [*jumps.tolist(), len(error)]:
+            segment = inside[start:i]
+            if state:
+                captured[start:i] = True
+            elif segment.any():
+                first = start + int(np.argmax(segment))
+                captured[first:i] = True
+            state = False  # after a jump
+            start = i
+        self._outside += int(np.count_nonzero(window & captured & ~inside))
+        return jumps
+
+    def tracking(self) -> dict[str, object] | None:
+        """The tracking figures of :class:`RunSummary` folded so far, or None when the goal never moved."""
+        if not self._moved:
+            return None
+        errors = np.concatenate(self._track_errors) if self._track_errors else np.zeros(0)
+        if not errors.size:
+            return {"tracking_ticks": 0, "tracking_outside_ticks": 0}
+        return {
+            "tracking_ticks": int(errors.size),
+            "tracking_rms_m": float(np.sqrt(np.mean(errors * errors))),
+            "tracking_p95_m": float(np.percentile(errors, 95)),
+            "tracking_max_m": float(errors.max()),
+            "tracking_lag_s": self._lag_num / self._lag_den if self._lag_den > 0.0 else 0.0,
+            "tracking_outside_ticks": self._outside,
+        }
+
     def _fold_errors(self, errors: np.ndarray) -> None:
+        if not len(errors):
+            return
         self._best_error = min(self._best_error, float(errors.min()))
         if self._captured:
             self._after_capture = max(self._after_capture, float(errors.max()))
@@ -320,11 +469,13 @@ class SummaryAccumulator:
         limited_joints: tuple[str, ...] = (),
         recoveries: int = 0,
         collisions: dict[str, object] | None = None,
+        time_scale: dict[str, object] | None = None,
     ) -> RunSummary:
         """The summary of the ticks folded so far and the state after the last.
 
         ``collisions``: the collision figures, ``RunSummary``'s ``min_distance_*``
-        and ``distance_*_ticks`` keys (none with collisions off).
+        and ``distance_*_ticks`` keys (none with collisions off). ``time_scale``:
+        ``time_scale_min`` and ``time_delay_s`` of a trajectory known ahead.
 
         Raises:
             ValueError: If ``status`` is not one of :data:`RUN_STATUSES`.
@@ -359,7 +510,14 @@ class SummaryAccumulator:
             limited_joints=tuple(limited_joints),
             recoveries=int(recoveries),
             **(collisions or {}),  # type: ignore[arg-type]
+            **self._tracking_figures(time_scale),  # type: ignore[arg-type]
         )
+
+    def _tracking_figures(self, time_scale: dict[str, object] | None) -> dict[str, object]:
+        tracking = self.tracking()
+        if tracking is None:
+            return {}
+        return {**tracking, **(time_scale or {})}
 
 
 def summarize(
@@ -390,6 +548,11 @@ def summarize(
         record.osqp_status,
         record.iterations,
         record.fixture_excess_m,
+        record.t,
+        record.tip,
+        record.goal_pos,
+        record.goal_vel,
+        record.goal_moving,
     )
     return acc.summary(
         status, record.final_t, record.final_error, record.final_tool_axis, record.goal, r, rate_hz, fixture

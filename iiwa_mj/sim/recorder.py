@@ -30,6 +30,9 @@ RECORD_ROWS: tuple[str, ...] = (
     "iterations",
     "solve_time_s",
     "fixture_excess_m",
+    "goal_pos",
+    "goal_vel",
+    "goal_moving",
 )
 """The per-tick fields of :class:`RunRecord`, in its order."""
 
@@ -58,6 +61,8 @@ class Recorder:
         q_lower: Joint lower limits [rad], (n,).
         q_upper: Joint upper limits [rad], (n,).
         block_ticks: Block size when not every tick is kept.
+        track_from_s: When the tracking figures of a moving goal start [s].
+        radius_m: The fixture's radius [m]: a goal move larger than it in one tick is a jump.
     """
 
     def __init__(
@@ -69,6 +74,8 @@ class Recorder:
         q_lower: np.ndarray,
         q_upper: np.ndarray,
         block_ticks: int = BLOCK_TICKS,
+        track_from_s: float = 0.0,
+        radius_m: float | None = None,
     ) -> None:
         self.every = every
         self._size = max_ticks if every == 1 else max(1, min(max_ticks, block_ticks))
@@ -90,6 +97,9 @@ class Recorder:
             "iterations": ((size,), np.int32),
             "solve_time_s": ((size,), float),
             "fixture_excess_m": ((size,), float),
+            "goal_pos": ((size, 3), float),
+            "goal_vel": ((size, 3), float),
+            "goal_moving": ((size,), bool),
         }
         self.rows = {name: np.zeros(shape, dtype=dtype) for name, (shape, dtype) in shapes.items()}
         (
@@ -109,11 +119,14 @@ class Recorder:
             self._iterations,
             self._solve_time,
             self._excess,
+            self._goal_pos,
+            self._goal_vel,
+            self._goal_moving,
         ) = (self.rows[name] for name in RECORD_ROWS)
         self._i = 0  # next row of the block
         self._block_start = 0  # tick index of the block's first row
         self._kept: dict[str, list[np.ndarray]] = {name: [] for name in RECORD_ROWS}
-        self.summary = SummaryAccumulator(step_max, q_lower, q_upper)
+        self.summary = SummaryAccumulator(step_max, q_lower, q_upper, track_from_s, radius_m)
 
     def start(self, loop: object) -> None:
         """Nothing to do before the first tick (the loop's observer protocol)."""
@@ -138,6 +151,10 @@ class Recorder:
         self._iterations[i] = solution.iterations
         self._solve_time[i] = solution.solve_time_s
         self._excess[i] = solution.fixture_excess_m
+        source = loop.goal
+        self._goal_pos[i] = loop.controller.goal
+        self._goal_vel[i] = source.velocity
+        self._goal_moving[i] = not source.settled
         i += 1
         if i == self._size and self.every != 1:
             self._flush(i)
@@ -179,5 +196,19 @@ class Recorder:
         return RunRecord(**kept, **state)  # type: ignore[arg-type]
 
 
-_SUMMARY_ROWS = ("error", "tool_axis", "q_cmd", "dq", "status", "osqp_status", "iterations", "fixture_excess_m")
+_SUMMARY_ROWS = (
+    "error",
+    "tool_axis",
+    "q_cmd",
+    "dq",
+    "status",
+    "osqp_status",
+    "iterations",
+    "fixture_excess_m",
+    "t",
+    "tip",
+    "goal_pos",
+    "goal_vel",
+    "goal_moving",
+)
 """The rows :meth:`SummaryAccumulator.fold` takes, in its order."""

@@ -11,7 +11,7 @@ from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.solution import AnswerFault
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
-from iiwa_mj.sim.goals import GoalSource
+from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.record import RunRecord, RunSummary
 from iiwa_mj.sim.recorder import Recorder
@@ -34,6 +34,14 @@ def _collision_figures(loop: ClosedLoop) -> dict[str, object] | None:
         "distance_relaxed_ticks": guard.relaxed_ticks,
         "separated_pairs": len(guard.separated),
     }
+
+
+def _time_scale_figures(loop: ClosedLoop) -> dict[str, object] | None:
+    """A trajectory's slowest clock rate and its delay (``RunSummary.time_scale_min``), or None without one."""
+    source = loop.goal
+    if not isinstance(source, TrajectoryGoal):
+        return None
+    return {"time_scale_min": source.scale_min, "time_delay_s": source.delay_s}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,7 +128,15 @@ def simulate(
         logger.info(
             "goal %s is %.3f m beyond the arm's reach (%.3f m from the shoulder)", config.goal, beyond, arm.reach_m
         )
-    recorder = Recorder(config.record_every, loop.max_ticks, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
+    recorder = Recorder(
+        config.record_every,
+        loop.max_ticks,
+        arm.nq,
+        arm.qdot_max * config.dt,
+        arm.q_lower,
+        arm.q_upper,
+        track_from_s=config.track_from_s,
+    )
     loop.observers = (recorder,)
     end = loop.run()
     meas = loop.meas
@@ -149,6 +165,7 @@ def simulate(
         end.limited_joints,
         end.recoveries,
         _collision_figures(loop),
+        _time_scale_figures(loop),
     )
     logger.info(
         "run %s after %d ticks, %.3f s: error %.3g m",

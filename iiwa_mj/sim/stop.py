@@ -9,8 +9,11 @@ less than ``STALL_PROGRESS_RATIO`` (10 %) of what the command law asks for:
 
 and names why (``unreachable``, ``blocked``, ``joint_limits``,
 ``local_minimum``). A shorter watch first tries a recovery
-(:mod:`iiwa_mj.control.recovery`). The rules, and why they are these:
-docs/controller.md, "Stop rules".
+(:mod:`iiwa_mj.control.recovery`). While the goal moves (a trajectory
+before its end, a marker being dragged) nothing converges or stalls, and no
+recovery starts while the tip follows within ``FOLLOW_M``; once the goal
+rests the rules start afresh and judge it as a fixed goal. The rules, and
+why they are these: docs/controller.md, "Stop rules".
 """
 
 from __future__ import annotations
@@ -47,6 +50,9 @@ UNREACHABLE = "unreachable"
 BLOCKED = "blocked"
 JOINT_LIMITS = "joint_limits"
 LOCAL_MINIMUM = "local_minimum"
+
+FOLLOW_M = 0.05
+"""A tip within this distance of a moving goal [m] is following it: no recovery is tried."""
 
 ON_LIMIT_RAD = 1e-3
 """A commanded joint this close to a limit [rad] is on it (for the ``joint_limits`` status)."""
@@ -212,11 +218,28 @@ class StopRules:
         """Recoveries started so far (the loop counts them)."""
         self.best_error_m = math.inf
         """The smallest true tip error up to the last :meth:`end` [m]."""
+        self.following = False
+        """Whether the goal moves (:meth:`goal_moved`): nothing converges, stalls or recovers then."""
         self._tip_vel = np.zeros(3)
 
     def restart(self, tick: int, error_m: float) -> None:
         """A new goal: the stall rule counts progress from here."""
         self.stall.restart(tick, error_m)
+
+    def goal_moved(self, tick: int, error_m: float, settled: bool) -> None:
+        """The goal moved this tick: a jump to rest (``settled``) or a step of a moving goal.
+
+        A goal at rest after the move (a stepped goal's jump, a trajectory's
+        last step) starts the rules afresh from here; a goal that moves on is
+        followed, and judged once it rests.
+        """
+        if not settled:
+            self.following = True
+            return
+        self.restart(tick, error_m)
+        if self.following:  # a moving goal came to rest: the recovery's watch starts afresh too
+            self.following = False
+            self.recovery.restart(tick, error_m)
 
     def defer(self, ticks: int) -> None:
         """Puts both watches off by ``ticks`` (a recovery's transfer)."""
@@ -233,6 +256,10 @@ class StopRules:
             q_cmd: The command now [rad] (joints on a limit name a stall ``joint_limits``).
             transferring: Whether a recovery's transfer is under way (no stall is judged then).
         """
+        if self.following:  # a moving goal: judged once it rests
+            if error_m < self.best_error_m:
+                self.best_error_m = error_m
+            return None
         if error_m <= self._tolerance:  # the tip speed is asked only there
             np.matmul(meas.jac_pos, meas.qdot, out=self._tip_vel)
             if (
@@ -255,6 +282,10 @@ class StopRules:
         (``CAPTURE_RADIUS_M``, on the true tip): it must not leave the sphere.
         """
         watch = self.recovery
+        if self.following and error_m <= FOLLOW_M:
+            if tick >= watch.next_check:
+                watch.restart(tick, error_m)  # following: a window counts from when the tip falls behind
+            return False
         if tick == watch.next_check and not transferring and watch.stalled(error_m):
             return self.recoveries < MAX_RECOVERIES and self.best_error_m > CAPTURE_RADIUS_M
         return False

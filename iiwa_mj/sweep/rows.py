@@ -23,7 +23,7 @@ from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import ArmSpec
 from iiwa_mj.errors import IiwaMjError
 from iiwa_mj.sim.config import RunConfig
-from iiwa_mj.sim.record import RunSummary
+from iiwa_mj.sim.record import TRACKING_KEYS, RunSummary
 from iiwa_mj.sim.simulate import simulate
 from iiwa_mj.sweep.spec import PARAM_DEFAULTS, PARAMS, Run
 
@@ -35,7 +35,7 @@ INPUT_COLUMNS: tuple[str, ...] = ("arm", "goal_x", "goal_y", "goal_z", *PARAMS, 
 SUMMARY_COLUMNS: tuple[str, ...] = tuple(
     "fixture_polytope" if f.name == "fixture" else f.name
     for f in dataclasses.fields(RunSummary)
-    if f.name not in ("goal", "r", "rate_hz")
+    if f.name not in ("goal", "r", "rate_hz") and f.name not in TRACKING_KEYS
 )
 """The summary of a row: every key of ``iiwa-mj run --json`` (goal, r and rate are inputs already; the
 summary's ``fixture``, the polytope's description, is ``fixture_polytope``: ``fixture`` is the input)."""

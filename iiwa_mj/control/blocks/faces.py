@@ -25,7 +25,12 @@ _max = np.maximum.reduce
 
 
 class FixtureFaces:
-    """The fixture's face rows on where the tip is headed, ``d = (t - p) + tau Jp qdot`` (docs/controller.md).
+    """The fixture's face rows on where the tip is headed relative to the goal (docs/controller.md).
+
+    ``d = (t - p) + tau Jp qdot``; for a moving goal (velocity ``v``, its
+    step with feedforward ``w = (v + tau a) dt``) ``d = (t - p) + tau (Jp qdot
+    - v) - w``: the sphere moves with the goal, a tube, and the tip step that
+    keeps pace with the goal keeps ``d``.
 
     On approach ``u_k . (d + Jp dq) <= max(b, u_k . d)``: the tip may only
     approach. Captured (from the first tick ``d`` lies inside the polytope)
@@ -60,6 +65,8 @@ class FixtureFaces:
         self.state = OFF
         """This tick's rows: ``OFF``, ``APPROACH`` or ``CAPTURED``."""
         self.servo_lag_s = servo_lag_s
+        self.goal_motion: tuple[float, float, float] | None = None
+        """``tau v + w`` [m] (class docstring), or None for a goal at rest."""
         self._G_pos = tip_jacobian
         self._inv_f = scaling.inv_f
         self._fix_upper = face_upper
@@ -100,6 +107,9 @@ class FixtureFaces:
         vx, vy, vz = jac_pos.dot(qdot, out=ahead).tolist()
         tau = self.servo_lag_s
         dx, dy, dz = ex + tau * vx, ey + tau * vy, ez + tau * vz
+        motion = self.goal_motion
+        if motion is not None:
+            dx, dy, dz = dx - motion[0], dy - motion[1], dz - motion[2]
         inv_f = self._inv_f
         self._ahead_f = (dx * inv_f, dy * inv_f, dz * inv_f)
         self._bounds_fresh = False

@@ -1,4 +1,10 @@
-"""Stage 1's tip step: the rows ``Jp S z / f - y = 0`` and the position term ``c_y = g' (t - p) / f``."""
+"""Stage 1's tip step: the rows ``Jp S z / f - y = 0`` and the position term ``c_y = (g' (t - p) - w) / f``.
+
+``w = (v + tau a) dt`` is the feedforward of a moving goal (its velocity ``v``
+and acceleration ``a``, the servos' lag ``tau``): the step the goal takes
+this tick, led by the lag. A fixed goal has none, and its term is the same
+floating-point number as before there was one.
+"""
 
 from __future__ import annotations
 
@@ -44,9 +50,11 @@ class TipStep:
         self._inv_f = scaling.inv_f
         self.gain = gain
         self._max_step = max_step_m
+        self.feedforward: tuple[float, float, float] | None = None
+        """``w / f`` (module docstring), or None for a goal at rest."""
 
     def fill(self, jac_pos: np.ndarray, tip: np.ndarray, goal: np.ndarray) -> tuple[float, float, float]:
-        """Writes ``Jp S / f`` and ``c_y`` for this tick; returns the tip error ``t - p`` [m] as floats.
+        """Writes ``Jp S / f`` and ``c_y`` (with the feedforward) for this tick; returns ``t - p`` [m] as floats.
 
         Args:
             jac_pos: ``Jp`` [m/rad], (3, n).
@@ -61,10 +69,15 @@ class TipStep:
         gain = self.gain
         step = gain * _sqrt(ex * ex + ey * ey + ez * ez)
         factor = (gain if step <= self._max_step else gain * self._max_step / step) * self._inv_f
-        c, iy = self._c, self._iy
-        c[iy] = ex * factor
-        c[iy + 1] = ey * factor
-        c[iy + 2] = ez * factor
+        c, iy, ff = self._c, self._iy, self.feedforward
+        if ff is None:
+            c[iy] = ex * factor
+            c[iy + 1] = ey * factor
+            c[iy + 2] = ez * factor
+        else:
+            c[iy] = ex * factor - ff[0]
+            c[iy + 1] = ey * factor - ff[1]
+            c[iy + 2] = ez * factor - ff[2]
         return ex, ey, ez
 
     def step(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
