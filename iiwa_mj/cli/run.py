@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from iiwa_mj.cli.goal_options import add_goal_options, trajectory_spec
 from iiwa_mj.cli.options import (
     RUN_FILES,
     Subparsers,
@@ -21,13 +22,19 @@ from iiwa_mj.cli.output import fmt_mm, json_ready
 from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.config import Push, RunConfig
 from iiwa_mj.sim.record import RunSummary, save_run
-from iiwa_mj.sim.simulate import simulate
+from iiwa_mj.sim.simulate import simulate, start_on_trajectory
 
 
 def add_parser(sub: Subparsers) -> None:
     """Adds the command to the subcommands ``sub``."""
-    run = sub.add_parser("run", help="run one goal", description="Run the controller to one goal and summarise it.")
-    run.add_argument("--goal", type=float, nargs=3, required=True, metavar=("X", "Y", "Z"), help="tip goal [m]")
+    run = sub.add_parser(
+        "run",
+        help="run one goal, fixed or moving",
+        description="Run the controller to one goal, or along a trajectory (--waypoints, --path), and summarise "
+        "it. A trajectory's run starts with the tip at rest on its first point (unless --q0 is given) and lasts "
+        "to its end and the settling on it, at most --max-time after the end.",
+    )
+    add_goal_options(run)
     run.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
     _add_pose_options(run)
     run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
@@ -55,7 +62,8 @@ def _add_pose_options(run: argparse.ArgumentParser) -> None:
         metavar="Q",
         default=None,
         help="start pose [rad], one per arm joint (default: the report's q0 on the iiwa; a profile's q0; "
-        "else the model's first keyframe, else its qpos0)",
+        "else the model's first keyframe, else its qpos0; with a trajectory, a pose with the tip on its first "
+        "point)",
     )
     run.add_argument(
         "--q-lower",
@@ -111,8 +119,11 @@ def execute(args: argparse.Namespace) -> int:
     if args.push is not None:
         fx, fy, fz, t0, duration = args.push
         push = Push(force=(fx, fy, fz), start_s=t0, duration_s=duration)
+    trajectory = trajectory_spec(args)
     config = RunConfig(
-        goal=tuple(args.goal),
+        goal=None if args.goal is None else tuple(args.goal),
+        trajectory=trajectory,
+        track_from_s=args.track_from,
         r=args.r,
         arm=arm,
         tip_offset=None if args.tip is None else tuple(args.tip),
@@ -127,6 +138,8 @@ def execute(args: argparse.Namespace) -> int:
         **controller_overrides(args),
     )
     check_out_dir(args.out, overwrite=args.overwrite, holds=RUN_FILES, what="a run")
+    if trajectory is not None and args.q0 is None:
+        config = start_on_trajectory(config)
     result = simulate(config)
     if args.out is not None:
         save_run(args.out, result.record, result.summary, config.to_dict())
@@ -172,9 +185,30 @@ def _print_summary(summary: RunSummary) -> None:
         )
     if summary.best_error_m < summary.final_error_m:
         rows.insert(4, ("best error", f"{fmt_mm(summary.best_error_m)} mm"))
+    rows.extend(_tracking_rows(summary))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
+
+
+def _tracking_rows(summary: RunSummary) -> list[tuple[str, str]]:
+    """The tracking figures of a goal that moved (none for a fixed goal)."""
+    if summary.tracking_ticks is None:
+        return []
+    if not summary.tracking_ticks:
+        return [("tracking", "no tick of the moving goal after --track-from")]
+    rows = [
+        (
+            "tracking error",
+            f"RMS {fmt_mm(summary.tracking_rms_m, 3)} mm, p95 {fmt_mm(summary.tracking_p95_m, 3)} mm, "
+            f"max {fmt_mm(summary.tracking_max_m, 3)} mm over {summary.tracking_ticks} ticks",
+        ),
+        ("tracking lag", f"{1e3 * (summary.tracking_lag_s or 0.0):.2f} ms"),
+        ("outside the 3 mm tube", f"{summary.tracking_outside_ticks} ticks after capture"),
+    ]
+    if summary.time_scale_min is not None:
+        rows.append(("time scale", f"min {summary.time_scale_min:.3f}, delay {summary.time_delay_s or 0.0:.3f} s"))
+    return rows
 
 
 def _fixture_text(fixture: Mapping[str, Any] | None) -> str:

@@ -60,6 +60,36 @@ class RunResult:
     summary: RunSummary
 
 
+def start_on_trajectory(config: RunConfig, arm: ArmModel | None = None) -> RunConfig:
+    """``config`` with its start pose moved so that the tip rests on its trajectory's first point.
+
+    The pose is the recovery's goal-pose search's (:class:`~iiwa_mj.control.recovery.GoalPoses`):
+    within ``POSE_TOLERANCE_M`` (0.1 mm) of the point, clear of the floor, the one reached
+    soonest from ``config``'s own start.
+
+    Args:
+        config: A run with a trajectory.
+        arm: Its arm, loaded with its tip offset; loaded here if None.
+
+    Raises:
+        InvalidInputError: If ``config`` has no trajectory (field 'trajectory') or no pose
+            puts the tip on its first point (field 'q0').
+    """
+    from iiwa_mj.control.recovery import GoalPoses  # the search is set-up work, not every run's
+
+    if config.trajectory is None:
+        raise InvalidInputError("trajectory", "none; accepted: a run with a trajectory to start on")
+    arm = config.arm_limits(config.load_arm() if arm is None else arm)
+    pose = GoalPoses(arm).search(np.asarray(config.goal), np.asarray(config.q0))
+    if pose is None:
+        raise InvalidInputError(
+            "q0",
+            f"no pose found with the tip on the trajectory's first point {list(config.goal)}; "
+            "accepted: a first point the arm reaches, or a start pose given",
+        )
+    return dataclasses.replace(config, q0=tuple(float(x) for x in pose.q))
+
+
 def simulate(
     config: RunConfig,
     arm: ArmModel | None = None,

@@ -1,0 +1,120 @@
+"""The goal of ``iiwa-mj run``: a fixed point, waypoints from a CSV file, or a named path, and their options."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from iiwa_mj.sim.config import DEFAULT_TRACK_FROM_S
+from iiwa_mj.sim.trajectory import (
+    DEFAULT_PATH_AXIS,
+    DEFAULT_PATH_CENTER,
+    DEFAULT_PATH_NORMAL,
+    DEFAULT_PATH_SIZE_M,
+    DEFAULT_PATH_SPEED,
+    DEFAULT_RAMP_S,
+    PATH_NAMES,
+    TrajectorySpec,
+)
+
+
+def _numbers(values: tuple[float, ...]) -> str:
+    return " ".join(f"{v:g}" for v in values)
+
+
+def add_goal_options(parser: argparse.ArgumentParser) -> None:
+    """Adds ``--goal`` | ``--waypoints`` | ``--path`` (one required) and the path's and tracking's options."""
+    goal = parser.add_mutually_exclusive_group(required=True)
+    goal.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"), help="a fixed tip goal [m]")
+    goal.add_argument(
+        "--waypoints",
+        type=Path,
+        metavar="FILE.csv",
+        help="a goal that moves through waypoints: a CSV file with the header t,x,y,z (seconds from the run's "
+        "start, metres in the world), optionally vx,vy,vz [m/s]; times strictly increasing, at least 2 rows. "
+        "Interpolated C2, at rest at its ends unless velocities are given",
+    )
+    goal.add_argument(
+        "--path",
+        choices=PATH_NAMES,
+        help="a goal that moves along a named path: circle (radius --path-size), eight (a figure-eight "
+        "--path-size wide each side) or line (--path-size each side of the centre), at --path-speed, from and "
+        "to rest over --path-ramp",
+    )
+    path = parser.add_argument_group("named paths (--path)")
+    path.add_argument(
+        "--path-center",
+        type=float,
+        nargs=3,
+        default=DEFAULT_PATH_CENTER,
+        metavar=("X", "Y", "Z"),
+        help=f"the path's centre [m] (default {_numbers(DEFAULT_PATH_CENTER)})",
+    )
+    path.add_argument(
+        "--path-size",
+        type=float,
+        default=DEFAULT_PATH_SIZE_M,
+        metavar="M",
+        help=f"the circle's radius, the eight's and the line's half width [m] (default {DEFAULT_PATH_SIZE_M:g})",
+    )
+    path.add_argument(
+        "--path-speed",
+        type=float,
+        default=DEFAULT_PATH_SPEED,
+        metavar="V",
+        help=f"speed along the path [m/s], the eight's mean (default {DEFAULT_PATH_SPEED:g}); a path too fast "
+        "for the joint speed limits has its clock slowed",
+    )
+    path.add_argument("--path-laps", type=int, default=1, metavar="N", help="times round a circle or eight (default 1)")
+    path.add_argument(
+        "--path-normal",
+        type=float,
+        nargs=3,
+        default=DEFAULT_PATH_NORMAL,
+        metavar=("NX", "NY", "NZ"),
+        help=f"the circle's and the eight's plane normal (default {_numbers(DEFAULT_PATH_NORMAL)}: plane x = const)",
+    )
+    path.add_argument(
+        "--path-axis",
+        type=float,
+        nargs=3,
+        default=DEFAULT_PATH_AXIS,
+        metavar=("AX", "AY", "AZ"),
+        help=f"the line's direction (default {_numbers(DEFAULT_PATH_AXIS)})",
+    )
+    path.add_argument(
+        "--path-ramp",
+        type=float,
+        default=DEFAULT_RAMP_S,
+        metavar="S",
+        help=f"time to reach the path's speed from rest, and to stop [s] (default {DEFAULT_RAMP_S:g})",
+    )
+    parser.add_argument(
+        "--track-from",
+        type=float,
+        default=DEFAULT_TRACK_FROM_S,
+        metavar="S",
+        help=f"a moving goal's tracking figures count from this time [s] (default {DEFAULT_TRACK_FROM_S:g})",
+    )
+
+
+def trajectory_spec(args: argparse.Namespace) -> TrajectorySpec | None:
+    """The trajectory of ``--waypoints`` or ``--path``, or None for ``--goal``.
+
+    Raises:
+        InvalidInputError: Naming the file, its line and column, or the path option that is wrong.
+    """
+    if args.waypoints is not None:
+        return TrajectorySpec.from_file(args.waypoints)
+    if args.path is not None:
+        return TrajectorySpec.named(
+            args.path,
+            center=tuple(args.path_center),
+            size=args.path_size,
+            speed=args.path_speed,
+            laps=args.path_laps,
+            normal=tuple(args.path_normal),
+            axis=tuple(args.path_axis),
+            ramp_s=args.path_ramp,
+        )
+    return None
