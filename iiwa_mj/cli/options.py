@@ -103,6 +103,17 @@ FIELD_FLAGS: dict[str, str] = {
     "address": "--address",
     "arms": "--arm",
     "sweep_dir": "DIR",
+    "waypoints": "--waypoints",
+    "trajectory": "--waypoints",
+    "path": "--path",
+    "path_center": "--path-center",
+    "path_size": "--path-size",
+    "path_speed": "--path-speed",
+    "path_laps": "--path-laps",
+    "path_normal": "--path-normal",
+    "path_axis": "--path-axis",
+    "path_ramp": "--path-ramp",
+    "track_from_s": "--track-from",
 }
 """The library's field names (``InvalidInputError.field``) as the flags a user typed."""
 

@@ -109,7 +109,8 @@ class GoalPoses:
         self.searches = 0
         """Searches run."""
 
-    def _tip(self, q: np.ndarray) -> np.ndarray:
+    def tip(self, q: np.ndarray) -> np.ndarray:
+        """The tip [m] at the pose ``q`` [rad] (kinematics only; a view of the search's own data)."""
         data, arm = self._data, self._arm
         data.qpos[arm.qpos_adr] = q
         mujoco.mj_kinematics(self._model, data)
@@ -123,7 +124,7 @@ class GoalPoses:
         q = np.clip(q, lower, upper)
         error = math.inf
         for _ in range(POSE_ITERATIONS):
-            e = goal - self._tip(q)
+            e = goal - self.tip(q)
             error = float(np.linalg.norm(e))
             if error <= POSE_TOLERANCE_M:
                 break

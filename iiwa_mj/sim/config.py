@@ -252,6 +252,8 @@ class RunConfig:
         else:
             self._set("tip_offset", tuple(float(x) for x in check_tip_offset(self.tip_offset)))
         farthest = limits.farthest_goal_m(self.tip_offset)
+        if trajectory is not None:  # its own points first: the goal is one of them
+            self._check_trajectory(trajectory, limits, farthest)
         distance = math.dist(self.goal, limits.shoulder)  # scaled: no overflow for huge goals
         if not distance <= farthest:  # also catches a distance that overflows to inf
             raise InvalidInputError(
@@ -260,8 +262,6 @@ class RunConfig:
                 f"reach; accepted: 3 finite numbers [m] within {farthest:.4g} m of the shoulder "
                 f"{[round(x, 4) for x in limits.shoulder]} (a goal merely out of reach runs and ends 'unreachable')",
             )
-        if trajectory is not None:
-            self._check_trajectory(trajectory, limits, farthest)
         # The run's start: its own q0, or the arm's (a model file's keyframe is checked nowhere before).
         n = len(limits.joint_names)
         self._set("q0", finite_tuple(limits.q_start if self.q0 is None else self.q0, "q0", n, "rad"))

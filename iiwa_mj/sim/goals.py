@@ -199,11 +199,15 @@ class MotionFilter:
 
         e = y - p,   p' = v + 3 w e,   v' = a + 3 w^2 e,   a' = w^3 e
 
-    whose error obeys ``(s + w)^3 e = y'''``: its three poles sit at ``-w``
-    (critically damped, no overshoot), and it follows a goal of constant
-    acceleration with no error in ``p``, ``v`` or ``a`` once it has settled
-    (about ``7 / w``). Stepped at each new sample with its time step
-    (explicit Euler, stable for ``w dt`` well under 1).
+    whose error obeys ``(s + w)^3 e = s^3 y``: its three poles sit at ``-w``,
+    and once it has settled (about ``10 / w``) it follows a goal of constant
+    acceleration with no error in ``p``, ``v`` or ``a``. The price of
+    following accelerations: a step's estimate overshoots, by ``e^-2``
+    (13.5 %) at ``w t = 2``, its error being ``(1 - 2wt + (wt)^2 / 2) e^-wt``.
+    Stepped at each new sample as an alpha-beta-gamma filter: the state is
+    carried ``dt`` ahead at constant acceleration, then corrected by the
+    error to the sample with the gains ``3 w dt``, ``3 w^2 dt`` and
+    ``w^3 dt`` (exact for constant acceleration, so no lag of a tick).
 
     Args:
         position: The first position [m], (3,): the state starts there, at rest.
@@ -229,12 +233,14 @@ class MotionFilter:
         h = min(dt, 0.5 / w)  # a long gap is taken in steps the filter is stable at
         steps = max(1, int(math.ceil(dt / h)))
         h = dt / steps
-        e = self._e
+        p, v, a, e = self.position, self.velocity, self.acceleration, self._e
         for _ in range(steps):
-            np.subtract(measured, self.position, out=e)
-            self.position += h * (self.velocity + 3.0 * w * e)
-            self.velocity += h * (self.acceleration + 3.0 * w * w * e)
-            self.acceleration += (h * w * w * w) * e
+            p += h * v + (0.5 * h * h) * a  # carried ahead at constant acceleration
+            v += h * a
+            np.subtract(measured, p, out=e)
+            p += (3.0 * w * h) * e
+            v += (3.0 * w * w * h) * e
+            a += (w * w * w * h) * e
 
 
 class MocapGoal(GoalSource):

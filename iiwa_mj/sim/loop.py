@@ -170,6 +170,8 @@ class ClosedLoop:
         if arm.keyframe is not None:
             mujoco.mj_resetDataKeyframe(self.model, data, arm.keyframe)
         data.ctrl[arm.ctrl_adr] = holding_command(arm, data, self.q0)
+        if arm.goal_mocap_id >= 0:  # where a source that follows the marker starts
+            data.mocap_pos[arm.goal_mocap_id] = self.config.goal
         self.goal.start(self.model, data)
         if arm.goal_mocap_id >= 0:
             data.mocap_pos[arm.goal_mocap_id] = self.goal.position

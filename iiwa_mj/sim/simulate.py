@@ -63,9 +63,10 @@ class RunResult:
 def start_on_trajectory(config: RunConfig, arm: ArmModel | None = None) -> RunConfig:
     """``config`` with its start pose moved so that the tip rests on its trajectory's first point.
 
-    The pose is the recovery's goal-pose search's (:class:`~iiwa_mj.control.recovery.GoalPoses`):
-    within ``POSE_TOLERANCE_M`` (0.1 mm) of the point, clear of the floor, the one reached
-    soonest from ``config``'s own start.
+    The pose is ``config``'s own start if its tip is within ``POSE_TOLERANCE_M`` (0.1 mm) of
+    the point, else the recovery's goal-pose search's (:class:`~iiwa_mj.control.recovery.GoalPoses`):
+    within that tolerance of the point, clear of the floor, the one reached soonest from
+    ``config``'s own start.
 
     Args:
         config: A run with a trajectory.
@@ -75,12 +76,15 @@ def start_on_trajectory(config: RunConfig, arm: ArmModel | None = None) -> RunCo
         InvalidInputError: If ``config`` has no trajectory (field 'trajectory') or no pose
             puts the tip on its first point (field 'q0').
     """
-    from iiwa_mj.control.recovery import GoalPoses  # the search is set-up work, not every run's
+    from iiwa_mj.control.recovery import POSE_TOLERANCE_M, GoalPoses  # set-up work, not every run's
 
     if config.trajectory is None:
         raise InvalidInputError("trajectory", "none; accepted: a run with a trajectory to start on")
     arm = config.arm_limits(config.load_arm() if arm is None else arm)
-    pose = GoalPoses(arm).search(np.asarray(config.goal), np.asarray(config.q0))
+    poses = GoalPoses(arm)
+    if np.linalg.norm(poses.tip(np.asarray(config.q0)) - config.goal) <= POSE_TOLERANCE_M:
+        return config  # its own start is on the point already
+    pose = poses.search(np.asarray(config.goal), np.asarray(config.q0))
     if pose is None:
         raise InvalidInputError(
             "q0",

@@ -11,7 +11,8 @@ unless the loop slows it (:class:`~iiwa_mj.sim.goals.TrajectoryGoal`).
   velocity and acceleration continuous). Without velocities the
   velocities and accelerations at the waypoints are those of the cubic
   spline through them at rest at its ends, the accelerations at the two ends
-  set to 0: the goal starts and stops at rest, smoothly. With velocities,
+  set to 0: the goal starts and stops at rest, smoothly; a point repeated at
+  two times is a pause (velocity and acceleration 0 at both). With velocities,
   the accelerations at the waypoints are the centred differences of the
   velocities (0 at the ends); a last velocity that is not 0 stops short.
 - **Named paths** (:data:`PATH_NAMES`): a curve ``r(u)`` run at a speed
@@ -190,6 +191,11 @@ def waypoint_trajectory(
         spline = CubicSpline(t, p, bc_type="clamped")
         vel, acc = spline(t, 1), spline(t, 2)
         acc[0] = acc[-1] = 0.0
+        # A point repeated at two times is a pause: the goal rests there in between.
+        still = np.flatnonzero(np.all(p[1:] == p[:-1], axis=1))
+        for i in (*still, *(still + 1)):
+            vel[i] = 0.0
+            acc[i] = 0.0
     else:
         vel = np.asarray(velocities, dtype=float)
         if vel.shape != p.shape or not np.all(np.isfinite(vel)):
