@@ -25,8 +25,9 @@ floor). OSQP's own timers (``info.update_time`` and ``info.solve_time``) say
 how much of the floor is the solver itself.
 
 The phases are read by :class:`~iiwa_mj.bench.timer.TickTimer`, the task is
-:mod:`iiwa_mj.bench.task`'s, the text is :mod:`iiwa_mj.bench.report`'s. See
-docs/benchmark.md.
+:mod:`iiwa_mj.bench.task`'s, the text is :mod:`iiwa_mj.bench.report`'s. After
+every timing, :mod:`iiwa_mj.bench.paths` tracks named paths (ours, and mink
+through the same servos). See docs/benchmark.md.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from iiwa_mj.arm.loader import load_arm
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.bench.environment import environment
+from iiwa_mj.bench.paths import path_table
 from iiwa_mj.bench.peer_mink import PEER_SOLVERS, MinkPeer, StretchTimer
 from iiwa_mj.bench.result import BenchJson, BenchResult, PeerResult, Percentiles, SettingsJson
 from iiwa_mj.bench.task import (
@@ -195,6 +197,7 @@ def run_benchmark(
     progress: ProgressFn | None = None,
     arm: ArmSpec = BUILTIN_ARM,
     collisions: bool = True,
+    paths: bool = True,
 ) -> BenchJson:
     """The whole benchmark as one JSON-ready object.
 
@@ -211,12 +214,15 @@ def run_benchmark(
         fixture_grid: The fixture's grid.
         peer: 'mink' to time mink's solve_ik on the same task, or None.
         tracking: Also run the four scenarios (:func:`~iiwa_mj.bench.tracking.tracking_runs`) at each rate.
+        paths: With ``tracking``, also the path table at the first rate
+            (:func:`~iiwa_mj.bench.paths.path_table`: ours, and mink beside it with
+            ``peer``), after every timing; the built-in iiwa 14 only (its paths are placed for it).
         progress: Called with a line of text as each part finishes.
         arm: The arm; the built-in iiwa 14 by default.
         collisions: With the collision rows (on by default, as in a run): each
             rate is then also timed without them, just after (but the rate a
             peer is timed beside), and the mink peer gets
-            ``CollisionAvoidanceLimit`` on the same pairs.
+            ``CollisionAvoidanceLimit`` on the same pairs (in the path table too).
 
     Returns:
         The benchmark record.
@@ -259,7 +265,15 @@ def run_benchmark(
         goals=[list(g) for g in bench_goals(arm_model)],
         osqp={**OSQP_SETTINGS, "direct_calls": results[0].osqp_direct},
     )
-    return _document(settings, results, peers)
+    out = _document(settings, results, peers)
+    if tracking and paths:
+        if arm_model.spec.builtin:
+            out["paths"] = path_table(
+                arm_model, rates[0], fixture, fixture_grid, collisions, peer=peer is not None, progress=report
+            )
+        else:
+            report("path table skipped: its paths are placed for the built-in iiwa 14")
+    return out
 
 
 def _check_inputs(

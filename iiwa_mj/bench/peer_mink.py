@@ -57,6 +57,15 @@ MATCHED_SOLVER_SETTINGS: dict[str, dict[str, object]] = {
 }
 """Backend settings that ask of mink's QP the accuracy our OSQP is held to."""
 
+LIMIT_TOLERANCE_RAD: dict[str, float] = {
+    # OSQP stops once the primal residual is below eps_abs + eps_rel max(|G dq|, |h|),
+    # both norms under 1 rad for a tick's step.
+    "osqp": float(MATCHED_SOLVER_SETTINGS["osqp"]["eps_abs"]) + float(MATCHED_SOLVER_SETTINGS["osqp"]["eps_rel"]),  # type: ignore[arg-type]
+    # DAQP meets its active bounds exactly and the others to its primal_tol.
+    "daqp": 1e-6,
+}
+"""How far past a bound each backend's answer may lie at :data:`MATCHED_SOLVER_SETTINGS` [rad]."""
+
 
 class PeerUnavailableError(IiwaMjError):
     """mink, qpsolvers or the QP backend a peer needs is not installed."""

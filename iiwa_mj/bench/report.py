@@ -1,4 +1,4 @@
-"""The benchmark as text: per rate its phases and tick against floor, the tracking table, the peers, and ratios.
+"""The benchmark as text: per rate its phases and tick against floor, the tracking table, the peers, the paths, ratios.
 
 Both functions read the JSON document (:class:`~iiwa_mj.bench.result.BenchJson`)
 rather than the in-memory results, so that a result saved by ``iiwa-mj bench
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from iiwa_mj.bench.paths import PathFiguresJson, PathsJson
 from iiwa_mj.bench.result import BenchJson, PercentilesJson, RateJson, SettingsJson
 from iiwa_mj.bench.task import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S
 from iiwa_mj.bench.timer import TICK_PHASES
@@ -45,6 +46,9 @@ def format_report(result: BenchJson) -> str:
     if "peers" in result:
         lines.append("")
         lines.extend(_peer_lines(result))
+    if "paths" in result:
+        lines.append("")
+        lines.extend(path_lines(result["paths"]))
     return "\n".join(lines)
 
 
@@ -128,6 +132,53 @@ def _peer_lines(result: BenchJson) -> list[str]:
             + f"   {result['peer_ratio_p50'][name]:.1f}x ours at p50"
             + (f", {p['failures']} failed" if p["failures"] else "")
         )
+    return lines
+
+
+def _side(figures: PathFiguresJson) -> str:
+    """RMS, p95 and max [mm] and lag [ms] of one side of a path row."""
+    return (
+        f"{1e3 * figures['rms_m']:>8.3f} {1e3 * figures['p95_m']:>7.3f} {1e3 * figures['max_m']:>7.3f}"
+        f" {1e3 * figures['lag_s']:>7.1f}"
+    )
+
+
+def path_lines(paths: PathsJson) -> list[str]:
+    """The path table: per path and speed our RMS, p95, max and lag, our clock's slowest rate, mink's, the ratio.
+
+    Under it one line on the limits kept and one on what the mink row is (or that ours ran alone).
+    """
+    peer = paths["peer"]
+    lines = [
+        f"path tracking at {paths['rate_hz']} Hz, r = 0, collision rows {'on' if paths['collisions'] else 'off'}: "
+        f"the tip from rest on the path's first point, its distance to the goal from {paths['track_from_s']:g} s "
+        "to the path's end",
+        "path    speed [m/s]   ours: RMS     p95     max [mm]  lag [ms]  clock min"
+        + ("   mink: RMS     p95     max [mm]  lag [ms]  mink / ours" if peer else ""),
+    ]
+    violations, failures = [0, 0], [0, 0]
+    for row in paths["rows"]:
+        line = f"{row['path']:<7} {row['speed_m_s']:>11.2f}   {_side(row['ours'])}  {row['time_scale_min']:>9.2f}"
+        violations[0] += row["ours"]["limit_violations"]
+        failures[0] += row["ours"]["failures"]
+        mink = row["mink"]
+        if mink is not None:
+            line += f"   {_side(mink)}  {row['mink_over_ours']:>11.1f}"
+            violations[1] += mink["limit_violations"]
+            failures[1] += mink["failures"]
+        lines.append(line)
+    kept = f"limit violations: ours {violations[0]}" + (f", mink {violations[1]}" if peer else "")
+    kept += f"; ticks held: ours {failures[0]}" + (f", mink unsolved {failures[1]}" if peer else "")
+    kept += "; clock min < 1: our goal's clock slowed to fit the speed limits" + (" (mink's never is)" if peer else "")
+    lines.append(kept)
+    if peer:
+        lines.append(
+            f"mink: {peer}'s solve_ik toward the goal through the same position servos, data.ctrl = configuration.q "
+            "+ a static gravity offset (its actuator example's law): mink's best physical use here, which trails "
+            "the goal by the servos' lag; ours leads the tip by the goal's motion (v + tau a)"
+        )
+    else:
+        lines.append("ours alone (with --peer mink, mink on the same paths through the same servos beside it)")
     return lines
 
 

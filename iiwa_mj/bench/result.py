@@ -13,6 +13,7 @@ from typing import NotRequired, TypedDict
 
 import numpy as np
 
+from iiwa_mj.bench.paths import PathsJson
 from iiwa_mj.bench.tracking import Tracking
 
 
@@ -188,7 +189,8 @@ class BenchJson(TypedDict):
 
     The top-level timing keys are those of the first rate; ``rates`` holds
     every rate's. ``peers``, ``peer_ratio_p50`` and ``peer_baseline_us``
-    (our tick plus forward kinematics [us]) are there with a peer only.
+    (our tick plus forward kinematics [us]) are there with a peer only;
+    ``paths`` (:func:`~iiwa_mj.bench.paths.path_table`) where the path table ran.
     """
 
     tick_us: PercentilesJson
@@ -205,3 +207,4 @@ class BenchJson(TypedDict):
     peers: NotRequired[dict[str, PeerJson]]
     peer_ratio_p50: NotRequired[dict[str, float]]
     peer_baseline_us: NotRequired[float]
+    paths: NotRequired[PathsJson]

@@ -1,4 +1,4 @@
-"""``iiwa-mj bench``: the control tick timed phase by phase against its floor, with mink beside it on request."""
+"""``iiwa-mj bench``: the tick timed phase by phase against its floor, the path table, mink beside on request."""
 
 from __future__ import annotations
 
@@ -23,7 +23,9 @@ def add_parser(sub: Subparsers) -> None:
         "bench",
         help="time the control tick phase by phase",
         description="Drive the arm between the close and far goals, time every phase of every tick after a "
-        "warm-up, compare the tick with its floor (mj_jacSite + OSQP alone) and, with --peer, with mink.",
+        "warm-up, compare the tick with its floor (mj_jacSite + OSQP alone) and, with --peer, with mink; then "
+        "track the circle and the figure-eight at 0.05 to 0.4 m/s (with --peer, mink on the same paths through "
+        "the same position servos beside ours).",
     )
     bench.add_argument(
         "--rate",
@@ -54,7 +56,15 @@ def add_parser(sub: Subparsers) -> None:
     add_fixture_grid(bench)
     bench.add_argument("--peer", choices=["mink"], default=None, help="also time mink's solve_ik (osqp, daqp)")
     bench.add_argument(
-        "--no-tracking", action="store_true", help="skip running the four scenarios at each rate (timing only)"
+        "--no-tracking",
+        action="store_true",
+        help="skip running the four scenarios at each rate and the path table (timing only)",
+    )
+    bench.add_argument(
+        "--no-paths",
+        action="store_true",
+        help="skip the path table: the circle and the figure-eight at 0.05 to 0.4 m/s at the first rate, our RMS "
+        "tracking error (with --peer mink, mink's through the same servos beside it); some 3 s, 6.5 s with mink",
     )
     bench.add_argument(
         "--collisions",
@@ -92,6 +102,7 @@ def execute(args: argparse.Namespace) -> int:
         fixture_grid=tuple(args.fixture_grid),
         peer=args.peer,
         tracking=not args.no_tracking,
+        paths=not args.no_paths,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
         collisions=args.collisions,
     )

@@ -53,7 +53,7 @@ def test_run_benchmark_json_has_the_documented_keys(tmp_path) -> None:
 
 def test_tracking_sweep_reports_the_scenarios(arm: ArmModel) -> None:
     """With tracking on, each rate reports four converged scenarios and no limit violation."""
-    result = run_benchmark([1000], ticks=20, warmup=5, tracking=True)
+    result = run_benchmark([1000], ticks=20, warmup=5, tracking=True, paths=False)
     tracking = result["rates"][0]["tracking"]
     assert tracking["converged"] == 4
     assert tracking["limit_violations"] == 0 and tracking["capture_violations"] == 0
