@@ -1,4 +1,4 @@
-"""``iiwa-mj demo``: the four scenarios run and each one's media written (GIFs, stills and plots)."""
+"""``iiwa-mj demo``: the four scenarios and a figure-eight tracked, each one's run and media written."""
 
 from __future__ import annotations
 
@@ -17,17 +17,17 @@ from iiwa_mj.cli.options import (
 from iiwa_mj.cli.output import ProgressBar
 from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.config import DEFAULT_RATE_HZ, RunConfig
-from iiwa_mj.sim.scenarios import SCENARIOS
-from iiwa_mj.view.media import MEDIA_FILES, write_demo
+from iiwa_mj.view.media import MEDIA_FILES, demo_folders, write_demo
 
 
 def add_parser(sub: Subparsers) -> None:
     """Adds the command to the subcommands ``sub``."""
     demo = sub.add_parser(
         "demo",
-        help="run the four scenarios and write their media",
-        description="Run A-close, A-far, B-close and B-far and write each one's run, GIFs, stills and plots "
-        "under DIR/<name>/ (off-screen: EGL, else OSMesa).",
+        help="run the four scenarios and a figure-eight tracked, and write their media",
+        description="Run A-close, A-far, B-close and B-far, and track a figure-eight (eight: 0.1 m each side of "
+        "(0.5, 0, 0.5) in the plane x = 0.5, at 0.1 m/s, the tip starting on it), and write each one's run, GIFs, "
+        "stills and plots under DIR/<name>/ (off-screen: EGL, else OSMesa).",
     )
     demo.add_argument("--out", type=Path, default=Path("media"), metavar="DIR", help="output folder (default media)")
     add_overwrite(demo, "runs and media")
@@ -47,7 +47,7 @@ def execute(args: argparse.Namespace) -> int:
         args.out,
         overwrite=args.overwrite,
         holds=(*RUN_FILES, *MEDIA_FILES),
-        subfolders=[s.name for s in SCENARIOS],
+        subfolders=demo_folders(),
         what="a run or its media",
     )
     results = write_demo(args.out, rate_hz=args.rate, options=options, progress=ProgressBar(), arm=arm)

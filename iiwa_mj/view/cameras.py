@@ -52,11 +52,11 @@ def close_up_camera(
 ) -> mujoco.MjvCamera:
     """A free camera on the tip's path, near enough that its ellipsoid is large in the frame.
 
-    It looks at the centre of the box around the tip path and the goal, from
-    outside the arm (from beyond the path, seen from the base, turned 40 deg),
-    so the links are behind the tip rather than in front of it, 25 deg from
-    above, and from a distance at which the box, grown by the largest drawn
-    ellipsoid, fits.
+    It looks at the centre of the box around the tip path and the goal (every
+    tick's, for a goal that moved), from outside the arm (from beyond the
+    path, seen from the base, turned 40 deg), so the links are behind the tip
+    rather than in front of it, 25 deg from above, and from a distance at
+    which the box, grown by the largest drawn ellipsoid, fits.
 
     Args:
         record: The run.
@@ -68,7 +68,7 @@ def close_up_camera(
     Returns:
         The camera, for :meth:`~iiwa_mj.view.renderer.RunRenderer.update_scene`.
     """
-    points = np.vstack([record.tip, record.final_tip, record.goal])
+    points = np.vstack([record.tip, record.final_tip, record.goal_pos, record.goal])
     lo, hi = points.min(axis=0), points.max(axis=0)
     center = 0.5 * (lo + hi)
     metrics = metrics if metrics is not None else run_metrics(record)
@@ -95,7 +95,7 @@ def workspace_camera(
     from the iiwa workspace view's direction (:data:`WORKSPACE_AZIMUTH_DEG`,
     :data:`WORKSPACE_ELEVATION_DEG`) at the centre of a box around the arm's
     visible geoms (every body under the arm's root, gripper included) at a
-    few poses of the run, the tip's path and the goal; and from the nearest
+    few poses of the run, the tip's path and the goal's; and from the nearest
     distance at which all of them lie within :data:`WORKSPACE_FILL` of the
     frame's edges.
 
@@ -110,7 +110,7 @@ def workspace_camera(
     """
     if arm.camera is not None:
         return arm.camera
-    points = np.vstack([_arm_geom_corners(arm, record), record.tip, record.final_tip, record.goal])
+    points = np.vstack([_arm_geom_corners(arm, record), record.tip, record.final_tip, record.goal_pos, record.goal])
     return _framing_camera(points, float(arm.model.vis.global_.fovy), aspect)
 
 

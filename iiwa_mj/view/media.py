@@ -3,8 +3,8 @@
 :func:`write_media` draws one recorded run into a folder, every file written
 under a temporary name and all renamed once every one is written;
 :func:`write_run_media` does it for a run saved by ``iiwa-mj run --out``, and
-:func:`write_demo` runs the report's scenarios and writes each one's run and
-media through one renderer.
+:func:`write_demo` runs the report's scenarios and the tracked paths of
+:data:`DEMO_PATHS` and writes each one's run and media through one renderer.
 """
 
 from __future__ import annotations
@@ -26,11 +26,12 @@ from iiwa_mj.arm.loader import load_arm, load_model
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
-from iiwa_mj.sim.config import DEFAULT_RATE_HZ
+from iiwa_mj.sim.config import DEFAULT_RATE_HZ, RunConfig
 from iiwa_mj.sim.record import RunRecord, save_run
 from iiwa_mj.sim.saved import load_run
 from iiwa_mj.sim.scenarios import SCENARIOS
-from iiwa_mj.sim.simulate import simulate
+from iiwa_mj.sim.simulate import simulate, start_on_trajectory
+from iiwa_mj.sim.trajectory import TrajectorySpec
 from iiwa_mj.view.cameras import DEFAULT_HEIGHT, DEFAULT_WIDTH, close_up_camera
 from iiwa_mj.view.gif import GifWriter, frame_states, gif_palette
 from iiwa_mj.view.gl import gl_backend, start_gl_probe
@@ -49,6 +50,37 @@ MEDIA_FILES: tuple[str, ...] = (
     "metrics.png",
 )
 """What :func:`write_media` writes, in the order it writes them."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoPath:
+    """A moving goal :func:`write_demo` tracks after the scenarios, the tip starting on its first point.
+
+    Attributes:
+        name: Its folder under the demo's.
+        trajectory: The goal's path.
+        title: Its figures' title.
+    """
+
+    name: str
+    trajectory: TrajectorySpec
+    title: str
+
+
+DEMO_PATHS: tuple[DemoPath, ...] = (
+    DemoPath(
+        "eight",
+        TrajectorySpec.named("eight", center=(0.5, 0.0, 0.5), size=0.1, speed=0.1, normal=(1.0, 0.0, 0.0)),
+        "eight at 0.1 m/s",
+    ),
+)
+"""The demo's tracked paths: a figure-eight 0.1 m wide each side of (0.5, 0, 0.5) m in the plane x = 0.5, at 0.1 m/s."""
+
+
+def demo_folders() -> tuple[str, ...]:
+    """The folders :func:`write_demo` writes under its own: the scenarios', then the tracked paths'."""
+    return (*(s.name for s in SCENARIOS), *(p.name for p in DEMO_PATHS))
+
 
 ProgressCallback = Callable[[int, int, str], None]
 """Called as ``progress(done, total, what)`` after each frame or file; ``done`` counts up to ``total``."""
@@ -163,7 +195,9 @@ def write_media(
     ``motion.gif``: the arm from its workspace camera
     (:func:`iiwa_mj.view.cameras.workspace_camera`: the iiwa scene's
     ``workspace`` camera, the model's own, or a free camera framing the run),
-    with the goal (red) and the tip's trail (green). ``ellipsoid.gif``: the same
+    with the goal (red) and the tip's trail (green), and for a goal that moved
+    the goal at each frame's tick and its path (red travelled, pale red ahead:
+    :class:`~iiwa_mj.view.renderer.RunRenderer`). ``ellipsoid.gif``: the same
     frames from a camera closer to the tip's path, with the linear
     manipulability ellipsoid drawn at the tip (see-through blue, the tip
     displacements of joint steps of norm ``options.ellipsoid_scale_rad``).
@@ -343,23 +377,27 @@ def write_demo(
     progress: ProgressCallback | None = None,
     arm: ArmSpec = BUILTIN_ARM,
 ) -> tuple[MediaResult, ...]:
-    """Runs the report's four scenarios on ``arm`` and writes each one's run and media to ``out_dir/<name>/``.
+    """Runs the report's four scenarios and the tracked paths on ``arm``; writes each one's run and media.
 
-    Each folder gets ``record.npz`` and ``summary.json`` (so ``iiwa-mj render``
-    can redraw it) and :data:`MEDIA_FILES`.
+    Each run goes to ``out_dir/<name>/`` (:func:`demo_folders`), with
+    ``record.npz`` and ``summary.json`` (so ``iiwa-mj render`` can redraw it)
+    and :data:`MEDIA_FILES`. A tracked path (:data:`DEMO_PATHS`) starts with
+    the tip on its first point (:func:`~iiwa_mj.sim.simulate.start_on_trajectory`);
+    one that no start pose of ``arm`` puts its tip on is left out, with a
+    warning logged.
 
     Args:
         out_dir: Parent folder; created if missing.
         rate_hz: Control rate of the runs [Hz].
         options: Sizes, frame rate and speed; defaults if None.
-        progress: Called as in :func:`write_media`, per scenario (``done``
+        progress: Called as in :func:`write_media`, per run (``done``
             restarts at 1 for each), with ``what`` as ``"<name>: <file>"``.
         arm: The arm driven from its own start pose, with its own tip, to
             the report's goals; the built-in iiwa 14 by default. The
             figures of another arm are titled with its name.
 
     Returns:
-        One result per scenario, in the report's order.
+        One result per scenario, in the report's order, then one per tracked path.
 
     Raises:
         GLBackendError: If no off-screen OpenGL backend works (raised before
@@ -373,20 +411,20 @@ def write_demo(
     results: list[MediaResult] = []
     renderer: RunRenderer | None = None
     try:
-        for s in SCENARIOS:
-            result = simulate(s.config(rate_hz=rate_hz, arm=arm), loaded)
+        for name, config, title in _demo_runs(rate_hz, arm, loaded):
+            result = simulate(config, loaded)
             record = result.record
-            if record is None:  # a scenario keeps every tick
-                raise IiwaMjError(f"scenario {s.name} kept no record to draw")
-            folder = out_dir / s.name
+            if record is None:  # a demo run keeps every tick
+                raise IiwaMjError(f"demo run {name} kept no record to draw")
+            folder = out_dir / name
             save_run(folder, record, result.summary, result.config.to_dict())
 
-            def named(done: int, total: int, what: str, name: str = s.name) -> None:
+            def named(done: int, total: int, what: str, name: str = name) -> None:
                 if progress is not None:
                     progress(done, total, f"{name}: {what}")
 
             metrics = run_metrics(record)  # once, for the renderer and the figures
-            if renderer is None:  # one GL context for the four runs
+            if renderer is None:  # one GL context for all the runs
                 renderer = RunRenderer(
                     loaded,
                     record,
@@ -401,7 +439,7 @@ def write_demo(
                     record,
                     loaded,
                     options=options,
-                    title=s.name if arm.builtin else f"{arm.name} {s.name}",
+                    title=title if arm.builtin else f"{arm.name} {title}",
                     progress=named,
                     renderer=renderer,
                     metrics=metrics,
@@ -411,3 +449,16 @@ def write_demo(
         if renderer is not None:
             renderer.close()
     return tuple(results)
+
+
+def _demo_runs(rate_hz: int, arm: ArmSpec, loaded: ArmModel) -> list[tuple[str, RunConfig, str]]:
+    """The demo's runs as (folder, config, title): the scenarios, then the tracked paths ``arm`` can start on."""
+    runs = [(s.name, s.config(rate_hz=rate_hz, arm=arm), s.name) for s in SCENARIOS]
+    for path in DEMO_PATHS:
+        try:
+            config = start_on_trajectory(RunConfig(trajectory=path.trajectory, rate_hz=rate_hz, arm=arm), loaded)
+        except InvalidInputError as err:
+            logger.warning("demo run %s left out: %s", path.name, err)
+            continue
+        runs.append((path.name, config, path.title))
+    return runs

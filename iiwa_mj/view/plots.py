@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ logger = logging.getLogger(__name__)
 
 LINEAR_COLOR = "#2660f2"
 ANGULAR_COLOR = "#f28c1a"
+GOAL_COLOR = "#d91a1a"
 DPI = 100
 
 
@@ -46,8 +48,37 @@ def minor_log_label(ax: Axes, value: float) -> str:
     return _plain(value) if high < 10.0 * low else ""
 
 
+def goal_motion(record: RunRecord) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """When the goal moved: the spans of ticks it moved over and the ticks it jumped at.
+
+    Returns:
+        ``(first, last)`` of each run of ticks whose ``goal_moving`` is set,
+        and the ticks, outside them, at which ``goal_pos`` differs from the
+        tick before (a live goal set anew), (k,). Both empty for a fixed goal.
+    """
+    moving = np.asarray(record.goal_moving, dtype=bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], moving, [False]]).astype(np.int8)))
+    spans = [(int(start), int(stop) - 1) for start, stop in zip(edges[::2], edges[1::2], strict=True)]
+    changed = np.flatnonzero(np.any(record.goal_pos[1:] != record.goal_pos[:-1], axis=1)) + 1
+    return spans, changed[~moving[changed] & ~moving[changed - 1]]
+
+
+def _mark_goal_motion(axes: Sequence[Axes], spans: list[tuple[int, int]], jumps: np.ndarray) -> None:
+    """Shades the ticks the goal moved over and marks its jumps on every axis, labelled on the first."""
+    for i, ax in enumerate(axes):
+        for k, (first, last) in enumerate(spans):
+            label = "goal moving" if i == 0 and k == 0 else None
+            ax.axvspan(first, last, color=GOAL_COLOR, alpha=0.08, lw=0, label=label)
+        for k, tick in enumerate(jumps):
+            ax.axvline(tick, color=GOAL_COLOR, ls=":", lw=1, label="goal set" if i == 0 and k == 0 else None)
+
+
 def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> Figure:
     """Distance error (log axis), isotropy and condition number against tick, linear and angular.
+
+    The error is the tip's distance to the goal of each tick. Where the goal
+    moved (:func:`goal_motion`) the ticks it moved over are shaded on every
+    axis and the ticks it was set anew marked; a fixed goal's figure has neither.
 
     Args:
         record: The run.
@@ -62,8 +93,12 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
     ax_err, ax_iso, ax_cond = figure.subplots(3, 1, sharex=True)
     ticks = np.arange(record.ticks + 1)
     errors_mm = np.maximum(record.errors_with_final() * 1e3, 1e-6)
-    ax_err.semilogy(ticks, errors_mm, color="k", lw=1.2, label="tip error")
+    spans, jumps = goal_motion(record)
+    moved = bool(spans) or jumps.size > 0
+    ax_err.semilogy(ticks, errors_mm, color="k", lw=1.2, label="tip error to the moving goal" if moved else "tip error")
     ax_err.axhline(CAPTURE_RADIUS_M * 1e3, color="tab:green", ls="--", lw=1, label="3 mm")
+    if moved:
+        _mark_goal_motion((ax_err, ax_iso, ax_cond), spans, jumps)
     # Decades as plain numbers (0.1, 1, 10), and minor ticks labelled only
     # when the axis spans less than a decade: the log axis's default labels
     # are mathtext, which cost a fifth of the figure.

@@ -1,4 +1,4 @@
-"""RunRenderer: the states of a recorded run drawn off-screen, with its goal, tip trail, ellipsoids and caption.
+"""RunRenderer: the states of a recorded run drawn off-screen, with its goal (and path), tip trail, ellipsoids, caption.
 
 MuJoCo's ``Renderer`` under a run's record: a context manager with an
 idempotent :meth:`RunRenderer.close`, and per frame two phases, ``update_scene``
@@ -29,8 +29,10 @@ from iiwa_mj.view.markers import (
     GOAL_MARKER_RADIUS_M,
     GOAL_RGBA,
     LINEAR_RGBA,
+    MAX_PATH_SEGMENTS,
     MAX_TRAIL_SEGMENTS,
     add_ellipsoid,
+    add_goal_path,
     add_sphere,
     add_trail,
 )
@@ -43,6 +45,31 @@ SHADOW_SIZE_PX = 2048
 
 GOAL_GEOM_GROUP = 5
 """Geom group the renderer's copy of the model moves the goal geoms into, so they can be hidden."""
+
+
+def goal_path_ticks(record: RunRecord, max_segments: int = MAX_PATH_SEGMENTS) -> np.ndarray | None:
+    """The ticks whose goals draw the path of a goal that moved, or None for a goal that never moved.
+
+    The goal moved when any tick says so (``goal_moving``) or its position is
+    not the same at every tick (a live goal that jumped). The path's ticks
+    are the first and those where the goal changed, thinned to at most
+    ``max_segments`` segments, the last change (where it came to rest) kept.
+
+    Args:
+        record: The run.
+        max_segments: Most segments of the path.
+
+    Returns:
+        The ticks, increasing, (k,), or None.
+    """
+    goal_pos = record.goal_pos
+    changed = np.flatnonzero(np.any(goal_pos[1:] != goal_pos[:-1], axis=1)) + 1
+    if changed.size == 0 and not np.any(record.goal_moving):
+        return None
+    ticks = np.concatenate([[0], changed])
+    stride = max(1, int(np.ceil((len(ticks) - 1) / max_segments)))
+    thinned = ticks[::stride]
+    return thinned if thinned[-1] == ticks[-1] else np.append(thinned, ticks[-1])
 
 
 def _render_model(arm: ArmModel, width: int, height: int, antialias: bool) -> mujoco.MjModel:
@@ -70,6 +97,11 @@ class RunRenderer:
     from the record, every other body where the run started it (the arm's
     keyframe, else qpos0). Use as a context manager or call :meth:`close`;
     then, per frame, :meth:`update_scene` and :meth:`render`.
+
+    A goal that moved (:func:`goal_path_ticks`) is drawn where it was at the
+    frame's tick (:meth:`goal_at`), with its path: red up to that tick, pale
+    red ahead of it, under the tip's green trail. A fixed goal's frames have
+    no path and are what they were before goals moved, pixel for pixel.
 
     Args:
         arm: A model loaded with the run's tip offset.
@@ -118,7 +150,7 @@ class RunRenderer:
         self._option.geomgroup[GOAL_GEOM_GROUP] = 1
         try:
             self._renderer = mujoco.Renderer(
-                model, height=height, width=width, max_geom=model.ngeom + MAX_TRAIL_SEGMENTS + 8
+                model, height=height, width=width, max_geom=model.ngeom + MAX_TRAIL_SEGMENTS + MAX_PATH_SEGMENTS + 16
             )
         except Exception as err:  # mujoco raises FatalError, ImportError or OSError depending on the backend
             why = str(err).strip().rstrip(".")
@@ -149,6 +181,30 @@ class RunRenderer:
         self._final = self._final_metrics()
         stride = max(1, int(np.ceil(record.ticks / MAX_TRAIL_SEGMENTS)))
         self._trail_ticks = np.arange(0, record.ticks, stride)
+        self._path_ticks = goal_path_ticks(record)
+
+    @property
+    def goal_moves(self) -> bool:
+        """Whether the loaded run's goal moved (so its frames draw the goal's path)."""
+        return self._path_ticks is not None
+
+    def goal_at(self, state: int) -> np.ndarray:
+        """The goal drawn at ``state`` [m], (3,).
+
+        The tick's ``goal_pos`` if the goal moved; ``record.goal`` for a
+        fixed goal and at the final state.
+        """
+        if self._path_ticks is None or state == self._record.ticks:
+            return self._record.goal
+        return self._record.goal_pos[state]
+
+    def _goal_path(self, ticks: np.ndarray, state: int, goal_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The path of ``ticks``' goals up to ``state`` and on from it, both through ``goal_now`` [m]."""
+        points = self._record.goal_pos[ticks]
+        passed = ticks <= state
+        travelled = np.vstack([points[passed], goal_now])
+        ahead = np.vstack([goal_now, points[~passed], self._record.goal])
+        return travelled, ahead
 
     @property
     def states(self) -> int:
@@ -192,14 +248,14 @@ class RunRenderer:
         return self._metrics.linear.at(state), self._metrics.angular.at(state)
 
     def _final_metrics(self) -> tuple[Manipulability, Manipulability]:
-        self._set_state_q(self._record.final_q)
+        self._set_state(self._record.final_q, self._record.goal)
         meas = self._sensor.read(self._data)
         return manipulability(meas.jac_pos), manipulability(meas.jac_rot)
 
-    def _set_state_q(self, q: np.ndarray) -> None:
+    def _set_state(self, q: np.ndarray, goal: np.ndarray) -> None:
         self._data.qpos[self._arm.qpos_adr] = q
         if self._arm.goal_mocap_id >= 0:
-            self._data.mocap_pos[self._arm.goal_mocap_id] = self._record.goal
+            self._data.mocap_pos[self._arm.goal_mocap_id] = goal
         # Kinematics for the geoms, comPos for the Jacobians, camlight for the
         # camera and light poses: mj_forward's position stage without collisions.
         mujoco.mj_kinematics(self._model, self._data)
@@ -217,6 +273,7 @@ class RunRenderer:
         *,
         camera: str | mujoco.MjvCamera | None = None,
         goal: bool = True,
+        path: bool = True,
         trail: bool = True,
         ellipsoid: bool = False,
         angular_ellipsoid: bool = False,
@@ -228,7 +285,9 @@ class RunRenderer:
             state: Tick index, or ``record.ticks`` for the final state.
             camera: The model camera's name, a free camera
                 (:func:`close_up_camera`), or None for :attr:`camera`.
-            goal: Draw the goal marker and its 3 mm sphere.
+            goal: Draw the goal marker and its 3 mm sphere, at the goal of this state (:meth:`goal_at`).
+            path: Draw a moving goal's path, red up to this state and pale
+                red ahead of it (nothing for a fixed goal).
             trail: Draw the tip's path up to this state.
             ellipsoid: Draw the linear manipulability ellipsoid at the tip
                 (see-through blue, scaled by ``ellipsoid_scale_rad``).
@@ -248,7 +307,8 @@ class RunRenderer:
         final = state == record.ticks
         q = record.final_q if final else record.q[state]
         tip = record.final_tip if final else record.tip[state]
-        self._set_state_q(q)
+        goal_now = self.goal_at(state)
+        self._set_state(q, goal_now)
         self._option.geomgroup[GOAL_GEOM_GROUP] = int(goal)
         renderer.update_scene(self._data, camera=self._camera if camera is None else camera, scene_option=self._option)
         scene = renderer.scene
@@ -256,7 +316,9 @@ class RunRenderer:
             scene.flags[flag] = value
         linear, angular = self.state_metrics(state)
         if goal:
-            add_sphere(scene, record.goal, GOAL_MARKER_RADIUS_M, GOAL_RGBA)
+            add_sphere(scene, goal_now, GOAL_MARKER_RADIUS_M, GOAL_RGBA)
+        if path and self._path_ticks is not None:
+            add_goal_path(scene, *self._goal_path(self._path_ticks, state, goal_now))
         if trail:
             points = record.tip[self._trail_ticks[self._trail_ticks <= state]]
             add_trail(scene, np.vstack([points, tip]) if len(points) else tip[np.newaxis])

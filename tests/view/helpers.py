@@ -33,12 +33,13 @@ def draw(
     *,
     camera: str | mujoco.MjvCamera | None = None,
     goal: bool = True,
+    path: bool = True,
     trail: bool = True,
     ellipsoid: bool = False,
     caption: bool = True,
 ) -> np.ndarray:
     """A copy of the frame ``renderer`` draws of ``state`` with these scene options."""
-    renderer.update_scene(state, camera=camera, goal=goal, trail=trail, ellipsoid=ellipsoid, caption=caption)
+    renderer.update_scene(state, camera=camera, goal=goal, path=path, trail=trail, ellipsoid=ellipsoid, caption=caption)
     return renderer.render().copy()
 
 

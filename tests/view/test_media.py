@@ -18,9 +18,19 @@ from iiwa_mj.sim.record import RunRecord, save_run
 from iiwa_mj.sim.saved import load_run
 from iiwa_mj.sim.scenarios import SCENARIOS, Scenario
 from iiwa_mj.sim.simulate import RunResult
+from iiwa_mj.sim.trajectory import TrajectorySpec
 from iiwa_mj.view import media as media_module
 from iiwa_mj.view.gif import MAX_GIF_BYTES
-from iiwa_mj.view.media import MEDIA_FILES, MediaOptions, write_demo, write_media, write_run_media
+from iiwa_mj.view.media import (
+    DEMO_PATHS,
+    MEDIA_FILES,
+    DemoPath,
+    MediaOptions,
+    demo_folders,
+    write_demo,
+    write_media,
+    write_run_media,
+)
 from iiwa_mj.view.renderer import RunRenderer
 from tests.arms import ARMS_DIR
 from tests.view.helpers import HEIGHT, WIDTH, Spy, needs_gl, profile_run, start_tip
@@ -81,7 +91,10 @@ def test_write_media_refuses_a_renderer_of_another_size_or_tip_before_writing(
 
 @needs_gl
 def test_demo_writes_every_scenarios_run_and_media(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """write_demo leaves each scenario's record, summary and six media files in its folder, through one renderer."""
+    """write_demo leaves each scenario's and the eight's record, summary and six media files, through one renderer.
+
+    The eight starts with the tip on its first point and its goal moves.
+    """
     made: list[RunRenderer] = []
 
     class Counted(RunRenderer):
@@ -92,12 +105,15 @@ def test_demo_writes_every_scenarios_run_and_media(tmp_path: Path, monkeypatch: 
     monkeypatch.setattr(media_module, "RunRenderer", Counted)
     results = write_demo(tmp_path, options=MediaOptions(width=64, height=48, max_frames=2, hold_s=0.0))
     assert len(made) == 1
-    assert [r.out_dir.name for r in results] == [s.name for s in SCENARIOS]
+    assert [r.out_dir.name for r in results] == [s.name for s in SCENARIOS] + ["eight"] == list(demo_folders())
     for result in results:
         names = {p.name for p in result.out_dir.iterdir()}
         assert names == set(MEDIA_FILES) | {"record.npz", "summary.json"}
         assert result.frames == 2
         assert json.loads((result.out_dir / "summary.json").read_text())["summary"]["status"] == "converged"
+    eight, _, _ = load_run(tmp_path / "eight")
+    assert eight.goal_moving.any()
+    assert np.linalg.norm(eight.tip[0] - DEMO_PATHS[0].trajectory.trajectory().start) < 1e-4
 
 
 @needs_gl
@@ -162,9 +178,26 @@ def test_demo_drives_the_arm_it_is_given(tmp_path: Path, monkeypatch: pytest.Mon
     spec = load_profile(ARMS_DIR / "ur5e_like.toml")
     goal = tuple(start_tip(load_arm(spec)) + np.array([0.05, 0.05, -0.05]))
     monkeypatch.setattr(media_module, "SCENARIOS", (Scenario("near", goal, 0.0, "a reachable goal"),))
+    monkeypatch.setattr(media_module, "DEMO_PATHS", ())
     (result,) = write_demo(tmp_path, options=MediaOptions(width=64, height=48, max_frames=2, hold_s=0.0), arm=spec)
     (renderer,) = spy.made
     assert renderer.arm.spec == spec
     _, config, _ = load_run(result.out_dir)
     assert config.arm == spec
     assert json.loads((result.out_dir / "summary.json").read_text())["summary"]["status"] == "converged"
+
+
+@needs_gl
+def test_demo_leaves_out_a_path_the_arm_cannot_start_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A tracked path whose first point no start pose reaches is left out with a warning; the others are written."""
+    far = DemoPath("far", TrajectorySpec.named("circle", center=(2.5, 0.0, 0.5), size=0.1), "out of reach")
+    near = DemoPath("near", TrajectorySpec.from_waypoints([0.0, 0.2], [(0.5, 0.0, 0.5), (0.5, 0.02, 0.5)]), "near")
+    monkeypatch.setattr(media_module, "SCENARIOS", ())
+    monkeypatch.setattr(media_module, "DEMO_PATHS", (far, near))
+    with caplog.at_level("WARNING", logger="iiwa_mj.view.media"):
+        results = write_demo(tmp_path, options=MediaOptions(width=64, height=48, max_frames=2, hold_s=0.0))
+    assert [r.out_dir.name for r in results] == ["near"]
+    assert not (tmp_path / "far").exists()
+    assert any("far left out" in r.getMessage() and "q0" in r.getMessage() for r in caplog.records)
