@@ -1,5 +1,5 @@
-"""``iiwa-mj sweep``: the product of goals, starts and parameters run into a folder, one row per run, resumable;
-``--file`` reads the sweep from TOML instead of the flags.
+"""``iiwa-mj sweep``: the product of goals (or trajectories), starts and parameters run into a folder, one row per
+run, resumable; ``--file`` reads the sweep from TOML instead of the flags.
 """
 
 from __future__ import annotations
@@ -14,10 +14,21 @@ from pathlib import Path
 from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.cli.options import Subparsers
 from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.sim.config import DEFAULT_TRACK_FROM_S
+from iiwa_mj.sim.trajectory import (
+    DEFAULT_PATH_AXIS,
+    DEFAULT_PATH_CENTER,
+    DEFAULT_PATH_NORMAL,
+    DEFAULT_PATH_SIZE_M,
+    DEFAULT_PATH_SPEED,
+    DEFAULT_RAMP_S,
+    PATH_NAMES,
+)
 from iiwa_mj.sweep.engine import ENGINES
 from iiwa_mj.sweep.files import load_sweep_file
 from iiwa_mj.sweep.options import SweepOptions, build_spec
 from iiwa_mj.sweep.spec import PARAMS
+from iiwa_mj.sweep.trajectories import TrajectoryOptions
 
 SWEEP_AXIS_OPTIONS = (
     "goal",
@@ -29,6 +40,16 @@ SWEEP_AXIS_OPTIONS = (
     "goals_reachable",
     "q0",
     "starts_random",
+    "waypoints",
+    "path",
+    "path_speed",
+    "path_center",
+    "path_size",
+    "path_laps",
+    "path_normal",
+    "path_axis",
+    "path_ramp",
+    "track_from",
 )
 """The sweep's axis options (fields of :class:`~iiwa_mj.sweep.options.SweepOptions`), as argparse names them."""
 
@@ -38,14 +59,15 @@ def add_parser(sub: Subparsers) -> None:
     sweep = sub.add_parser(
         "sweep",
         help="run the product of goals, starts and parameters, one row per run",
-        description="Run every combination of the goal axis, the start axis and each parameter given several "
-        "values, on a local process pool (default) or a Ray cluster, into DIR: journal.jsonl (one row per "
-        "finished run, as it finishes), results.csv sorted by id at the end. Rerun the same sweep into DIR to "
-        "run only what is missing.",
+        description="Run every combination of the goal axis (or the trajectory axis: waypoint files, named paths "
+        "at several speeds), the start axis and each parameter given several values, on a local process pool "
+        "(default) or a Ray cluster, into DIR: journal.jsonl (one row per finished run, as it finishes), "
+        "results.csv sorted by id at the end. Rerun the same sweep into DIR to run only what is missing.",
     )
     sweep.add_argument("--out", type=Path, required=True, metavar="DIR", help="the sweep's folder (required)")
     sweep.add_argument("--file", type=Path, default=None, metavar="SWEEP.toml", help="the sweep as a TOML file")
     _add_goal_options(sweep)
+    _add_trajectory_options(sweep)
     _add_start_options(sweep)
     _add_param_options(sweep)
     sweep.add_argument("--seed", type=int, default=None, help="seed of every random axis and of the noise (default 0)")
@@ -93,6 +115,73 @@ def _add_goal_options(parser: argparse.ArgumentParser) -> None:
         help="N goals the arm reaches: tips of random configurations in the central 90%% of its ranges, "
         "0.1 m above the floor, 0.15 m from the base axis",
     )
+
+
+def _add_trajectory_options(parser: argparse.ArgumentParser) -> None:
+    """Adds the trajectory group: waypoint files and named paths at several speeds, in place of the goals."""
+    moving = parser.add_argument_group(
+        "trajectories (in place of the goals: each run follows one, its tip starting on its first point unless "
+        "starts are given; as `iiwa-mj run --waypoints`, `--path`)"
+    )
+    moving.add_argument(
+        "--waypoints",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="FILE.csv",
+        help="waypoint files (t,x,y,z[,vx,vy,vz])",
+    )
+    moving.add_argument("--path", choices=PATH_NAMES, nargs="+", default=None, help="named paths")
+    moving.add_argument(
+        "--path-speed",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="V",
+        help=f"the paths' speeds [m/s], an axis (default {DEFAULT_PATH_SPEED:g})",
+    )
+    for flag, nargs, metavar, what, default in (
+        ("--path-center", 3, ("X", "Y", "Z"), "the paths' centre [m]", DEFAULT_PATH_CENTER),
+        ("--path-size", None, "M", "the circle's radius, the eight's and the line's half width [m]", None),
+        ("--path-normal", 3, ("NX", "NY", "NZ"), "the circle's and the eight's plane normal", DEFAULT_PATH_NORMAL),
+        ("--path-axis", 3, ("AX", "AY", "AZ"), "the line's direction", DEFAULT_PATH_AXIS),
+    ):
+        shown = " ".join(f"{v:g}" for v in default) if default is not None else f"{DEFAULT_PATH_SIZE_M:g}"
+        moving.add_argument(
+            flag, type=float, nargs=nargs, default=None, metavar=metavar, help=f"{what} (default {shown})"
+        )
+    moving.add_argument("--path-laps", type=int, default=None, metavar="N", help="times round (default 1)")
+    moving.add_argument(
+        "--path-ramp",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"ramp from and to rest [s] (default {DEFAULT_RAMP_S:g})",
+    )
+    moving.add_argument(
+        "--track-from",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"the tracking figures count from this time [s] (default {DEFAULT_TRACK_FROM_S:g})",
+    )
+
+
+def _trajectory_options(args: argparse.Namespace) -> TrajectoryOptions | None:
+    """The trajectory flags as options, or None when none is given."""
+    options = TrajectoryOptions(
+        waypoints=args.waypoints,
+        path=args.path,
+        speed=args.path_speed,
+        center=args.path_center,
+        size=args.path_size,
+        laps=args.path_laps,
+        normal=args.path_normal,
+        axis=args.path_axis,
+        ramp_s=args.path_ramp,
+        track_from_s=args.track_from,
+    )
+    return None if options == TrajectoryOptions() else options
 
 
 def _add_start_options(parser: argparse.ArgumentParser) -> None:
@@ -182,6 +271,7 @@ def sweep_options(args: argparse.Namespace) -> SweepOptions:
         seed=0 if args.seed is None else args.seed,
         params={f: getattr(args, f"param_{f}") for f in PARAMS if getattr(args, f"param_{f}") is not None},
         arms=() if args.arm is None else tuple(load_profile(p) for p in args.arm),
+        trajectories=_trajectory_options(args),
     )
 
 

@@ -3,7 +3,7 @@
 
 Every key and the kind of each value are checked here, an error naming 'file' (``--file``), the file and
 the key; the values themselves are checked by :func:`~iiwa_mj.sweep.options.build_spec`, as the flags'
-are. Relative paths in the file (a goals CSV, arm profiles) are read beside it.
+are. Relative paths in the file (a goals CSV, waypoint files, arm profiles) are read beside it.
 """
 
 from __future__ import annotations
@@ -16,12 +16,15 @@ from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sweep.options import SweepOptions
 from iiwa_mj.sweep.spec import PARAMS
+from iiwa_mj.sweep.trajectories import TrajectoryOptions
 
 SWEEP_FILE_KEYS = {
     "seed": "a whole number >= 0",
     "pair_starts": "true or false",
     "arms": "a list of arm profile paths",
     "goals": "a table: one of list, csv, grid, random (with box or shell), reachable",
+    "trajectories": "a table, in place of goals: waypoints (a list of CSV files) and/or path (a list of "
+    "names) with speed (a list of m/s), center, size, laps, normal, axis, ramp_s; track_from_s",
     "starts": "a table: q0 (a list of starts) or random",
     "params": f"a table of lists, keys among {list(PARAMS)}",
 }
@@ -40,6 +43,21 @@ GOAL_KEYS = {
 
 SHAPE_SIZES = {"grid": 9, "box": 6, "shell": 2}
 """How many numbers each list of ``[goals]`` holds."""
+
+TRAJECTORY_KEYS = {
+    "waypoints": "a list of waypoint CSV files",
+    "path": "a list of path names",
+    "speed": "a list of speeds [m/s]",
+    "center": "3 numbers [m]",
+    "size": "a number [m]",
+    "laps": "a whole number >= 1",
+    "normal": "3 numbers",
+    "axis": "3 numbers",
+    "ramp_s": "a number [s]",
+    "track_from_s": "a number [s]",
+}
+"""The keys of a sweep file's ``[trajectories]`` table (:class:`~iiwa_mj.sweep.trajectories.TrajectoryOptions`'s
+fields) and what each holds."""
 
 
 def _numbers(path: Path, key: str, value: object, count: int | None = None) -> list[float]:
@@ -100,6 +118,7 @@ def load_sweep_file(path: str | Path) -> SweepOptions:
         seed=seed,
         params=params,
         arms=_arms(path, values.get("arms")),
+        trajectories=_trajectories(path, values.get("trajectories")),
     )
 
 
@@ -132,6 +151,37 @@ def _goal_options(path: Path, goals: dict[str, object]) -> SweepOptions:
         goals_shell=lists.get("shell"),
         goals_reachable=counts.get("reachable"),
     )
+
+
+def _trajectories(path: Path, table: object) -> TrajectoryOptions | None:
+    """A file's ``[trajectories]`` table, each value checked for its kind (its range is checked by
+    :func:`~iiwa_mj.sweep.trajectories.build_trajectories`); None if not given."""
+    if table is None:
+        return None
+    accepted = f"accepted keys: {', '.join(f'{k} ({v})' for k, v in TRAJECTORY_KEYS.items())}"
+    if not isinstance(table, dict):
+        raise InvalidInputError("file", f"{path}: trajectories = {table!r}; {accepted}")
+    fields: dict[str, object] = {}
+    for key, value in table.items():
+        if key not in TRAJECTORY_KEYS:
+            raise InvalidInputError("file", f"{path}: unknown key trajectories.{key}; {accepted}")
+        where = f"trajectories.{key}"
+        if key in ("waypoints", "path"):
+            if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+                raise InvalidInputError("file", f"{path}: {where} = {value!r}; accepted: {TRAJECTORY_KEYS[key]}")
+            # Waypoint files beside the sweep file, as a goals CSV is.
+            fields[key] = [v if key == "path" or Path(v).is_absolute() else str(path.parent / v) for v in value]
+        elif key == "speed":
+            fields[key] = _numbers(path, where, value)
+        elif key in ("center", "normal", "axis"):
+            fields[key] = _numbers(path, where, value, 3)
+        elif key == "laps":
+            fields[key] = _count(path, where, value)
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            fields[key] = float(value)
+        else:
+            raise InvalidInputError("file", f"{path}: {where} = {value!r}; accepted: {TRAJECTORY_KEYS[key]}")
+    return TrajectoryOptions(**fields)  # type: ignore[arg-type]
 
 
 def _starts(path: Path, starts: object) -> tuple[list[list[float]] | None, int | None]:

@@ -22,7 +22,7 @@ from typing import TextIO
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.record import RUN_STATUSES
-from iiwa_mj.sweep.rows import ERROR_COLUMNS, INPUT_COLUMNS, SUMMARY_COLUMNS, Row
+from iiwa_mj.sweep.rows import Row, table_columns
 from iiwa_mj.sweep.spec import SweepSpec
 
 logger = logging.getLogger(__name__)
@@ -162,7 +162,7 @@ class Journal:
         ids = {run.id for run in self.spec.runs()}
         entries, starts = self.index()
         offsets = {run: entry[0] for run, entry in entries.items() if run in ids}
-        header = ["id", *INPUT_COLUMNS, *starts, *SUMMARY_COLUMNS, *ERROR_COLUMNS]
+        header = table_columns(starts, moving=bool(self.spec.trajectories))
         out = self.out_dir / RESULTS_FILE
         tmp = out.with_suffix(".partial")
         try:

@@ -2,7 +2,8 @@
 and draws the random axes into a :class:`~iiwa_mj.sweep.spec.SweepSpec`.
 
 The options are checked here, at the boundary, each error naming its option (the CLI shows the flag):
-exactly one way to give the goals, counts and shapes in range, and no more than
+exactly one way to give the goals (or trajectories in their place,
+:mod:`iiwa_mj.sweep.trajectories`), counts and shapes in range, and no more than
 :data:`~iiwa_mj.sweep.spec.MAX_RUNS` runs before any axis is drawn.
 """
 
@@ -32,10 +33,11 @@ from iiwa_mj.sweep.axes import (
     starts_random,
 )
 from iiwa_mj.sweep.spec import MAX_AXIS, MAX_RUNS, Goal, Start, SweepSpec
+from iiwa_mj.sweep.trajectories import TrajectoryOptions, build_trajectories, track_from
 from iiwa_mj.validation import finite_number, finite_vector, whole_number
 
 GOAL_OPTIONS = ("goal", "goals_csv", "goals_grid", "goals_random", "goals_reachable")
-"""The ways to give the goal axis; exactly one."""
+"""The ways to give the goal axis; exactly one, or trajectories (:class:`TrajectoryOptions`) instead."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +58,8 @@ class SweepOptions:
         seed: The seed of every random axis and of the noise.
         params: RunConfig field (:data:`~iiwa_mj.sweep.spec.PARAMS`) -> its values (a list, or one value).
         arms: The arms; the built-in iiwa 14 if empty.
+        trajectories: Trajectories to follow, in place of the goals (waypoint files, named paths at
+            several speeds), or None.
     """
 
     goal: Sequence[Sequence[float]] | None = None
@@ -71,19 +75,23 @@ class SweepOptions:
     seed: int = 0
     params: Mapping[str, object] = dataclasses.field(default_factory=dict)
     arms: Sequence[ArmSpec] = ()
+    trajectories: TrajectoryOptions | None = None
 
     def goal_kind(self) -> str:
-        """The one option of :data:`GOAL_OPTIONS` that gives the goals.
+        """The one option of :data:`GOAL_OPTIONS` that gives the goals, or 'trajectories'.
 
         Raises:
             InvalidInputError: Naming 'goals' when none or several are given.
         """
         given = [name for name in GOAL_OPTIONS if getattr(self, name) is not None]
+        if self.trajectories is not None and self.trajectories.given:
+            given.append("trajectories")
         if len(given) != 1:
             raise InvalidInputError(
                 "goals",
                 f"{'none' if not given else ' and '.join(given)} given; accepted: exactly one of "
-                "--goal, --goals-csv, --goals-grid, --goals-random, --goals-reachable",
+                "--goal, --goals-csv, --goals-grid, --goals-random, --goals-reachable, or trajectories "
+                "(--waypoints, --path: their goal moves)",
             )
         return given[0]
 
@@ -93,7 +101,7 @@ def build_spec(options: SweepOptions, base: Path | None = None) -> SweepSpec:
 
     Args:
         options: The options.
-        base: Folder that relative paths (a goals CSV) are read from.
+        base: Folder that relative paths (a goals CSV, waypoint files) are read from.
 
     Returns:
         The sweep, its random axes drawn from ``seed``.
@@ -117,7 +125,10 @@ def build_spec(options: SweepOptions, base: Path | None = None) -> SweepSpec:
 
     # Each random axis draws from its own stream of the seed: adding starts leaves the goals as they were.
     goal_rng, start_rng = (np.random.default_rng([seed, stream]) for stream in (1, 2))
-    goals = _goals(options, kind, base, arm_model, goal_rng)
+    track_from_s = track_from(options.trajectories)
+    # Built whenever given: a path's option without --path is refused, not left unused.
+    trajectories = () if options.trajectories is None else build_trajectories(options.trajectories, base)
+    goals = () if kind == "trajectories" else _goals(options, kind, base, arm_model, goal_rng)
     starts = _starts(options, arm_model, start_rng)
     params = []
     for field, values in dict(options.params).items():
@@ -129,6 +140,8 @@ def build_spec(options: SweepOptions, base: Path | None = None) -> SweepSpec:
         params=tuple(params),
         seed=seed,
         pair_starts=bool(options.pair_starts),
+        trajectories=trajectories,
+        track_from_s=track_from_s,
     )
 
 
@@ -200,6 +213,8 @@ def _check_count(options: SweepOptions, kind: str) -> None:
         goals = _whole_or_one(getattr(options, kind))
     elif options.goal is not None:
         goals = len(options.goal)
+    elif options.trajectories is not None and kind == "trajectories":
+        goals = options.trajectories.count
     else:
         return  # a CSV: its rows are read, and counted by SweepSpec
     starts = _whole_or_one(options.starts_random or len(options.q0 or [None]))

@@ -4,9 +4,14 @@ A row is ``id``, the inputs flat (:data:`INPUT_COLUMNS`, ``q0_1``.. for the
 start), every key of ``iiwa-mj run --json`` flat (:data:`SUMMARY_COLUMNS`;
 ``holds_by_reason`` and ``fixture_polytope`` as JSON text), then
 ``error_kind`` and ``error``: a run that raises is a row with its error, not
-the end of the sweep. A row carries no timing, so it is the same, bit for bit,
-whatever the engine, the number of workers or the batch size. Each worker
-process loads an arm's model once.
+the end of the sweep. A run that follows a trajectory also has the
+trajectory's :data:`TRAJECTORY_COLUMNS` after the inputs and the tracking
+figures (:data:`~iiwa_mj.sim.record.TRACKING_KEYS`) after the summary; its
+goal columns are the trajectory's first point, and its start, when the sweep
+gives none, the pose found with the tip there (as ``iiwa-mj run`` starts it).
+A row carries no timing, so it is the same, bit for bit, whatever the engine,
+the number of workers or the batch size. Each worker process loads an arm's
+model once.
 """
 
 from __future__ import annotations
@@ -17,15 +22,16 @@ import logging
 import math
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from iiwa_mj.arm.loader import arm_limits
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import ArmSpec
 from iiwa_mj.errors import IiwaMjError
-from iiwa_mj.sim.config import RunConfig
+from iiwa_mj.sim.config import DEFAULT_TRACK_FROM_S, RunConfig
 from iiwa_mj.sim.record import TRACKING_KEYS, RunSummary
-from iiwa_mj.sim.simulate import simulate
-from iiwa_mj.sweep.spec import PARAM_DEFAULTS, PARAMS, Run
+from iiwa_mj.sim.simulate import simulate, start_on_trajectory
+from iiwa_mj.sweep.spec import PARAM_DEFAULTS, PARAMS, Run, trajectory_identity
 
 logger = logging.getLogger(__name__)
 
@@ -40,7 +46,27 @@ SUMMARY_COLUMNS: tuple[str, ...] = tuple(
 """The summary of a row: every key of ``iiwa-mj run --json`` (goal, r and rate are inputs already; the
 summary's ``fixture``, the polytope's description, is ``fixture_polytope``: ``fixture`` is the input)."""
 
+TRAJECTORY_COLUMNS: tuple[str, ...] = ("trajectory", "trajectory_id", "path_speed", "track_from_s")
+"""A trajectory's run's columns after the inputs: the waypoint file's name or the path's, the trajectory's
+content hash (:func:`~iiwa_mj.sweep.spec.trajectory_identity`: an edited file is another), the path's speed
+[m/s] (empty for waypoints) and when the tracking figures start [s]."""
+
 ERROR_COLUMNS = ("error_kind", "error")
+
+
+def table_columns(starts: list[str], moving: bool) -> list[str]:
+    """A results table's header: with ``moving`` (a sweep of trajectories) the trajectory and tracking columns
+    too; without, the columns of a sweep of fixed goals, as they have always been."""
+    return [
+        "id",
+        *INPUT_COLUMNS,
+        *(TRAJECTORY_COLUMNS if moving else ()),
+        *starts,
+        *SUMMARY_COLUMNS,
+        *(TRACKING_KEYS if moving else ()),
+        *ERROR_COLUMNS,
+    ]
+
 
 Row = dict[str, object]
 """One row: column -> a JSON value."""
@@ -88,7 +114,11 @@ def run_row(run: Run) -> Row:
     row = input_row(run)
     try:
         config = run.config()
-        summary = simulate(config, _arm_for(config)).summary
+        arm = _arm_for(config)
+        if run.starts_on_path:  # as `iiwa-mj run` starts a trajectory's run without --q0
+            config = start_on_trajectory(config, arm)
+            row.update((f"q0_{i}", value) for i, value in enumerate(config.q0 or (), start=1))
+        summary = simulate(config, arm).summary
     except IiwaMjError as err:
         return error_row(row, type(err).__name__, str(err))
     except Exception as err:  # noqa: BLE001 - a run that raises is a row, never the end of the sweep
@@ -115,6 +145,14 @@ def input_row(run: Run) -> Row:
     for field in PARAMS:
         row[field] = inputs.get(field, PARAM_DEFAULTS[field])
     row["seed"] = inputs.get("seed")
+    trajectory = inputs.get("trajectory")
+    if trajectory is not None:
+        row["trajectory"] = Path(trajectory["file"]).name if trajectory.get("file") else trajectory["kind"]
+        row["trajectory_id"] = trajectory_identity(trajectory)
+        row["path_speed"] = trajectory.get("speed")  # a named path's; None for waypoints
+        row["track_from_s"] = inputs.get("track_from_s", DEFAULT_TRACK_FROM_S)
+        if run.starts_on_path:
+            return row  # the start is the pose found on the first point: run_row writes it
     q0 = inputs.get("q0")
     if q0 is None:  # the arm's own start, written out
         try:
@@ -131,6 +169,7 @@ def summary_row(summary: RunSummary) -> Row:
     values = summary.to_dict()
     values["fixture_polytope"] = values.pop("fixture")
     row = {key: values[key] for key in SUMMARY_COLUMNS}
+    row.update((key, values[key]) for key in TRACKING_KEYS if key in values)  # a goal that moved
     row["holds_by_reason"] = json.dumps(values["holds_by_reason"], sort_keys=True, separators=(",", ":"))
     row["limited_joints"] = json.dumps(values["limited_joints"], separators=(",", ":"))
     polytope = values["fixture_polytope"]

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 from iiwa_mj.arm.loader import arm_limits
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
+from iiwa_mj.sim.trajectory import TrajectorySpec
 from iiwa_mj.sweep.engine import ENGINES, Engine
 from iiwa_mj.sweep.journal import Journal
 from iiwa_mj.sweep.local_engine import LocalEngine
@@ -79,7 +80,8 @@ class SweepReport:
 
 
 def check_runs(spec: SweepSpec) -> None:
-    """Checks what every run shares before any work: each arm loads and each swept value alone is accepted.
+    """Checks what every run shares before any work: each arm loads, each trajectory and each swept value alone
+    is accepted.
 
     A combination that is refused (a start outside a swept limit, say) is a row
     with its error, not a refusal of the sweep; a value no run could take is.
@@ -94,11 +96,37 @@ def check_runs(spec: SweepSpec) -> None:
                 raise InvalidInputError(
                     "q0", f"expected {len(limits.joint_names)} numbers for arm {arm.name!r}, got {len(start)}"
                 )
-    goal = spec.goals[0]
+    for trajectory in spec.trajectories:
+        _check_trajectory(spec, trajectory)
+    goal = spec.first_goal()
     for field, values in spec.params:
         for value in values:
             swept: dict[str, Any] = {field: normalized(field, value)}
             RunConfig(goal=goal, arm=spec.arms[0], **swept)
+
+
+def _check_trajectory(spec: SweepSpec, trajectory: TrajectorySpec) -> None:
+    """Refuses a trajectory that no arm of the sweep takes (too long, or a point far beyond every arm's reach).
+
+    Raises:
+        InvalidInputError: The first arm's refusal: 'waypoints' with the file's name, or 'path' with
+            the path's name and speed.
+    """
+    refusals = []
+    for arm in spec.arms:
+        try:
+            RunConfig(trajectory=trajectory, arm=arm, track_from_s=spec.track_from_s)
+        except InvalidInputError as err:
+            refusals.append(err)
+        else:
+            return
+    refusal = refusals[0]
+    if trajectory.file is not None and trajectory.file not in refusal.detail:
+        raise InvalidInputError("waypoints", f"{trajectory.file}: {refusal}") from refusal
+    if trajectory.file is None and refusal.field in ("goal", "trajectory"):  # too long, or too far
+        detail = f"the {trajectory.kind} at {trajectory.speed:g} m/s: {refusal.detail}"
+        raise InvalidInputError("path", detail) from refusal
+    raise refusal
 
 
 def run_sweep(

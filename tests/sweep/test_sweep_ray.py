@@ -29,6 +29,7 @@ from iiwa_mj.sweep.ray_engine import RayEngine
 from iiwa_mj.sweep.rows import BatchResult, run_batch
 from iiwa_mj.sweep.runner import run_sweep
 from iiwa_mj.sweep.spec import Run
+from iiwa_mj.sweep.trajectories import TrajectoryOptions
 
 try:
     import ray
@@ -165,6 +166,23 @@ def test_ray_rows_equal_local_engine_rows(tmp_path: Path, local_results: dict[in
     assert (report.engine, report.workers, report.ran) == ("ray", 2, SPEC.count)
     assert ray_csv == local_results[1]
     assert ray_csv == local_results[2]
+
+
+@needs_ray
+def test_ray_rows_of_a_trajectory_sweep_equal_local_engine_rows(tmp_path: Path) -> None:
+    """A sweep of named paths at two speeds (their tracking columns, starts found on the path) on Ray writes
+    results.csv byte for byte as the local engine."""
+    spec = build_spec(
+        SweepOptions(
+            trajectories=TrajectoryOptions(path=["line"], speed=[0.1, 0.2], size=0.05), params={"max_time_s": [0.2]}
+        )
+    )
+    run_sweep(spec, tmp_path / "local", engine=LocalEngine(workers=1), progress=False)
+    with RayEngine(workers=2) as engine:
+        report = run_sweep(spec, tmp_path / "ray", engine=engine, progress=False)
+    assert report.ran == 2 and report.statuses.get("error", 0) == 0
+    table = (tmp_path / "ray" / RESULTS_FILE).read_bytes()
+    assert table == (tmp_path / "local" / RESULTS_FILE).read_bytes() and b"tracking_rms_m" in table
 
 
 @needs_ray

@@ -40,7 +40,19 @@ EXTRA_MAP_WORDS = ("isotropy", "condition")
 """Numeric columns whose name holds one of these get a workspace map too (manipulability at the goal)."""
 
 TEXT_COLUMNS = frozenset(
-    {"id", "arm", "fixture", "status", "converged", "holds_by_reason", "fixture_polytope", "error_kind", "error"}
+    {
+        "id",
+        "arm",
+        "fixture",
+        "status",
+        "converged",
+        "holds_by_reason",
+        "fixture_polytope",
+        "error_kind",
+        "error",
+        "trajectory",
+        "trajectory_id",
+    }
 )
 """Columns read as text even where every cell looks like a number (an id of digits)."""
 

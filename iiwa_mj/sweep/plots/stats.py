@@ -3,7 +3,8 @@ report quotes.
 
 Time to converge is ``sim_time_s`` of converged runs only; final tilt is
 ``tilt_deg`` of every run that did not raise. Percentiles are numpy's default
-(linear between order statistics).
+(linear between order statistics). A sweep of trajectories adds a table of
+their tracking figures (:func:`tracking_table`).
 """
 
 from __future__ import annotations
@@ -154,4 +155,63 @@ def summary_table(results: SweepResults | str | Path) -> str:
                 *(str(stats.counts[o]) for o in outcomes),
             ]
             lines.append("| " + " | ".join(cells) + " |")
+    if "tracking_rms_m" in results:
+        lines += ["", *tracking_table(results)]
     return "\n".join(lines) + "\n"
+
+
+TRACKING_HEADER = (
+    "runs",
+    "converged",
+    "RMS median [mm]",
+    "RMS max [mm]",
+    "p95 max [mm]",
+    "max [mm]",
+    "ticks outside",
+    "slowest clock",
+    "delay max [s]",
+)
+"""The columns of :func:`tracking_table` after the group's values."""
+
+
+def tracking_table(results: SweepResults) -> list[str]:
+    """The tracking figures of a sweep of trajectories, per trajectory, path speed and (when swept) r.
+
+    Over the runs of each group that did not raise: the median and the largest tracking RMS error, the
+    largest 95th percentile and the largest error (``tracking_*_m``, in mm), the ticks outside the tube
+    summed, the slowest time scale of the trajectory's clock and the longest delay it took.
+
+    Returns:
+        Markdown lines: a heading line and a table.
+    """
+    names = ["trajectory", "path_speed", *(["r"] if "r" in results.swept else [])]
+    lines = [f"Tracking, by {' and '.join(names)}:", ""]
+    lines.append("| " + " | ".join(["trajectory", "path_speed [m/s]", *names[2:], *TRACKING_HEADER]) + " |")
+    lines.append("|" + "|".join("---:" for _ in range(len(names) + len(TRACKING_HEADER))) + "|")
+    # Grouped by hand: a waypoint file's rows have no path speed (NaN), which row_groups' levels leave out.
+    keys = [tuple(results[n][i].item() for n in names) for i in range(len(results))]
+    keys = [tuple("" if isinstance(v, float) and math.isnan(v) else v for v in key) for key in keys]
+    for key in sorted(set(keys), key=lambda k: tuple((isinstance(v, str), v) for v in k)):
+        mask = np.array([k == key for k in keys], dtype=bool)
+        ran = mask & (results.outcomes != "error")
+
+        def figure(column: str, reduce: str, scale: float = 1.0, digits: int = 2, ran: np.ndarray = ran) -> str:
+            values = results[column][ran]
+            values = values[np.isfinite(values)]
+            value = getattr(np, reduce)(values) * scale if len(values) else math.nan
+            return fixed_text(float(value), digits)
+
+        cells = [
+            *(level_text(v) for v in key),
+            str(int(np.count_nonzero(mask))),
+            str(int(np.count_nonzero(results.outcomes[mask] == "converged"))),
+            figure("tracking_rms_m", "median", 1000.0),
+            figure("tracking_rms_m", "max", 1000.0),
+            figure("tracking_p95_m", "max", 1000.0),
+            figure("tracking_max_m", "max", 1000.0),
+            figure("tracking_outside_ticks", "sum", digits=0),
+            figure("time_scale_min", "min", digits=3),
+            figure("time_delay_s", "max", digits=3),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
