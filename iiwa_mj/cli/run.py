@@ -37,6 +37,13 @@ def add_parser(sub: Subparsers) -> None:
     add_goal_options(run)
     run.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
     _add_pose_options(run)
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the ticks to the wall clock: each starts at its deadline (a sleep, then a spin; a late tick at "
+        "once, slots a whole period late dropped); the motion is the same, the summary adds lateness and "
+        "deadline misses",
+    )
     run.add_argument("--out", type=Path, default=None, metavar="DIR", help="save record.npz and summary.json here")
     add_overwrite(run, "a run")
     _add_disturbance_options(run)
@@ -124,6 +131,7 @@ def execute(args: argparse.Namespace) -> int:
         goal=None if args.goal is None else tuple(args.goal),
         trajectory=trajectory,
         track_from_s=args.track_from,
+        realtime=args.realtime,
         r=args.r,
         arm=arm,
         tip_offset=None if args.tip is None else tuple(args.tip),
@@ -186,9 +194,29 @@ def _print_summary(summary: RunSummary) -> None:
     if summary.best_error_m < summary.final_error_m:
         rows.insert(4, ("best error", f"{fmt_mm(summary.best_error_m)} mm"))
     rows.extend(_tracking_rows(summary))
+    rows.extend(realtime_rows(summary.realtime))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
+
+
+def realtime_rows(figures: Mapping[str, Any] | None) -> list[tuple[str, str]]:
+    """A paced run's figures (:meth:`iiwa_mj.sim.realtime.Pacer.figures`) as table rows; none unpaced."""
+    if figures is None:
+        return []
+    return [
+        (
+            "real time",
+            f"{figures['ticks']} ticks in {figures['wall_time_s']:.3f} s wall; lateness p50 "
+            f"{1e6 * figures['lateness_p50_s']:.1f} us, p99 {1e6 * figures['lateness_p99_s']:.1f} us, "
+            f"max {1e6 * figures['lateness_max_s']:.1f} us",
+        ),
+        (
+            "deadline misses",
+            f"{figures['deadline_misses']} (late by over half a period, or work over a period); "
+            f"{figures['dropped_slots']} slots dropped",
+        ),
+    ]
 
 
 def _tracking_rows(summary: RunSummary) -> list[tuple[str, str]]:

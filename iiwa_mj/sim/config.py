@@ -147,6 +147,8 @@ class RunConfig:
             named path), or None for a fixed goal. ``max_time_s`` then counts
             from the trajectory's end.
         track_from_s: When the tracking figures of a moving goal start [s].
+        realtime: Pace the ticks to the wall clock (:mod:`iiwa_mj.sim.realtime`);
+            the motion is the same, the summary adds its ``realtime`` figures.
 
     Every field is checked here, so that bad input fails before any work,
     naming the field and its accepted values:
@@ -184,6 +186,7 @@ class RunConfig:
                      dict) of at most ``MAX_TRAJECTORY_S`` (600 s), every
                      point within the goal's distance of the shoulder
     track_from_s     [0, ``MAX_TRAJECTORY_S``] s
+    realtime         True or False
     ===============  ==========================================================
 
     Raises:
@@ -217,6 +220,7 @@ class RunConfig:
     detect_distance_m: float = DEFAULT_DETECT_M
     trajectory: TrajectorySpec | None = None
     track_from_s: float = DEFAULT_TRACK_FROM_S
+    realtime: bool = False
 
     def __post_init__(self) -> None:
         limits = self._check_arm_and_goal()
@@ -353,6 +357,8 @@ class RunConfig:
         """The collision switch, the obstacles and the two distances, ``d_s < d_i``."""
         if not isinstance(self.collisions, bool):
             raise InvalidInputError("collisions", f"{self.collisions!r}; accepted: True or False")
+        if not isinstance(self.realtime, bool):
+            raise InvalidInputError("realtime", f"{self.realtime!r}; accepted: True or False")
         self._set("obstacles", parse_obstacles(self.obstacles))
         safety = finite_number(
             self.safety_distance_m, "safety_distance_m", minimum=0.0, maximum=MAX_SAFETY_DISTANCE_M, unit="m"

@@ -50,10 +50,14 @@ from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
 from iiwa_mj.sim.phases import STAMPS
 from iiwa_mj.sim.physics import PhysicsWatch, capture_mujoco_warnings, holding_command, physics_rate_for
+from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.stop import StopRules, distance_beyond_reach, joints_on_limits
 from iiwa_mj.validation import within_limits
 
 logger = logging.getLogger(__name__)
+
+STOPPED = "stopped"
+"""How a run ends that was halted from outside (its pacer's ``halt``: a closed viewer, EOF, SIGINT)."""
 
 _clock = time.perf_counter_ns
 
@@ -77,7 +81,7 @@ class LoopEnd:
 
     Attributes:
         status: 'converged', 'unreachable', 'joint_limits', 'local_minimum'
-            or 'time_limit' (:mod:`iiwa_mj.sim.stop`).
+            (:mod:`iiwa_mj.sim.stop`), 'time_limit', or 'stopped' (halted from outside).
         ticks: Control ticks run.
         recoveries: Recoveries started (transfers to a goal pose).
         limited_joints: The joints commanded on a limit at the end.
@@ -106,6 +110,8 @@ class ClosedLoop:
         ticks: Ticks to run at most; ``config.max_time_s`` of control if None (after the end of a
             trajectory known ahead, ``GoalSource.end_s``).
         solver_fault: For fault-injection tests (:data:`iiwa_mj.control.solution.AnswerFault`).
+        pacer: Paces the ticks to the wall clock and times them (:mod:`iiwa_mj.sim.realtime`), or None:
+            as fast as the CPU allows. Setting its ``halt`` ends the run before the next tick ('stopped').
 
     Raises:
         InvalidInputError: If the start pose is outside the arm's joint limits.
@@ -121,8 +127,10 @@ class ClosedLoop:
         stop: bool = True,
         ticks: int | None = None,
         solver_fault: AnswerFault | None = None,
+        pacer: Pacer | None = None,
     ) -> None:
         self.config = config
+        self.pacer = pacer
         self.arm = arm = arm.with_timestep(1.0 / physics_rate_for(config.rate_hz))
         self.model = arm.model
         self.dt = config.dt
@@ -259,6 +267,8 @@ class ClosedLoop:
             for obs in self.observers:
                 obs.start(self)
             status, ticks = self._ticks(physics)
+        if self.pacer is not None:
+            self.pacer.finish()
         rules, controller = self.rules, self.controller
         assert rules is not None and controller is not None  # set up above
         best_error = min(rules.best_error_m, self.error)
@@ -284,7 +294,11 @@ class ClosedLoop:
         ctrl_adr = None if self._ctrl_slice is not None else arm.ctrl_adr
         q_cmd = controller.q_cmd
         observers, stop, moving, substeps = self.observers, self.stop, not goal_source.static, self.substeps
+        pacer, end_status, ticks = self.pacer, "time_limit", self.max_ticks
         for k in range(self.max_ticks):
+            if pacer is not None and not pacer.wait(k):
+                end_status, ticks = STOPPED, k  # halted: the state after the last tick is measured below
+                break
             if k:
                 physics_step(mujoco.mj_step1)
                 meas = self.meas = measure()
@@ -312,8 +326,8 @@ class ClosedLoop:
         physics_step(mujoco.mj_step1)
         self.meas = measure()
         self.error = _distance(true_tip, goal)
-        physics.check(self.error, self.max_ticks)
-        return "time_limit", self.max_ticks
+        physics.check(self.error, ticks)
+        return end_status, ticks
 
     def _goal_moved(self, k: int, meas: Measurement) -> None:
         """Hands the goal's new position, velocity and acceleration to the controller, the marker and the rules.

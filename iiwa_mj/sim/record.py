@@ -20,7 +20,7 @@ from iiwa_mj.control.solution import (
     hold_reason,
 )
 
-RUN_STATUSES = ("converged", "unreachable", "blocked", "joint_limits", "local_minimum", "time_limit")
+RUN_STATUSES = ("converged", "unreachable", "blocked", "joint_limits", "local_minimum", "time_limit", "stopped")
 """How a run can end (``RunSummary.status``); only 'converged' is converged."""
 
 _OSQP_SOLVED = next(code for code, name in OSQP_STATUS_NAMES.items() if name == "solved")
@@ -173,7 +173,8 @@ class RunSummary:
             goal beyond the arm's reach sphere), 'joint_limits' (stalled inside
             it with joints on their limits: see ``limited_joints``),
             'local_minimum' (stalled inside it with no joint on a limit),
-            'time_limit'. The stall rule, and the recovery tried before a
+            'time_limit', 'stopped' (halted from outside: a closed viewer,
+            EOF, SIGINT). The stall rule, and the recovery tried before a
             stall ends a run, are :mod:`iiwa_mj.sim.stop`'s and
             :mod:`iiwa_mj.control.recovery`'s.
         converged: ``status == 'converged'``.
@@ -229,6 +230,10 @@ class RunSummary:
         time_scale_min: The slowest rate of a trajectory's clock (1: never slowed,
             :mod:`iiwa_mj.control.time_scale`); None without a trajectory known ahead.
         time_delay_s: How far the trajectory's clock fell behind [s].
+        realtime: A run paced to the wall clock: its pacer's figures
+            (:meth:`iiwa_mj.sim.realtime.Pacer.figures`: ticks, lateness p50,
+            p99 and max, deadline misses, wall time); None, and not in
+            :meth:`to_dict`, for a run as fast as the CPU allows.
     """
 
     status: str
@@ -266,13 +271,17 @@ class RunSummary:
     tracking_outside_ticks: int | None = None
     time_scale_min: float | None = None
     time_delay_s: float | None = None
+    realtime: dict[str, object] | None = None
 
     def to_dict(self) -> dict[str, object]:
-        """The summary as JSON-ready builtins (the tracking keys only for a goal that moved)."""
+        """The summary as JSON-ready builtins (the tracking keys only for a goal that moved, ``realtime``
+        only for a paced run)."""
         out = dataclasses.asdict(self)
         if self.tracking_ticks is None:
             for key in TRACKING_KEYS:
                 del out[key]
+        if self.realtime is None:
+            del out["realtime"]
         return out
 
 
@@ -470,6 +479,7 @@ class SummaryAccumulator:
         recoveries: int = 0,
         collisions: dict[str, object] | None = None,
         time_scale: dict[str, object] | None = None,
+        realtime: dict[str, object] | None = None,
     ) -> RunSummary:
         """The summary of the ticks folded so far and the state after the last.
 
@@ -511,6 +521,7 @@ class SummaryAccumulator:
             recoveries=int(recoveries),
             **(collisions or {}),  # type: ignore[arg-type]
             **self._tracking_figures(time_scale),  # type: ignore[arg-type]
+            realtime=realtime,
         )
 
     def _tracking_figures(self, time_scale: dict[str, object] | None) -> dict[str, object]:

@@ -13,6 +13,7 @@ from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
 from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.record import RunRecord, RunSummary
 from iiwa_mj.sim.recorder import Recorder
 from iiwa_mj.sim.stop import distance_beyond_reach
@@ -156,7 +157,8 @@ def simulate(
             "arm", f"loaded with tip_offset {arm.tip_offset.tolist()}; accepted: the config's {list(config.tip_offset)}"
         )
     arm = config.arm_limits(arm)
-    loop = ClosedLoop(config, arm, goal, solver_fault=solver_fault)
+    pacer = Pacer(config.rate_hz) if config.realtime else None
+    loop = ClosedLoop(config, arm, goal, solver_fault=solver_fault, pacer=pacer)
     beyond = distance_beyond_reach(arm, loop.goal.position)
     if beyond > 0.0:
         logger.info(
@@ -200,6 +202,7 @@ def simulate(
         end.recoveries,
         _collision_figures(loop),
         _time_scale_figures(loop),
+        None if pacer is None else pacer.figures(),
     )
     logger.info(
         "run %s after %d ticks, %.3f s: error %.3g m",

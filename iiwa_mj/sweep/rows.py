@@ -41,7 +41,7 @@ INPUT_COLUMNS: tuple[str, ...] = ("arm", "goal_x", "goal_y", "goal_z", *PARAMS, 
 SUMMARY_COLUMNS: tuple[str, ...] = tuple(
     "fixture_polytope" if f.name == "fixture" else f.name
     for f in dataclasses.fields(RunSummary)
-    if f.name not in ("goal", "r", "rate_hz") and f.name not in TRACKING_KEYS
+    if f.name not in ("goal", "r", "rate_hz", "realtime") and f.name not in TRACKING_KEYS
 )
 """The summary of a row: every key of ``iiwa-mj run --json`` (goal, r and rate are inputs already; the
 summary's ``fixture``, the polytope's description, is ``fixture_polytope``: ``fixture`` is the input)."""
