@@ -7,7 +7,9 @@ import json
 import sys
 from pathlib import Path
 
+from iiwa_mj.arm.spec import ArmSpec
 from iiwa_mj.bench.benchmark import run_benchmark
+from iiwa_mj.bench.realtime import DEFAULT_REALTIME_TICKS, REALTIME_RATES, format_realtime, run_realtime_benchmark
 from iiwa_mj.bench.report import format_comparison, format_report
 from iiwa_mj.bench.task import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S
 from iiwa_mj.cli.options import Subparsers, add_arm_options, add_fixture_grid, arm_spec
@@ -31,9 +33,17 @@ def add_parser(sub: Subparsers) -> None:
         "--rate",
         type=int,
         nargs="+",
-        default=[DEFAULT_RATE_HZ],
+        default=None,
         metavar="HZ",
-        help=f"control rate(s) [Hz]; several give a sweep (default {DEFAULT_RATE_HZ})",
+        help=f"control rate(s) [Hz]; several give a sweep (default {DEFAULT_RATE_HZ}; with --realtime "
+        f"{' '.join(map(str, REALTIME_RATES))})",
+    )
+    bench.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the loop to the wall clock instead of timing its phases: at each rate, with the collision "
+        f"rows and without, {DEFAULT_REALTIME_TICKS} ticks (--ticks) after 1 s of warm-up; prints the "
+        "misses per 10,000 ticks, the lateness p50/p99/max and the tick p99",
     )
     bench.add_argument(
         "--ticks",
@@ -92,8 +102,10 @@ def execute(args: argparse.Namespace) -> int:
         except (OSError, json.JSONDecodeError) as err:
             raise InvalidInputError("compare", f"cannot read a benchmark JSON from {args.compare}: {err}") from err
     arm = arm_spec(args)
+    if args.realtime:
+        return _realtime(args, arm)
     result = run_benchmark(
-        args.rate,
+        args.rate or [DEFAULT_RATE_HZ],
         arm=arm,
         ticks=args.ticks,
         warmup=args.warmup,
@@ -110,6 +122,26 @@ def execute(args: argparse.Namespace) -> int:
     if baseline is not None:
         print()
         print(format_comparison(result, baseline))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+        print(f"saved to {args.json}")
+    return 0
+
+
+def _realtime(args: argparse.Namespace, arm: ArmSpec) -> int:
+    """``iiwa-mj bench --realtime``: the paced table (:mod:`iiwa_mj.bench.realtime`)."""
+    result = run_realtime_benchmark(
+        args.rate or REALTIME_RATES,
+        ticks=args.ticks,
+        warmup=args.warmup,
+        r=args.r,
+        fixture=args.fixture,
+        fixture_grid=tuple(args.fixture_grid),
+        arm=arm,
+        progress=lambda line: print(line, file=sys.stderr, flush=True),
+    )
+    print(format_realtime(result))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(json_ready(result), indent=2) + "\n")
