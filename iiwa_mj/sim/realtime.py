@@ -71,6 +71,9 @@ class Pacer:
         """Deadline slots skipped after ticks that started a whole period or more late."""
         self.halt = False
         """Set (by an observer, a signal handler, a viewer) to end the loop before its next tick."""
+        self.misses = 0
+        """Deadline misses so far (a live client's running count; :meth:`figures` counts the same)."""
+        self._late = False  # whether the tick under way started over half a period late
         self._lateness: list[np.ndarray] = [np.zeros(CHUNK_TICKS, dtype=np.int64)]
         self._work: list[np.ndarray] = [np.zeros(CHUNK_TICKS, dtype=np.int64)]
 
@@ -78,7 +81,7 @@ class Pacer:
         """Waits for tick ``k``'s deadline and starts it; returns False, without starting it, once halted."""
         now = self._clock()
         if self.ticks:
-            self._put(self._work, self.ticks - 1, now - self._start)
+            self._close(now)
         if self.halt:
             self._end = now
             return False
@@ -95,6 +98,7 @@ class Pacer:
                     pass
                 now = self._clock()
             self._put(self._lateness, self.ticks, now - due)
+            self._late = 2 * (now - due) > period
             if now - due >= period:  # a whole period late: drop the missed slots, on the same grid
                 missed = (now - due) // period
                 self.dropped_slots += missed
@@ -108,10 +112,18 @@ class Pacer:
         """Closes the last tick's work (after the loop's last physics step)."""
         now = self._clock()
         if self.ticks and not self.halt:
-            self._put(self._work, self.ticks - 1, now - self._start)
+            self._close(now)
             self._end = now
         elif not self.ticks:
             self._end = self._t0 = now
+
+    def _close(self, now: int) -> None:
+        """Ends the last tick's work at ``now`` and counts it if it missed its deadline."""
+        work = now - self._start
+        self._put(self._work, self.ticks - 1, work)
+        if self._late or work > self.period_ns:
+            self.misses += 1
+        self._late = False
 
     def _put(self, chunks: list[np.ndarray], i: int, value: int) -> None:
         block, offset = divmod(i, CHUNK_TICKS)
@@ -120,7 +132,10 @@ class Pacer:
         chunks[block][offset] = value
 
     def _values(self, chunks: list[np.ndarray]) -> np.ndarray:
-        return np.concatenate(chunks)[: self.ticks]
+        values = np.concatenate(chunks)[: self.ticks]
+        if len(values) < self.ticks:  # an unpaced run never writes its lateness: 0 past the blocks written
+            values = np.concatenate([values, np.zeros(self.ticks - len(values), dtype=np.int64)])
+        return values
 
     @property
     def lateness_s(self) -> np.ndarray:

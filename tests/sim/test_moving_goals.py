@@ -272,3 +272,15 @@ def test_random_smooth_trajectories_keep_every_limit_and_slow_ones_never_leave_t
     assert s.tracking_ticks and s.tracking_ticks > 0
     if speed <= 0.05:
         assert s.tracking_outside_ticks == 0, (arm.stem, seed, speed, s.tracking_max_m)
+
+
+def test_a_goal_driven_into_the_floor_lets_the_tube_lapse_instead_of_freezing_the_arm() -> None:
+    """The tip held in the tube cannot follow the goal below the floor: the tube lapses, the floor row keeps
+    the tip at the safety distance, and nearly every tick is commanded (before the lapse: every one held)."""
+    spec = TrajectorySpec.named("line", center=(0.5, 0.0, 0.15), size=0.25, axis=(0, 0, -1), speed=0.5, ramp_s=0.1)
+    result = simulate(start_on_trajectory(RunConfig(trajectory=spec, max_time_s=2.0)))
+    s = result.summary
+    assert s.holds <= 0.01 * s.ticks
+    assert s.min_distance_floor_m >= 0.0099  # d_s = 10 mm, to the rows' rounding
+    assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + SPEED_TOLERANCE
+    assert result.record.tip[-1, 2] < 0.15  # the tip went down with the goal as far as the floor let it

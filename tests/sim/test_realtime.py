@@ -3,11 +3,13 @@ rather than caught up, its figures; and a paced run that moves as an unpaced one
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
 from iiwa_mj.sim.config import RunConfig
-from iiwa_mj.sim.realtime import Pacer
+from iiwa_mj.sim.realtime import CHUNK_TICKS, Pacer
 from iiwa_mj.sim.simulate import simulate
 
 PERIOD_NS = 1_000_000  # 1 kHz
@@ -103,6 +105,18 @@ def test_an_unpaced_pacer_never_sleeps_and_halt_ends_before_the_next_tick() -> N
     np.testing.assert_allclose(pacer.work_s, 50e-6, atol=1e-6)
 
 
+def test_an_unpaced_pacer_longer_than_a_block_gives_its_figures() -> None:
+    clock = FakeClock()
+    pacer = Pacer(1000, realtime=False, clock=clock, sleep=clock.sleep)
+    ticks = 70_000  # over CHUNK_TICKS: the lateness blocks were never extended
+    for k in range(ticks):
+        pacer.wait(k)
+    pacer.finish()
+    figures = pacer.figures()
+    assert figures["ticks"] == ticks and figures["lateness_max_s"] == 0.0
+    assert len(pacer.lateness_s) == len(pacer.work_s) == ticks
+
+
 def test_a_paced_run_moves_as_the_unpaced_one_and_reports_its_figures() -> None:
     config = RunConfig(goal=(-0.5, 0.0, 0.1), max_time_s=0.3, rate_hz=500)
     plain = simulate(config)
@@ -115,3 +129,24 @@ def test_a_paced_run_moves_as_the_unpaced_one_and_reports_its_figures() -> None:
     assert figures["wall_time_s"] >= 0.298  # 149 periods at least, on the wall clock
     for key in ("lateness_p50_s", "lateness_p99_s", "lateness_max_s", "deadline_misses"):
         assert key in figures
+
+
+def test_the_pacers_running_count_of_misses_is_its_figure() -> None:
+    """The running count of deadline misses ends equal to the pacer's own figure, paced with late ticks, and an
+    unpaced pacer past its first block of figures reports them (lateness 0)."""
+    paced = Pacer(500)
+    k = 0
+    while paced.wait(k):
+        if k % 37 == 5:
+            time.sleep(0.003)  # a tick whose work overruns, and makes the next late
+        k += 1
+        paced.halt = k == 300
+    paced.finish()
+    assert paced.misses == paced.figures()["deadline_misses"] > 0
+    unpaced = Pacer(500, realtime=False)
+    for k in range(CHUNK_TICKS + 10):
+        unpaced.wait(k)
+    unpaced.finish()
+    figures = unpaced.figures()
+    assert figures["ticks"] == CHUNK_TICKS + 10 and figures["lateness_max_s"] == 0.0
+    assert unpaced.misses == figures["deadline_misses"]

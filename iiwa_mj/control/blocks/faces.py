@@ -18,6 +18,9 @@ no face's violation grow would allow only straight-line tip motion, and the
 arm often cannot move its tip straight at a distant goal (measured: the
 reachable goal (1.0, 0, 0.36) from q0 stuck 1.1 m away)."""
 
+LAPSE_ZONE = 2.0
+"""A moving goal's tube lapses when the tip is headed beyond this many sphere radii of it (6 mm for 3 mm)."""
+
 OFF, APPROACH, CAPTURED = 0, 1, 2
 """The faces' state in a tick: off (beyond the approach zone), on approach, captured."""
 
@@ -30,7 +33,10 @@ class FixtureFaces:
     ``d = (t - p) + tau Jp qdot``; for a moving goal (velocity ``v``, its
     step with feedforward ``w = (v + tau a) dt``) ``d = (t - p) + tau (Jp qdot
     - v) - w``: the sphere moves with the goal, a tube, and the tip step that
-    keeps pace with the goal keeps ``d``.
+    keeps pace with the goal keeps ``d``. A moving goal's tube lapses once the
+    tip is headed beyond ``LAPSE_ZONE`` radii of it (it cannot follow: the
+    floor, an obstacle or a limit in the way) and forms again when the tip is
+    back.
 
     On approach ``u_k . (d + Jp dq) <= max(b, u_k . d)``: the tip may only
     approach. Captured (from the first tick ``d`` lies inside the polytope)
@@ -74,6 +80,7 @@ class FixtureFaces:
         self._slack_index = slack_index
         self._dirs = fixture.directions.copy()  # (k, 3)
         self._approach_radius_sq = (APPROACH_ZONE * fixture.radius) ** 2
+        self._lapse_radius_sq = (LAPSE_ZONE * fixture.radius) ** 2
         # d / f, where the tip is headed in units of f, as floats; the array is
         # scratch for Jp qdot, and holds d / f only where a face product needs it.
         self._ahead = np.zeros(3)
@@ -113,10 +120,16 @@ class FixtureFaces:
         inv_f = self._inv_f
         self._ahead_f = (dx * inv_f, dy * inv_f, dz * inv_f)
         self._bounds_fresh = False
+        headed_sq = dx * dx + dy * dy + dz * dz
         if self.captured:
-            self.state = CAPTURED
-            return
-        if dx * dx + dy * dy + dz * dz > self._approach_radius_sq:
+            if motion is None or headed_sq <= self._lapse_radius_sq:
+                self.state = CAPTURED
+                return
+            # A moving goal the tip cannot follow (the floor, an obstacle or a limit in the way): the tube
+            # lapses, as a slack that grows with the goal's lead only stalls the QP (OSQP at its iteration
+            # limit, every tick held), and forms again when the tip is back.
+            self.captured = False
+        if headed_sq > self._approach_radius_sq:
             # Beyond the approach zone the faces are off: the arm may take any path toward the goal.
             self.state = OFF
             return
