@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 from iiwa_mj._version import __version__
-from iiwa_mj.cli import bench, demo, render, run, scenarios, sweep, sweep_plot
+from iiwa_mj.cli import bench, demo, render, run, scenarios, serve, sweep, sweep_plot, view
 from iiwa_mj.cli.options import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
@@ -45,6 +45,8 @@ COMMANDS: dict[str, Command] = {
     "bench": Command(bench.add_parser, bench.execute),
     "sweep": Command(sweep.add_parser, sweep.execute),
     "sweep-plot": Command(sweep_plot.add_parser, sweep_plot.execute),
+    "serve": Command(serve.add_parser, serve.execute),
+    "view": Command(view.add_parser, view.execute),
 }
 """Every command, in the order ``iiwa-mj --help`` lists them."""
 

@@ -19,6 +19,7 @@ from iiwa_mj.cli.options import (
     controller_overrides,
 )
 from iiwa_mj.cli.output import fmt_mm, json_ready
+from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.config import Push, RunConfig
 from iiwa_mj.sim.record import RunSummary, save_run
@@ -37,6 +38,12 @@ def add_parser(sub: Subparsers) -> None:
     add_goal_options(run)
     run.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
     _add_pose_options(run)
+    run.add_argument(
+        "--view",
+        action="store_true",
+        help="show the run in the MuJoCo viewer, paced to real time; a fixed goal is the marker Ctrl + right-drag "
+        "moves (needs a display, or xvfb-run; docs/viewer.md); no record is kept, --out is refused",
+    )
     run.add_argument(
         "--realtime",
         action="store_true",
@@ -145,9 +152,15 @@ def execute(args: argparse.Namespace) -> int:
         obstacles=() if args.obstacle is None else tuple(args.obstacle),
         **controller_overrides(args),
     )
+    if args.view and args.out is not None:
+        raise InvalidInputError("out", "with --view no record is kept; accepted: --view or --out, not both")
     check_out_dir(args.out, overwrite=args.overwrite, holds=RUN_FILES, what="a run")
     if trajectory is not None and args.q0 is None:
         config = start_on_trajectory(config)
+    if args.view:
+        from iiwa_mj.cli.view import view_config  # the viewer's imports only when it is asked for
+
+        return view_config(config, max_time_s=args.max_time, as_json=args.json)
     result = simulate(config)
     if args.out is not None:
         save_run(args.out, result.record, result.summary, config.to_dict())
