@@ -23,6 +23,7 @@ from iiwa_mj.sim.recorder import BLOCK_TICKS, Recorder
 from iiwa_mj.sim.scenarios import SCENARIOS
 from iiwa_mj.sim.simulate import simulate
 from iiwa_mj.view.gl import GLBackendError
+from iiwa_mj.view.live import NoDisplayError
 from tests.arms import ARM_PROFILES
 
 ARM_IDS = [p.stem for p in ARM_PROFILES]
@@ -240,6 +241,7 @@ ERRORS = [
     SimulationError("MuJoCo warning mjWARN_BADQACC by t = 0.1 s"),
     PeerUnavailableError("the mink peer needs 'mink'"),
     GLBackendError("MUJOCO_GL=egl could not create a context"),
+    NoDisplayError("no display: set DISPLAY (or WAYLAND_DISPLAY), or run it under xvfb-run"),
 ]
 
 

@@ -16,6 +16,9 @@ from matplotlib.figure import Figure
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.record import RUN_STATUSES
+
+SWEEP_STATUSES = tuple(s for s in RUN_STATUSES if s != "stopped")
+"""How a sweep's run can end: not 'stopped', a live run's, halted from outside."""
 from iiwa_mj.sweep.journal import RESULTS_FILE
 from iiwa_mj.sweep.local_engine import LocalEngine
 from iiwa_mj.sweep.options import SweepOptions, build_spec
@@ -111,7 +114,7 @@ def _random_rows(
     rows = []
     for goal in goals:
         for combo in combos:
-            status = str(rng.choice(RUN_STATUSES))
+            status = str(rng.choice(SWEEP_STATUSES))
             rows.append(
                 {
                     "goal_x": goal[0],
@@ -171,7 +174,7 @@ def _check_row(cells: dict[str, str], mine: list[dict[str, str]]) -> None:
     converged = [row for row in mine if row["status"] == "converged"]
     assert cells["runs"] == str(len(mine))
     assert cells["converged share"] == f"{100 * len(converged) / len(mine):.1f} % ({len(converged)}/{len(mine)})"
-    for status in RUN_STATUSES:
+    for status in SWEEP_STATUSES:
         assert cells[status] == str(sum(row["status"] == status for row in mine)), status
     assert cells["error"] == str(sum(bool(row["error_kind"]) for row in mine))
     times = [float(row["sim_time_s"]) for row in converged]

@@ -31,7 +31,8 @@ OUTCOMES: tuple[str, ...] = (
     "unreachable",
     "error",
 )
-"""How a row can end, best first: a run's status, or 'error' for a run that raised."""
+"""How a row can end, best first: a run's status, or 'error' for a run that raised. ('stopped', a live run
+halted from outside, never ends a sweep's run: it has a colour, not a column.)"""
 
 AXES: tuple[str, ...] = (*PARAMS, "arm")
 """Columns that can be a sweep's axis, in the order figures and tables take them."""

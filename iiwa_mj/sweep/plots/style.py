@@ -25,6 +25,7 @@ OUTCOME_COLORS: dict[str, str] = {
     "joint_limits": "#d73027",
     "local_minimum": "#fc8d59",
     "unreachable": "#7b3294",
+    "stopped": "#969696",
     "error": "#252525",
 }
 """Fixed colours of the outcomes, the same in every figure."""
