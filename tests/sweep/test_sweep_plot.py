@@ -16,9 +16,6 @@ from matplotlib.figure import Figure
 
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.record import RUN_STATUSES
-
-SWEEP_STATUSES = tuple(s for s in RUN_STATUSES if s != "stopped")
-"""How a sweep's run can end: not 'stopped', a live run's, halted from outside."""
 from iiwa_mj.sweep.journal import RESULTS_FILE
 from iiwa_mj.sweep.local_engine import LocalEngine
 from iiwa_mj.sweep.options import SweepOptions, build_spec
@@ -31,6 +28,9 @@ from iiwa_mj.sweep.plots.style import OUTCOME_COLORS
 from iiwa_mj.sweep.plots.write import plot_sweep, sweep_figures
 from iiwa_mj.sweep.rows import ERROR_COLUMNS, INPUT_COLUMNS, SUMMARY_COLUMNS
 from iiwa_mj.sweep.runner import run_sweep
+
+SWEEP_STATUSES = tuple(s for s in RUN_STATUSES if s != "stopped")
+"""How a sweep's run can end: not 'stopped', a live run's, halted from outside."""
 
 TINY = SweepOptions(
     goals_grid=[-0.5, -0.3, 2, -0.1, 0.1, 2, 0.3, 0.5, 2],
