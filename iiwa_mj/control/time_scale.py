@@ -59,6 +59,13 @@ class TimeScaler:
         self._rise = SCALE_RISE_PER_S * self._dt
         self.scale = 1.0
         """The last scale chosen."""
+        n = len(self._w)
+        # Scratch, so that a tick allocates nothing: Jp W (3, n), its Gram matrix, the two parts' z (n, 2).
+        self._js = np.zeros((3, n))
+        self._gram = np.zeros((3, 3))
+        self._rhs = np.zeros((3, 2))
+        self._z = np.zeros((n, 2))
+        self._zsum = np.zeros(n)
 
     def limit(self, jac_pos: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> float:
         """The largest scale this tick's step fits the box at, before the rise limit (module docstring).
@@ -68,15 +75,29 @@ class TimeScaler:
             velocity: The trajectory's own velocity [m/s], (3,).
             acceleration: Its own acceleration [m/s^2], (3,).
         """
-        w = self._w
-        js = jac_pos * w  # Jp W: the tip step per unit of z
-        gram = js @ js.T
-        gram.flat[::4] += DAMPING
-        steps = np.stack([velocity * self._dt, acceleration * (self._tau * self._dt)], axis=1)  # (3, 2)
-        z = js.T @ np.linalg.solve(gram, steps)  # (n, 2): the z of each part
-        worst = float(np.max(np.abs(z).sum(axis=1))) / self._share  # |dq_i| / (share w_i) at s = 1
+        js, gram = self._js, self._gram
+        np.multiply(jac_pos, self._w, out=js)  # Jp W: the tip step per unit of z
+        np.dot(js, js.T, out=gram)
+        # (Jp W^2 Jp^T + lambda I)^-1 by its adjugate, in Python floats: a 3 x 3 solve costs less so than numpy's.
+        (a, b, c), (_, e, f), (_, _, i) = gram.tolist()
+        a, e, i = a + DAMPING, e + DAMPING, i + DAMPING
+        ca, cb, cc = e * i - f * f, c * f - b * i, b * f - c * e
+        ce, cf, ci = a * i - c * c, b * c - a * f, a * e - b * b
+        inv_det = 1.0 / (a * ca + b * cb + c * cc)
+        dt, tau_dt = self._dt, self._tau * self._dt
+        vx, vy, vz = velocity.tolist()
+        ax, ay, az = acceleration.tolist()
+        rhs = self._rhs
+        for col, (x, y, z) in enumerate(((vx * dt, vy * dt, vz * dt), (ax * tau_dt, ay * tau_dt, az * tau_dt))):
+            rhs[0, col] = (ca * x + cb * y + cc * z) * inv_det
+            rhs[1, col] = (cb * x + ce * y + cf * z) * inv_det
+            rhs[2, col] = (cc * x + cf * y + ci * z) * inv_det
+        np.dot(js.T, rhs, out=self._z)  # (n, 2): the z of each part
+        np.abs(self._z, out=self._z)
+        np.add(self._z[:, 0], self._z[:, 1], out=self._zsum)
+        worst = float(self._zsum.max()) / self._share  # |dq_i| / (share w_i) at s = 1
         scale = 1.0 if worst <= 1.0 else 1.0 / worst
-        speed = float(np.linalg.norm(velocity))
+        speed = (vx * vx + vy * vy + vz * vz) ** 0.5
         if speed * scale > self._max_tip_speed:
             scale = self._max_tip_speed / speed
         return max(SCALE_MIN, scale)

@@ -365,6 +365,7 @@ class NamedPath(Trajectory):
         self._ramp = ramp
         self.duration_s = self.length_m / self.speed + ramp
         self._u_rate = self.speed * self._u_per_m
+        self._frame = (tuple(self.center.tolist()), tuple(self._e1.tolist()), tuple(self._e2.tolist()))
         self.start = np.zeros(3)
         self.sample(0.0, self.start, np.zeros(3), np.zeros(3))
 
@@ -385,23 +386,26 @@ class NamedPath(Trajectory):
 
     def sample(self, s: float, p: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         u, du, ddu = self._parameter(s)
-        e1, e2, c, size = self._e1, self._e2, self.center, self.size
-        if self.name == "line":
-            p[:] = c + (u - size) * e1
-            v[:] = du * e1
-            a[:] = ddu * e1
-            return
-        if self.name == "circle":
-            cu, su = math.cos(u), math.sin(u)
-            x, dx, ddx = size * cu, -size * su, -size * cu
-            y, dy, ddy = size * su, size * cu, -size * su
-        else:  # Gerono: x = size sin u, y = size sin u cos u = (size / 2) sin 2u
-            su, cu, s2, c2 = math.sin(u), math.cos(u), math.sin(2.0 * u), math.cos(2.0 * u)
-            x, dx, ddx = size * su, size * cu, -size * su
-            y, dy, ddy = 0.5 * size * s2, size * c2, -2.0 * size * s2
-        p[:] = c + x * e1 + y * e2
-        v[:] = (dx * du) * e1 + (dy * du) * e2
-        a[:] = (ddx * du * du + dx * ddu) * e1 + (ddy * du * du + dy * ddu) * e2
+        size = self.size
+        if self.name == "line":  # r(u) = c + (u - size) e1: r' = e1, r'' = 0
+            x, dx, ddx, y, dy, ddy = u - size, 1.0, 0.0, 0.0, 0.0, 0.0
+        else:
+            if self.name == "circle":
+                cu, su = math.cos(u), math.sin(u)
+                x, dx, ddx = size * cu, -size * su, -size * cu
+                y, dy, ddy = size * su, size * cu, -size * su
+            else:  # Gerono: x = size sin u, y = size sin u cos u = (size / 2) sin 2u
+                su, cu, s2, c2 = math.sin(u), math.cos(u), math.sin(2.0 * u), math.cos(2.0 * u)
+                x, dx, ddx = size * su, size * cu, -size * su
+                y, dy, ddy = 0.5 * size * s2, size * c2, -2.0 * size * s2
+        # Chain rule: r(u(s)) has r' u' for its velocity and r'' u'^2 + r' u'' for its acceleration.
+        ddx, ddy = ddx * du * du + dx * ddu, ddy * du * du + dy * ddu
+        dx, dy = dx * du, dy * du
+        # In Python floats: three-vectors cost less so than numpy's temporaries (a sample every tick).
+        (c0, c1, c2_), (e10, e11, e12), (e20, e21, e22) = self._frame
+        p[:] = (c0 + x * e10 + y * e20, c1 + x * e11 + y * e21, c2_ + x * e12 + y * e22)
+        v[:] = (dx * e10 + dy * e20, dx * e11 + dy * e21, dx * e12 + dy * e22)
+        a[:] = (ddx * e10 + ddy * e20, ddx * e11 + ddy * e21, ddx * e12 + ddy * e22)
 
 
 @dataclasses.dataclass(frozen=True)
