@@ -245,7 +245,7 @@ def _tracking_rows(summary: RunSummary) -> list[tuple[str, str]]:
             f"max {fmt_mm(summary.tracking_max_m, 3)} mm over {summary.tracking_ticks} ticks",
         ),
         ("tracking lag", f"{1e3 * (summary.tracking_lag_s or 0.0):.2f} ms"),
-        ("outside the 3 mm tube", f"{summary.tracking_outside_ticks} ticks after capture"),
+        ("outside the tube", f"{summary.tracking_outside_ticks} ticks after capture"),
     ]
     if summary.time_scale_min is not None:
         rows.append(("time scale", f"min {summary.time_scale_min:.3f}, delay {summary.time_delay_s or 0.0:.3f} s"))

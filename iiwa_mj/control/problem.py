@@ -295,8 +295,12 @@ class IncrementProblem:
             self.distance.sync()
 
     def forget_box(self) -> None:
-        """Makes the next build fill the joint box afresh (after the command moved without builds)."""
+        """Makes the next build fill the joint box afresh (after the command moved without builds).
+
+        A moving goal's ``Jdot qdot`` starts afresh too: the last Jacobian is from before the transfer.
+        """
         self.box.forget()
+        self._jac_last = None
 
     def reset_capture(self) -> None:
         """Back to the approach rows (for a new goal)."""

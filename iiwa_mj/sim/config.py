@@ -27,7 +27,7 @@ from iiwa_mj.control.weights import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
 from iiwa_mj.sim.physics import PHYSICS_RATE_HZ
-from iiwa_mj.sim.trajectory import TrajectorySpec
+from iiwa_mj.sim.trajectory import Trajectory, TrajectorySpec
 from iiwa_mj.validation import finite_number, finite_tuple, whole_number, within_limits
 
 MIN_RATE_HZ, MAX_RATE_HZ = 100, 2000
@@ -243,8 +243,15 @@ class RunConfig:
         if trajectory is not None:
             if not isinstance(trajectory, TrajectorySpec):
                 raise InvalidInputError("trajectory", f"expected a TrajectorySpec or None, got {trajectory!r}")
+            start = tuple(trajectory.trajectory().start.tolist())
             if self.goal is None:
-                self._set("goal", tuple(trajectory.trajectory().start.tolist()))
+                self._set("goal", start)
+            elif not np.allclose(finite_tuple(self.goal, "goal", 3, "m"), start, rtol=0.0, atol=1e-9):
+                raise InvalidInputError(
+                    "goal",
+                    f"{list(self.goal)} with a trajectory that starts at {[round(x, 6) for x in start]}; "
+                    "accepted: no goal (the trajectory's first point is the goal), or that point",
+                )
         elif self.goal is None:
             raise InvalidInputError("goal", "missing; accepted: 3 finite numbers [m], or a trajectory")
         self._set("goal", finite_tuple(self.goal, "goal", 3, "m"))
@@ -276,7 +283,8 @@ class RunConfig:
         trajectory = spec.trajectory()
         if trajectory.duration_s > MAX_TRAJECTORY_S:
             raise InvalidInputError(
-                "trajectory", f"{trajectory.duration_s:.4g} s long; accepted: at most {MAX_TRAJECTORY_S:g} s"
+                "waypoints" if spec.kind == "waypoints" else "path",
+                f"{trajectory.duration_s:.4g} s long; accepted: at most {MAX_TRAJECTORY_S:g} s",
             )
         points = np.asarray(spec.points) if spec.kind == "waypoints" else _path_points(trajectory)
         far = np.flatnonzero(np.linalg.norm(points - np.asarray(limits.shoulder), axis=1) > farthest)
@@ -290,6 +298,28 @@ class RunConfig:
                 f"{where}: {np.round(points[i], 4).tolist()} is over {GOAL_REACH_FACTOR:g} times the arm's reach "
                 f"from its shoulder; accepted: points within {farthest:.4g} m of it (metres, not millimetres)",
             )
+        if spec.kind == "waypoints":  # between the waypoints too: nearly equal times make a wild interpolant
+            times = np.asarray(spec.times)
+            between = _samples(
+                trajectory,
+                np.concatenate(
+                    [
+                        0.25 * times[1:] + 0.75 * times[:-1],
+                        0.5 * (times[1:] + times[:-1]),
+                        0.75 * times[1:] + 0.25 * times[:-1],
+                    ]
+                ),
+            )
+            if not np.all(np.isfinite(between)) or np.any(
+                np.linalg.norm(between - np.asarray(limits.shoulder), axis=1) > farthest
+            ):
+                where = spec.file if spec.file is not None else "waypoints"
+                raise InvalidInputError(
+                    "waypoints",
+                    f"{where}: the curve through the waypoints leaves {farthest:.4g} m of the arm's shoulder "
+                    "between them (waypoints too close in time for the distance between them); accepted: times "
+                    "and points the goal can move between",
+                )
 
     def goal_source(self) -> GoalSource:
         """The run's goal source: its trajectory's, or the fixed goal."""
@@ -466,14 +496,16 @@ class RunConfig:
         return cls(**fields)
 
 
-def _path_points(trajectory: object) -> np.ndarray:
-    """A named path's points, sampled finely enough to find one beyond reach."""
-    from iiwa_mj.sim.trajectory import NamedPath
+def _path_points(trajectory: Trajectory, samples: int = 64) -> np.ndarray:
+    """A trajectory's points at ``samples`` times from its start to its end, to find one beyond reach."""
+    return _samples(trajectory, np.linspace(0.0, trajectory.duration_s, samples))
 
-    assert isinstance(trajectory, NamedPath)
+
+def _samples(trajectory: Trajectory, times: np.ndarray) -> np.ndarray:
+    """A trajectory's points at ``times`` [s], (len(times), 3)."""
     p, v, a = np.zeros(3), np.zeros(3), np.zeros(3)
     points = []
-    for s in np.linspace(0.0, trajectory.duration_s, 64):
+    for s in times:
         trajectory.sample(float(s), p, v, a)
         points.append(p.copy())
     return np.array(points)

@@ -108,7 +108,8 @@ class ClosedLoop:
         stop: Whether the run ends when converged or stalled. A run with noise
             or a push never stops early: it records its recovery to the limit.
         ticks: Ticks to run at most; ``config.max_time_s`` of control if None (after the end of a
-            trajectory known ahead, ``GoalSource.end_s``).
+            trajectory known ahead, ``GoalSource.end_s``, or its real end if its clock was slowed:
+            ``max_ticks`` then grows).
         solver_fault: For fault-injection tests (:data:`iiwa_mj.control.solution.AnswerFault`).
         pacer: Paces the ticks to the wall clock and times them (:mod:`iiwa_mj.sim.realtime`), or None:
             as fast as the CPU allows. Setting its ``halt`` ends the run before the next tick ('stopped').
@@ -140,6 +141,7 @@ class ClosedLoop:
         self.stop = stop and not config.disturbed
         run_s = config.max_time_s + (self.goal.end_s or 0.0)
         self.max_ticks = int(round(run_s * config.rate_hz)) if ticks is None else int(ticks)
+        self._extend_limit = ticks is None  # a slowed trajectory's run lasts max_time_s past its real end
         self.q0 = np.asarray(config.q0, dtype=float)
         within_limits(self.q0, arm.q_lower, arm.q_upper, names=arm.joint_names)
         self._solver_fault = solver_fault
@@ -294,10 +296,11 @@ class ClosedLoop:
         ctrl_adr = None if self._ctrl_slice is not None else arm.ctrl_adr
         q_cmd = controller.q_cmd
         observers, stop, moving, substeps = self.observers, self.stop, not goal_source.static, self.substeps
-        pacer, end_status, ticks = self.pacer, "time_limit", self.max_ticks
-        for k in range(self.max_ticks):
+        pacer, end_status = self.pacer, "time_limit"
+        k = 0
+        while k < self.max_ticks:  # a slowed trajectory's end moves the limit on (_goal_moved)
             if pacer is not None and not pacer.wait(k):
-                end_status, ticks = STOPPED, k  # halted: the state after the last tick is measured below
+                end_status = STOPPED  # halted: the state after the last tick is measured below
                 break
             if k:
                 physics_step(mujoco.mj_step1)
@@ -323,11 +326,12 @@ class ClosedLoop:
             mujoco.mj_step2(model, data)
             for _ in range(substeps - 1):
                 physics_step(mujoco.mj_step)
+            k += 1
         physics_step(mujoco.mj_step1)
         self.meas = measure()
         self.error = _distance(true_tip, goal)
-        physics.check(self.error, ticks)
-        return end_status, ticks
+        physics.check(self.error, k)
+        return end_status, k
 
     def _goal_moved(self, k: int, meas: Measurement) -> None:
         """Hands the goal's new position, velocity and acceleration to the controller, the marker and the rules.
@@ -346,6 +350,15 @@ class ClosedLoop:
         if self.arm.goal_mocap_id >= 0:
             self.data.mocap_pos[self.arm.goal_mocap_id] = goal
         rules.goal_moved(k, _distance(self.true_tip, goal), source.settled)
+        if scaler is not None and self._extend_limit:
+            # A trajectory known ahead whose clock was slowed ends later than its own duration: the run lasts to
+            # its real end and then max_time_s, as it would from an end on time (its clock gains at least
+            # SCALE_MIN dt a tick, so it ends).
+            if not source.settled:
+                self.max_ticks = max(self.max_ticks, k + 2)
+            else:
+                self._extend_limit = False
+                self.max_ticks = max(self.max_ticks, k + int(round(self.config.max_time_s * self.config.rate_hz)))
 
     def _recover(self, goal: np.ndarray) -> bool:
         """Starts a transfer to a goal pose after a window without progress (:mod:`iiwa_mj.control.recovery`).

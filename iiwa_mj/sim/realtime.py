@@ -74,6 +74,7 @@ class Pacer:
         self.misses = 0
         """Deadline misses so far (a live client's running count; :meth:`figures` counts the same)."""
         self._late = False  # whether the tick under way started over half a period late
+        self._open = False  # a tick has started whose work is not closed yet
         self._lateness: list[np.ndarray] = [np.zeros(CHUNK_TICKS, dtype=np.int64)]
         self._work: list[np.ndarray] = [np.zeros(CHUNK_TICKS, dtype=np.int64)]
 
@@ -84,6 +85,7 @@ class Pacer:
             self._close(now)
         if self.halt:
             self._end = now
+            self._open = False
             return False
         if not self.ticks:
             self._t0 = self._due = now
@@ -106,13 +108,15 @@ class Pacer:
             self._due = due
         self._start = now
         self.ticks += 1
+        self._open = True
         return True
 
     def finish(self) -> None:
         """Closes the last tick's work (after the loop's last physics step)."""
         now = self._clock()
-        if self.ticks and not self.halt:
+        if self._open:  # the last tick's work ends here (also when halt came during it, with no wait after)
             self._close(now)
+            self._open = False
             self._end = now
         elif not self.ticks:
             self._end = self._t0 = now

@@ -156,10 +156,43 @@ class Recorder:
         self._goal_vel[i] = source.velocity
         self._goal_moving[i] = not source.settled
         i += 1
-        if i == self._size and self.every != 1:
-            self._flush(i)
-            i = 0
+        if i == self._size:
+            if self.every != 1:
+                self._flush(i)
+                i = 0
+            else:  # every tick kept, and the run outlasts its first limit (a slowed trajectory): room for more
+                self._grow()
         self._i = i
+
+    def _grow(self) -> None:
+        """Doubles the rows of a recorder that keeps every tick (a run longer than its first tick limit)."""
+        self._size *= 2
+        for name in RECORD_ROWS:
+            old = self.rows[name]
+            grown = np.zeros((self._size, *old.shape[1:]), dtype=old.dtype)
+            grown[: len(old)] = old
+            self.rows[name] = grown
+        (
+            self._t,
+            self._q,
+            self._qdot,
+            self._q_cmd,
+            self._dq,
+            self._tip,
+            self._tip_measured,
+            self._error,
+            self._tool_axis,
+            self._jac_pos,
+            self._jac_rot,
+            self._status,
+            self._osqp_status,
+            self._iterations,
+            self._solve_time,
+            self._excess,
+            self._goal_pos,
+            self._goal_vel,
+            self._goal_moving,
+        ) = (self.rows[name] for name in RECORD_ROWS)
 
     def finish(self, loop: object) -> None:
         """Nothing to do at the end: :meth:`record` is called by the run's owner."""

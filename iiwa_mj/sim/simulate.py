@@ -172,6 +172,7 @@ def simulate(
         arm.q_lower,
         arm.q_upper,
         track_from_s=config.track_from_s,
+        radius_m=config.fixture_radius,
     )
     loop.observers = (recorder,)
     end = loop.run()

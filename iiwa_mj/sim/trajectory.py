@@ -61,6 +61,8 @@ DEFAULT_PATH_AXIS = (0.0, 1.0, 0.0)
 """The line's default direction."""
 DEFAULT_RAMP_S = 0.5
 """Time over which a named path's speed rises from rest and falls back to it [s]."""
+MIN_WAYPOINT_INTERVAL_S = 1e-6
+"""The shortest interval between two waypoints [s]: closer times make an interpolant of no meaning."""
 MAX_WAYPOINTS = 100_000
 """The most waypoints a trajectory takes."""
 
@@ -169,8 +171,12 @@ def waypoint_trajectory(
     """
     from scipy.interpolate import BPoly, CubicSpline, PPoly  # at set-up only
 
-    t = np.asarray(times, dtype=float)
-    p = np.asarray(points, dtype=float)
+    try:
+        t = np.asarray(times, dtype=float)
+        p = np.asarray(points, dtype=float)
+        vel_given = None if velocities is None else np.asarray(velocities, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(field, f"{err}; accepted: numbers: m times [s], (m, 3) points [m]") from err
     if t.ndim != 1 or p.shape != (len(t), 3):
         raise InvalidInputError(field, f"times {t.shape} and points {p.shape}; accepted: m times and (m, 3) points")
     if len(t) < 2:
@@ -182,9 +188,13 @@ def waypoint_trajectory(
     if t[0] < 0.0:
         raise InvalidInputError(field, f"first time {t[0]:g} s; accepted: >= 0 s")
     steps = np.diff(t)
-    if np.any(steps <= 0.0):
-        i = int(np.flatnonzero(steps <= 0.0)[0])
-        raise InvalidInputError(field, f"time {t[i + 1]:g} s after {t[i]:g} s; accepted: strictly increasing times")
+    if np.any(steps < MIN_WAYPOINT_INTERVAL_S):
+        i = int(np.flatnonzero(steps < MIN_WAYPOINT_INTERVAL_S)[0])
+        raise InvalidInputError(
+            field,
+            f"time {t[i + 1]:g} s after {t[i]:g} s; accepted: strictly increasing times, "
+            f"at least {MIN_WAYPOINT_INTERVAL_S:g} s apart",
+        )
     if velocities is None:
         # The clamped cubic spline's velocities and accelerations at the waypoints, the accelerations at the
         # ends set to 0: at rest at both ends, and C2 where it holds there.
@@ -197,7 +207,8 @@ def waypoint_trajectory(
             vel[i] = 0.0
             acc[i] = 0.0
     else:
-        vel = np.asarray(velocities, dtype=float)
+        vel = vel_given
+        assert vel is not None
         if vel.shape != p.shape or not np.all(np.isfinite(vel)):
             raise InvalidInputError(field, f"velocities {vel.shape}; accepted: (m, 3) finite numbers [m/s]")
         acc = np.zeros_like(vel)
@@ -408,6 +419,10 @@ class NamedPath(Trajectory):
         a[:] = (ddx * e10 + ddy * e20, ddx * e11 + ddy * e21, ddx * e12 + ddy * e22)
 
 
+_WAYPOINT_KEYS = frozenset({"file", "times", "points", "velocities"})
+_PATH_KEYS = frozenset({"center", "size", "speed", "laps", "normal", "axis", "ramp_s"})
+
+
 @dataclasses.dataclass(frozen=True)
 class TrajectorySpec:
     """A run's trajectory, as a config keeps it: waypoints (with the file they came from) or a named path.
@@ -514,6 +529,12 @@ class TrajectorySpec:
         if not isinstance(data, dict) or not isinstance(data.get("kind"), str):
             raise InvalidInputError("trajectory", f"{data!r}; accepted: a dict with a 'kind'")
         kind = data["kind"]
+        keys = _WAYPOINT_KEYS if kind == "waypoints" else _PATH_KEYS
+        unknown = sorted(set(data) - keys - {"kind"})
+        if unknown:
+            raise InvalidInputError("trajectory", f"unknown keys {unknown} for {kind!r}; accepted: {sorted(keys)}")
+        if data.get("file") is not None and not isinstance(data["file"], str):
+            raise InvalidInputError("trajectory", f"file {data['file']!r}; accepted: a file name or None")
         if kind == "waypoints":
             return cls.from_waypoints(
                 data.get("times", ()), data.get("points", ()), data.get("velocities"), data.get("file")

@@ -90,4 +90,4 @@ def test_a_waypoint_run_prints_and_saves_its_tracking_figures(
     # The table names the figures too.
     assert main(["run", "--path", "circle", "--path-speed", "0.2", "--path-laps", "1"]) == 0
     text = capsys.readouterr().out
-    assert "tracking error" in text and "outside the 3 mm tube" in text and "time scale" in text
+    assert "tracking error" in text and "outside the tube" in text and "time scale" in text

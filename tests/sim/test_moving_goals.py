@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from iiwa_mj.arm.loader import load_model
 from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import MocapGoal, SteppedGoal
 from iiwa_mj.sim.loop import ClosedLoop
@@ -284,3 +285,20 @@ def test_a_goal_driven_into_the_floor_lets_the_tube_lapse_instead_of_freezing_th
     assert s.min_distance_floor_m >= 0.0099  # d_s = 10 mm, to the rows' rounding
     assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + SPEED_TOLERANCE
     assert result.record.tip[-1, 2] < 0.15  # the tip went down with the goal as far as the floor let it
+
+
+def test_a_goal_given_with_a_trajectory_must_be_its_first_point() -> None:
+    spec = TrajectorySpec.named("circle")
+    with pytest.raises(InvalidInputError, match="goal"):
+        RunConfig(goal=(0.3, -0.3, 0.7), trajectory=spec)
+    assert RunConfig(goal=(0.5, 0.1, 0.5), trajectory=spec).goal == RunConfig(trajectory=spec).goal
+
+
+def test_a_slowed_trajectory_runs_to_its_real_end_and_then_its_time_limit() -> None:
+    spec = TrajectorySpec.named("circle", size=0.15, speed=1.5)
+    result = simulate(start_on_trajectory(RunConfig(trajectory=spec, max_time_s=0.5)))
+    s = result.summary
+    assert s.time_delay_s > 0.5  # slowed well past its own 1.13 s
+    end = spec.trajectory().duration_s + s.time_delay_s
+    assert not result.record.goal_moving[-1]  # the goal reached its end
+    assert s.sim_time_s == pytest.approx(end + 0.5, abs=0.01)

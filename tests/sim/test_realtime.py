@@ -105,6 +105,19 @@ def test_an_unpaced_pacer_never_sleeps_and_halt_ends_before_the_next_tick() -> N
     np.testing.assert_allclose(pacer.work_s, 50e-6, atol=1e-6)
 
 
+def test_a_halt_during_the_last_tick_still_closes_its_work_and_the_wall_time() -> None:
+    """A loop that ends on its tick limit right after the halt came calls no wait: finish closes the tick."""
+    clock = FakeClock()
+    pacer = _pacer(clock)
+    for k in range(3):
+        assert pacer.wait(k)
+        clock.work(200_000)
+    pacer.halt = True
+    pacer.finish()
+    assert pacer.work_s[-1] == pytest.approx(200e-6, abs=1e-6)
+    assert pacer.figures()["wall_time_s"] == pytest.approx(2.2e-3, abs=1e-5)
+
+
 def test_an_unpaced_pacer_longer_than_a_block_gives_its_figures() -> None:
     clock = FakeClock()
     pacer = Pacer(1000, realtime=False, clock=clock, sleep=clock.sleep)

@@ -177,3 +177,19 @@ def test_the_motion_filter_follows_a_constant_acceleration_and_a_step_as_its_pol
     wt = w * dt * np.arange(1, 501)
     np.testing.assert_allclose(errors, 0.01 * (1 - 2 * wt + wt * wt / 2) * np.exp(-wt), atol=0.01 * 0.05)
     assert abs(errors[-1]) < 1e-6
+
+
+def test_trajectory_dicts_and_arrays_of_the_wrong_kind_are_refused_by_name() -> None:
+    for data in (
+        {"kind": "waypoints", "times": "abc", "points": [[0.5, 0, 0.5], [0.5, 0.1, 0.5]]},
+        {"kind": "waypoints", "times": [0, 1], "points": [[0.5, None, 0.5], [0.5, 0.1, 0.5]]},
+        {"kind": "waypoints", "times": [0, 1], "points": [[0.5, 0, 0.5], [0.5, 0.1, 0.5]], "velocities": "fast"},
+    ):
+        with pytest.raises(InvalidInputError, match="waypoints"):
+            TrajectorySpec.from_dict(data)
+    with pytest.raises(InvalidInputError, match=r"unknown keys \['radius'\]"):
+        TrajectorySpec.from_dict({"kind": "circle", "radius": 0.2})
+    with pytest.raises(InvalidInputError, match="file 5"):
+        TrajectorySpec.from_dict({"kind": "waypoints", "file": 5, "times": [0, 1], "points": [[0, 0, 1]] * 2})
+    with pytest.raises(InvalidInputError, match="at least 1e-06 s apart"):
+        waypoint_trajectory([0.0, 1e-300, 1.0], [[0.5, 0, 0.5], [0.5, 0.1, 0.5], [0.5, 0, 0.6]])
