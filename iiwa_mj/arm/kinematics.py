@@ -157,3 +157,16 @@ def screw_chain(arm: ArmModel, site_id: int | None = None) -> ScrewChain:
     home[:3, :3] = data.site_xmat[site].reshape(3, 3)
     home[:3, 3] = data.site_xpos[site]
     return ScrewChain(home=home, screws_space=screws)
+
+
+def tip_at(arm: ArmModel, q: object) -> np.ndarray:
+    """Where the arm's tool tip is at the joint angles ``q`` [rad] [m], (3,): MuJoCo's forward kinematics.
+
+    The rest of the model is where a run starts it (its keyframe, else ``qpos0``).
+    """
+    data = mujoco.MjData(arm.model)
+    if arm.keyframe is not None:
+        mujoco.mj_resetDataKeyframe(arm.model, data, arm.keyframe)
+    data.qpos[arm.qpos_adr] = np.asarray(q, dtype=float)
+    mujoco.mj_kinematics(arm.model, data)
+    return data.site_xpos[arm.tip_site_id].copy()

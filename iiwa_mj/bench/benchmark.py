@@ -63,7 +63,8 @@ from iiwa_mj.control.osqp_instance import OSQP_SETTINGS
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import SteppedGoal
-from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.loop import ClosedLoop, Observer
+from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.recorder import Recorder
 
 ProgressFn = Callable[[str], None]
@@ -108,23 +109,42 @@ def bench_rate(
     Raises:
         InvalidInputError: If an input is out of range.
     """
-    goals = bench_goals(arm)
     # The rate first: the default window is counted in its ticks.
-    config = arm_config(arm, goals[0], r, rate_hz, fixture, fixture_grid, collisions)
     ticks, warmup = check_window(*ticks_for(rate_hz, ticks, warmup))
-    total = warmup + ticks
-    period_ticks = max(1, int(round(goal_period_s * rate_hz)))
-    cycle = itertools.cycle(goals[1:] + goals[:1])
-    goal = SteppedGoal(goals[0], lambda: next(cycle), period_ticks)
     timer = TickTimer(warmup, ticks, arm.nq, after_stretch)
-    # The record a simulate() run keeps, so that the loop does the same work.
-    recorder = Recorder(1, total, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
-    loop = ClosedLoop(config, arm, goal, (recorder, timer), stop=False, ticks=total)
+    loop = bench_loop(arm, rate_hz, warmup + ticks, (timer,), r, fixture, fixture_grid, collisions, goal_period_s)
     loop.run()
     controller = loop.controller
     if controller is None:
         raise RuntimeError("the benchmark's loop ran no tick")
     return _result(timer, rate_hz, ticks, warmup, controller.solver.direct, loop.guard is not None)
+
+
+def bench_loop(
+    arm: ArmModel,
+    rate_hz: int,
+    total: int,
+    observers: Sequence[Observer],
+    r: float = 0.0,
+    fixture: str = "sphere",
+    fixture_grid: tuple[int, int] = (8, 8),
+    collisions: bool = True,
+    goal_period_s: float = DEFAULT_GOAL_PERIOD_S,
+    pacer: Pacer | None = None,
+) -> ClosedLoop:
+    """The benchmark's task as a loop of ``total`` ticks, not stopping: the goal between :func:`bench_goals`
+    every ``goal_period_s``, the recorder a :func:`~iiwa_mj.sim.simulate.simulate` run keeps (so that the loop
+    does the same work), then ``observers``; paced by ``pacer`` if one is given.
+
+    Raises:
+        InvalidInputError: If an input is out of range.
+    """
+    goals = bench_goals(arm)
+    config = arm_config(arm, goals[0], r, rate_hz, fixture, fixture_grid, collisions)
+    cycle = itertools.cycle(goals[1:] + goals[:1])
+    goal = SteppedGoal(goals[0], lambda: next(cycle), max(1, int(round(goal_period_s * rate_hz))))
+    recorder = Recorder(1, total, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
+    return ClosedLoop(config, arm, goal, (recorder, *observers), stop=False, ticks=total, pacer=pacer)
 
 
 def _result(

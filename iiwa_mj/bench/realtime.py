@@ -16,7 +16,6 @@ belongs to the spell it was measured in (docs/benchmark.md).
 
 from __future__ import annotations
 
-import itertools
 import os
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, TypedDict
@@ -26,12 +25,11 @@ import numpy as np
 from iiwa_mj.arm.loader import load_arm
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
+from iiwa_mj.bench.benchmark import bench_loop
 from iiwa_mj.bench.environment import environment
-from iiwa_mj.bench.task import DEFAULT_GOAL_PERIOD_S, DEFAULT_WARMUP_S, arm_config, bench_goals, check_window
-from iiwa_mj.sim.goals import SteppedGoal
+from iiwa_mj.bench.task import DEFAULT_WARMUP_S, check_window
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.realtime import Pacer
-from iiwa_mj.sim.recorder import Recorder
 
 if TYPE_CHECKING:
     from iiwa_mj.control.solution import Solution
@@ -114,19 +112,13 @@ def realtime_rate(
     Raises:
         InvalidInputError: If an input is out of range.
     """
-    goals = bench_goals(arm)
-    config = arm_config(arm, goals[0], r, rate_hz, fixture, fixture_grid, collisions)
     ticks, warmup = check_window(
         DEFAULT_REALTIME_TICKS if ticks is None else ticks,
         int(round(DEFAULT_WARMUP_S * rate_hz)) if warmup is None else warmup,
     )
-    total = warmup + ticks
-    cycle = itertools.cycle(goals[1:] + goals[:1])
-    goal = SteppedGoal(goals[0], lambda: next(cycle), max(1, int(round(DEFAULT_GOAL_PERIOD_S * rate_hz))))
-    recorder = Recorder(1, total, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
     spans = _TickSpans(warmup, ticks)
     pacer = Pacer(rate_hz)
-    ClosedLoop(config, arm, goal, (recorder, spans), stop=False, ticks=total, pacer=pacer).run()
+    bench_loop(arm, rate_hz, warmup + ticks, (spans,), r, fixture, fixture_grid, collisions, pacer=pacer).run()
     period_ns = pacer.period_ns
     lateness = (pacer.lateness_s[warmup:] * 1e9).round().astype(np.int64)
     work = (pacer.work_s[warmup:] * 1e9).round().astype(np.int64)

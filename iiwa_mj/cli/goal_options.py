@@ -43,21 +43,6 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
     )
     path = parser.add_argument_group("named paths (--path)")
     path.add_argument(
-        "--path-center",
-        type=float,
-        nargs=3,
-        default=DEFAULT_PATH_CENTER,
-        metavar=("X", "Y", "Z"),
-        help=f"the path's centre [m] (default {_numbers(DEFAULT_PATH_CENTER)})",
-    )
-    path.add_argument(
-        "--path-size",
-        type=float,
-        default=DEFAULT_PATH_SIZE_M,
-        metavar="M",
-        help=f"the circle's radius, the eight's and the line's half width [m] (default {DEFAULT_PATH_SIZE_M:g})",
-    )
-    path.add_argument(
         "--path-speed",
         type=float,
         default=DEFAULT_PATH_SPEED,
@@ -65,34 +50,62 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
         help=f"speed along the path [m/s], the eight's mean (default {DEFAULT_PATH_SPEED:g}); a path too fast "
         "for the joint speed limits has its clock slowed",
     )
-    path.add_argument("--path-laps", type=int, default=1, metavar="N", help="times round a circle or eight (default 1)")
-    path.add_argument(
+    add_path_shape_options(path)
+
+
+def add_path_shape_options(group: argparse._ArgumentGroup, with_defaults: bool = True) -> None:
+    """Adds a named path's shape (``--path-center``, ``-size``, ``-laps``, ``-normal``, ``-axis``, ``-ramp``) and
+    ``--track-from`` to ``group``: with their defaults, or (``with_defaults=False``, a sweep's, which must tell
+    an option given from one not) None for each, the help still naming the default."""
+
+    def default(value: object) -> object:
+        return value if with_defaults else None
+
+    group.add_argument(
+        "--path-center",
+        type=float,
+        nargs=3,
+        default=default(DEFAULT_PATH_CENTER),
+        metavar=("X", "Y", "Z"),
+        help=f"the path's centre [m] (default {_numbers(DEFAULT_PATH_CENTER)})",
+    )
+    group.add_argument(
+        "--path-size",
+        type=float,
+        default=default(DEFAULT_PATH_SIZE_M),
+        metavar="M",
+        help=f"the circle's radius, the eight's and the line's half width [m] (default {DEFAULT_PATH_SIZE_M:g})",
+    )
+    group.add_argument(
+        "--path-laps", type=int, default=default(1), metavar="N", help="times round a circle or eight (default 1)"
+    )
+    group.add_argument(
         "--path-normal",
         type=float,
         nargs=3,
-        default=DEFAULT_PATH_NORMAL,
+        default=default(DEFAULT_PATH_NORMAL),
         metavar=("NX", "NY", "NZ"),
         help=f"the circle's and the eight's plane normal (default {_numbers(DEFAULT_PATH_NORMAL)}: plane x = const)",
     )
-    path.add_argument(
+    group.add_argument(
         "--path-axis",
         type=float,
         nargs=3,
-        default=DEFAULT_PATH_AXIS,
+        default=default(DEFAULT_PATH_AXIS),
         metavar=("AX", "AY", "AZ"),
         help=f"the line's direction (default {_numbers(DEFAULT_PATH_AXIS)})",
     )
-    path.add_argument(
+    group.add_argument(
         "--path-ramp",
         type=float,
-        default=DEFAULT_RAMP_S,
+        default=default(DEFAULT_RAMP_S),
         metavar="S",
         help=f"time to reach the path's speed from rest, and to stop [s] (default {DEFAULT_RAMP_S:g})",
     )
-    parser.add_argument(
+    group.add_argument(
         "--track-from",
         type=float,
-        default=DEFAULT_TRACK_FROM_S,
+        default=default(DEFAULT_TRACK_FROM_S),
         metavar="S",
         help=f"a moving goal's tracking figures count from this time [s] (default {DEFAULT_TRACK_FROM_S:g})",
     )

@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from iiwa_mj.arm.kinematics import tip_at
 from iiwa_mj.arm.loader import arm_limits
 from iiwa_mj.cli.options import Subparsers, add_arm_options, add_controller_options, arm_spec, controller_overrides
 from iiwa_mj.control.solution import Solution
@@ -39,7 +40,6 @@ from iiwa_mj.sim.stream import (
     CommandLimits,
     CommandReader,
     StreamGoal,
-    start_tip,
 )
 from iiwa_mj.validation import finite_number
 
@@ -339,7 +339,7 @@ def execute(args: argparse.Namespace) -> int:
     config, max_time = _config(args)
     arm = config.arm_limits(config.load_arm())
     if args.goal is None:
-        config = dataclasses.replace(config, goal=tuple(start_tip(arm, config.q0).tolist()))
+        config = dataclasses.replace(config, goal=tuple(tip_at(arm, config.q0).tolist()))
     errors, ending = ErrorLines(sys.stderr.fileno()), Ending()
     limits = CommandLimits.of(arm_limits(config.arm), config.tip_offset, config.max_tip_speed)
     goal = StreamGoal(config.goal, limits, args.command_timeout, on_refused=errors)

@@ -12,16 +12,11 @@ import time
 from pathlib import Path
 
 from iiwa_mj.arm.profile import load_profile
+from iiwa_mj.cli.goal_options import add_path_shape_options
 from iiwa_mj.cli.options import Subparsers
 from iiwa_mj.errors import InvalidInputError
-from iiwa_mj.sim.config import DEFAULT_TRACK_FROM_S
 from iiwa_mj.sim.trajectory import (
-    DEFAULT_PATH_AXIS,
-    DEFAULT_PATH_CENTER,
-    DEFAULT_PATH_NORMAL,
-    DEFAULT_PATH_SIZE_M,
     DEFAULT_PATH_SPEED,
-    DEFAULT_RAMP_S,
     PATH_NAMES,
 )
 from iiwa_mj.sweep.engine import ENGINES
@@ -140,31 +135,7 @@ def _add_trajectory_options(parser: argparse.ArgumentParser) -> None:
         metavar="V",
         help=f"the paths' speeds [m/s], an axis (default {DEFAULT_PATH_SPEED:g})",
     )
-    for flag, nargs, metavar, what, default in (
-        ("--path-center", 3, ("X", "Y", "Z"), "the paths' centre [m]", DEFAULT_PATH_CENTER),
-        ("--path-size", None, "M", "the circle's radius, the eight's and the line's half width [m]", None),
-        ("--path-normal", 3, ("NX", "NY", "NZ"), "the circle's and the eight's plane normal", DEFAULT_PATH_NORMAL),
-        ("--path-axis", 3, ("AX", "AY", "AZ"), "the line's direction", DEFAULT_PATH_AXIS),
-    ):
-        shown = " ".join(f"{v:g}" for v in default) if default is not None else f"{DEFAULT_PATH_SIZE_M:g}"
-        moving.add_argument(
-            flag, type=float, nargs=nargs, default=None, metavar=metavar, help=f"{what} (default {shown})"
-        )
-    moving.add_argument("--path-laps", type=int, default=None, metavar="N", help="times round (default 1)")
-    moving.add_argument(
-        "--path-ramp",
-        type=float,
-        default=None,
-        metavar="S",
-        help=f"ramp from and to rest [s] (default {DEFAULT_RAMP_S:g})",
-    )
-    moving.add_argument(
-        "--track-from",
-        type=float,
-        default=None,
-        metavar="S",
-        help=f"the tracking figures count from this time [s] (default {DEFAULT_TRACK_FROM_S:g})",
-    )
+    add_path_shape_options(moving, with_defaults=False)
 
 
 def _trajectory_options(args: argparse.Namespace) -> TrajectoryOptions | None:

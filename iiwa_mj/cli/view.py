@@ -16,12 +16,13 @@ import signal
 from collections.abc import Iterator
 from types import FrameType
 
+from iiwa_mj.arm.kinematics import tip_at
 from iiwa_mj.arm.loader import arm_limits
 from iiwa_mj.cli.options import Subparsers, add_arm_options, add_controller_options, arm_spec, controller_overrides
 from iiwa_mj.cli.output import fmt_mm, json_ready
 from iiwa_mj.sim.config import DEFAULT_MAX_TIME_S, RunConfig
 from iiwa_mj.sim.realtime import Pacer
-from iiwa_mj.view.live import GoalScript, LiveSummary, start_tip, view_live
+from iiwa_mj.view.live import GoalScript, LiveSummary, view_live
 
 
 def add_parser(sub: Subparsers) -> None:
@@ -80,7 +81,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         **fields,  # type: ignore[arg-type]
     )
     if args.goal is None:
-        config = dataclasses.replace(config, goal=tuple(float(x) for x in start_tip(config, config.load_arm())))
+        config = dataclasses.replace(config, goal=tuple(float(x) for x in tip_at(config.load_arm(), config.q0)))
     return config
 
 

@@ -142,8 +142,10 @@ class IncrementProblem:
         self._init_blocks(layout, scaling, weights)
         self._captured_without_fixture = False
         self._motion: tuple[float, ...] | None = None  # the goal's velocity and acceleration, or None at rest
-        self._jac_last: np.ndarray | None = None
+        self._jac_last: np.ndarray | None = None  # the last build's Jp while the goal moves: _jac_buffer, or None
+        self._jac_buffer = np.zeros((3, n))
         self._jac_change = np.zeros((3, n))
+        self._jac_change_qdot = np.zeros(3)
 
     def _init_buffers(self, layout: Layout, damping_diag: np.ndarray) -> None:
         """Stage 1's matrices and vectors; the free QP's are prefixes or views of them."""
@@ -340,12 +342,12 @@ class IncrementProblem:
         if qdot is not None:
             if last is not None:
                 np.subtract(jac_pos, last, out=self._jac_change)
-                cx, cy, cz = self._jac_change.dot(qdot).tolist()
+                cx, cy, cz = self._jac_change.dot(qdot, out=self._jac_change_qdot).tolist()
                 wx, wy, wz = wx - tau * cx, wy - tau * cy, wz - tau * cz
                 last[:] = jac_pos
             else:
-                self._jac_last = jac_pos.copy()
-                self._jac_change = np.zeros_like(jac_pos)
+                self._jac_buffer[:] = jac_pos
+                self._jac_last = self._jac_buffer
         self.tip.feedforward = (wx * inv_f, wy * inv_f, wz * inv_f)
         if self.faces is not None:
             self.faces.goal_motion = (tau * vx + wx, tau * vy + wy, tau * vz + wz)

@@ -155,7 +155,6 @@ class Pacer:
         """The ``realtime`` block of the summary (module docstring)."""
         lateness, work = self.lateness_s, self.work_s
         period = self.period_ns * 1e-9
-        misses = int(np.count_nonzero((lateness > 0.5 * period) | (work > period)))
         return {
             "paced": self.realtime,
             "ticks": self.ticks,
@@ -163,7 +162,7 @@ class Pacer:
             "lateness_p50_s": float(np.percentile(lateness, 50)) if self.ticks else 0.0,
             "lateness_p99_s": float(np.percentile(lateness, 99)) if self.ticks else 0.0,
             "lateness_max_s": float(lateness.max()) if self.ticks else 0.0,
-            "deadline_misses": misses,
+            "deadline_misses": self.misses,
             "dropped_slots": int(self.dropped_slots),
             "work_p99_s": float(np.percentile(work, 99)) if self.ticks else 0.0,
             "wall_time_s": (self._end - self._t0) * 1e-9,

@@ -102,27 +102,7 @@ class Recorder:
             "goal_moving": ((size,), bool),
         }
         self.rows = {name: np.zeros(shape, dtype=dtype) for name, (shape, dtype) in shapes.items()}
-        (
-            self._t,
-            self._q,
-            self._qdot,
-            self._q_cmd,
-            self._dq,
-            self._tip,
-            self._tip_measured,
-            self._error,
-            self._tool_axis,
-            self._jac_pos,
-            self._jac_rot,
-            self._status,
-            self._osqp_status,
-            self._iterations,
-            self._solve_time,
-            self._excess,
-            self._goal_pos,
-            self._goal_vel,
-            self._goal_moving,
-        ) = (self.rows[name] for name in RECORD_ROWS)
+        self._bind()
         self._i = 0  # next row of the block
         self._block_start = 0  # tick index of the block's first row
         self._kept: dict[str, list[np.ndarray]] = {name: [] for name in RECORD_ROWS}
@@ -164,14 +144,8 @@ class Recorder:
                 self._grow()
         self._i = i
 
-    def _grow(self) -> None:
-        """Doubles the rows of a recorder that keeps every tick (a run longer than its first tick limit)."""
-        self._size *= 2
-        for name in RECORD_ROWS:
-            old = self.rows[name]
-            grown = np.zeros((self._size, *old.shape[1:]), dtype=old.dtype)
-            grown[: len(old)] = old
-            self.rows[name] = grown
+    def _bind(self) -> None:
+        """The rows as attributes, for the tick's writes (after they are made or grown)."""
         (
             self._t,
             self._q,
@@ -193,6 +167,16 @@ class Recorder:
             self._goal_vel,
             self._goal_moving,
         ) = (self.rows[name] for name in RECORD_ROWS)
+
+    def _grow(self) -> None:
+        """Doubles the rows of a recorder that keeps every tick (a run longer than its first tick limit)."""
+        self._size *= 2
+        for name in RECORD_ROWS:
+            old = self.rows[name]
+            grown = np.zeros((self._size, *old.shape[1:]), dtype=old.dtype)
+            grown[: len(old)] = old
+            self.rows[name] = grown
+        self._bind()
 
     def finish(self, loop: object) -> None:
         """Nothing to do at the end: :meth:`record` is called by the run's owner."""

@@ -47,7 +47,6 @@ import mujoco
 import numpy as np
 
 from iiwa_mj.arm.limits import GOAL_REACH_FACTOR, ArmLimits
-from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.sim.goals import DEFAULT_FILTER_BANDWIDTH, MOCAP_SETTLE_S, GoalSource, MotionFilter
 from iiwa_mj.validation import finite_number
@@ -534,13 +533,3 @@ class CommandReader:
             self._goal.push(result)
         elif result is not None:
             self._on_error(result)
-
-
-def start_tip(arm: ArmModel, q: object) -> np.ndarray:
-    """Where the arm's tool tip is at the joint angles ``q`` [rad] (its forward kinematics) [m], (3,)."""
-    data = mujoco.MjData(arm.model)
-    if arm.keyframe is not None:
-        mujoco.mj_resetDataKeyframe(arm.model, data, arm.keyframe)
-    data.qpos[arm.qpos_adr] = np.asarray(q, dtype=float)
-    mujoco.mj_kinematics(arm.model, data)
-    return data.site_xpos[arm.tip_site_id].copy()

@@ -66,7 +66,7 @@ from iiwa_mj.sim.goals import GoalSource, MocapGoal
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.stop import distance_beyond_reach
-from iiwa_mj.view.cameras import WORKSPACE_AZIMUTH_DEG, WORKSPACE_ELEVATION_DEG, start_data
+from iiwa_mj.view.cameras import WORKSPACE_AZIMUTH_DEG, WORKSPACE_ELEVATION_DEG
 from iiwa_mj.view.markers import GOAL_MARKER_RADIUS_M, GOAL_RGBA, TRAIL_RGBA, TRAIL_TYPE, TRAIL_WIDTH_PX
 
 logger = logging.getLogger(__name__)
@@ -198,15 +198,6 @@ def _spare_a_core() -> None:
     """
     if "LP_NUM_THREADS" not in os.environ:
         os.environ["LP_NUM_THREADS"] = str(max(1, (os.cpu_count() or 2) - 1))
-
-
-def start_tip(config: RunConfig, arm: ArmModel) -> np.ndarray:
-    """Where the tip is at the config's start pose [m], (3,): a goal the arm holds at once, reachable by any arm."""
-    data = mujoco.MjData(arm.model)
-    start_data(arm, data)
-    data.qpos[arm.qpos_adr] = config.q0
-    mujoco.mj_kinematics(arm.model, data)
-    return data.site_xpos[arm.tip_site_id].copy()
 
 
 class _LiveView:
