@@ -28,6 +28,8 @@ class Measurement:
         tool_axis: Tool axis ``R z`` in the world, unit, (3,).
         jac_pos: Tip linear-velocity Jacobian ``Jp`` [m/rad], (3, 7).
         jac_rot: Tip angular-velocity Jacobian ``Jr`` [1], (3, 7).
+        tip_matrix: The tip frame's rotation in the world, MuJoCo's row-major (9,)
+            (a read-only view of ``site_xmat``), or None where not read.
     """
 
     q: np.ndarray
@@ -36,6 +38,7 @@ class Measurement:
     tool_axis: np.ndarray
     jac_pos: np.ndarray
     jac_rot: np.ndarray
+    tip_matrix: np.ndarray | None = None
 
 
 class Sensor:
@@ -83,7 +86,10 @@ class Sensor:
         tip = self._tip if self._copy_tip else readonly(data.site_xpos[arm.tip_site_id])
         # Column z of the row-major 3x3 site rotation: entries 2, 5, 8.
         axis = readonly(data.site_xmat[arm.tip_site_id][2::3])
-        self.measurement = self._measurement = Measurement(self._q, self._qdot, tip, axis, self._jac_pos, self._jac_rot)
+        matrix = readonly(data.site_xmat[arm.tip_site_id])
+        self.measurement = self._measurement = Measurement(
+            self._q, self._qdot, tip, axis, self._jac_pos, self._jac_rot, matrix
+        )
         # mj_jacSite with its arguments bound: one C call a read.
         self._jac_site = functools.partial(
             mujoco.mj_jacSite, arm.model, data, self._jacp_full, self._jacr_full, arm.tip_site_id

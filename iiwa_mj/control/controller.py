@@ -23,6 +23,7 @@ import numpy as np
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Measurement
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.control.problem import IncrementProblem
 from iiwa_mj.control.solution import AnswerFault, Solution, TickStatus
 from iiwa_mj.control.solver import IncrementSolver
@@ -81,6 +82,8 @@ class Controller:
             arm's actuator inputs (a view of ``MjData.ctrl``), so that nothing
             is copied to them each tick; a new array when None. It is set to
             ``q_cmd0``.
+        orientation: The goal orientation, or None for a position goal: its
+            stage 2 drives it (:mod:`iiwa_mj.control.blocks.pose`).
 
     Raises:
         InvalidInputError: If ``goal`` is not 3 finite numbers (field 'goal'),
@@ -103,12 +106,15 @@ class Controller:
         secondary_fault: AnswerFault | None = None,
         distance_rows: int = 0,
         command: np.ndarray | None = None,
+        orientation: OrientationGoal | None = None,
     ) -> None:
         if command_law not in COMMAND_LAWS:
             raise InvalidInputError("command_law", f"{command_law!r}; accepted: one of {list(COMMAND_LAWS)}")
         if command_law != "integrated":  # instance attributes: the default law keeps its plain methods
             self.build = self._build_measured  # type: ignore[method-assign]
             self.apply = self._apply_measured  # type: ignore[method-assign]
+        elif orientation is not None:
+            self.build = self._build_oriented  # type: ignore[method-assign]
         goal = finite_vector(goal, "goal", 3, "m")
         q_cmd0 = finite_vector(q_cmd0, "q_cmd0", arm.nq, "rad")
         within_limits(q_cmd0, arm.q_lower, arm.q_upper, "q_cmd0", arm.joint_names)
@@ -121,8 +127,17 @@ class Controller:
         self._q_cmd_view = self._q_cmd.view()
         self._q_cmd_view.setflags(write=False)
         self.problem = IncrementProblem(
-            arm.q_lower, arm.q_upper, arm.qdot_max, dt, weights, fixture, arm.servo_lag_s, distance_rows
+            arm.q_lower,
+            arm.q_upper,
+            arm.qdot_max,
+            dt,
+            weights,
+            fixture,
+            arm.servo_lag_s,
+            distance_rows,
+            orientation,
         )
+        self.orientation = orientation
         self._q_lower, self._q_upper = self.problem.q_lower, self.problem.q_upper
         self._jump_sq = (fixture.radius if fixture is not None else CAPTURE_RADIUS_M) ** 2
         self._box = self.problem.box
@@ -131,6 +146,7 @@ class Controller:
         self.solver = IncrementSolver(self.problem, solver_settings, solver_fault, secondary_fault)
         self._transfer: np.ndarray | None = None
         self._transfer_tick = 0
+        self._hold_tip = False
         self._ramp_ticks = max(1.0, TRANSFER_RAMP_S / dt)
         self._step_max = self.problem.scale
         self.transfer_ticks = 0
@@ -181,10 +197,34 @@ class Controller:
             meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._q_cmd, meas.qdot, True
         )
 
+    def _build_oriented(self, meas: Measurement) -> None:
+        """:meth:`build` with a goal orientation: the tip frame's rotation too."""
+        self.problem.build(
+            meas.tip,
+            meas.tool_axis,
+            meas.jac_pos,
+            meas.jac_rot,
+            self.goal,
+            self._q_cmd,
+            meas.qdot,
+            True,
+            meas.tip_matrix,
+        )
+
     def _build_measured(self, meas: Measurement) -> None:
         """:meth:`build` under the measured law: the limits are taken from the measured angles."""
         self._base = np.clip(meas.q, self._q_lower, self._q_upper)
-        self.problem.build(meas.tip, meas.tool_axis, meas.jac_pos, meas.jac_rot, self.goal, self._base, meas.qdot)
+        self.problem.build(
+            meas.tip,
+            meas.tool_axis,
+            meas.jac_pos,
+            meas.jac_rot,
+            self.goal,
+            self._base,
+            meas.qdot,
+            False,
+            meas.tip_matrix,
+        )
 
     def apply(self, solution: Solution) -> Solution:
         """Integrates a valid increment into the command; a held answer leaves it.
@@ -225,7 +265,13 @@ class Controller:
         if self._transfer is not None:
             tip, goal = meas.tip.tolist(), self.goal.tolist()
             error = math.dist(tip, goal)
-            if error > TRANSFER_HANDOVER_M:
+            if self._hold_tip:
+                solution = self._transfer_step(TRANSFER_SLOW_M)  # the tip stays: full speed, to the end
+                if solution is not None:
+                    stamps = self.stamps
+                    stamps[3] = stamps[4] = stamps[5] = _clock()
+                    return solution
+            elif error > TRANSFER_HANDOVER_M:
                 # Where the tip is headed: the servos' lag carries it tau Jp qdot further.
                 ahead = (meas.jac_pos @ meas.qdot) * self.problem.servo_lag_s + meas.tip
                 solution = self._transfer_step(math.dist(ahead.tolist(), goal))
@@ -249,8 +295,12 @@ class Controller:
         """Whether a transfer is under way (module docstring)."""
         return self._transfer is not None
 
-    def start_transfer(self, q_target: np.ndarray) -> None:
+    def start_transfer(self, q_target: np.ndarray, hold_tip: bool = False) -> None:
         """Moves the command to ``q_target`` [rad] along a straight line in joint space, then hands back to the QP.
+
+        ``hold_tip``: the line keeps the tip at the goal (a goal orientation's
+        recovery, checked by its caller): it runs to its end at full speed,
+        not handed over or slowed near the goal.
 
         Raises:
             InvalidInputError: If ``q_target`` is not n finite numbers inside the
@@ -260,6 +310,7 @@ class Controller:
         within_limits(q_target, self._q_lower, self._q_upper, "q_target")
         self._transfer = q_target.copy()
         self._transfer_tick = 0
+        self._hold_tip = bool(hold_tip)
 
     def _end_transfer(self) -> None:
         self._transfer = None

@@ -20,12 +20,15 @@ half-spaces ``u_k . (delta + Jp dq) <= b_k`` over a grid of unit directions
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
+import math
 
 import numpy as np
 import scipy.optimize
 import scipy.spatial
 
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.validation import finite_number, whole_number
 
@@ -196,3 +199,17 @@ def min_angle_between(directions: np.ndarray) -> float:
     """Smallest angle between any two of the directions [rad]."""
     cos = max(float(a @ b) for a, b in itertools.combinations(directions, 2))
     return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+CONE_GRID = (4, 8)
+"""The orientation fixture's direction grid: coarser than the sphere's (its rows sit in stage 2, every tick)."""
+
+
+@functools.lru_cache(maxsize=4)
+def cone_fixture(radius_deg: float = CONE_RADIUS_DEG, grid: tuple[int, int] = CONE_GRID) -> SphereFixture:
+    """The orientation fixture: the inscribed polytope of a ball of ``radius_deg`` [deg] in rotation vectors.
+
+    Its radius and offset are in radians; stage 2 of a goal orientation keeps
+    the orientation error inside it once there (:mod:`iiwa_mj.control.blocks.pose`).
+    """
+    return sphere_fixture(math.radians(radius_deg), grid)

@@ -21,10 +21,12 @@ from iiwa_mj.arm.spec import MAX_JOINT_SPEED, MIN_JOINT_SPEED
 from iiwa_mj.control.blocks.box import JointBox
 from iiwa_mj.control.blocks.distance import MAX_DISTANCE_ROWS, DistanceSlots
 from iiwa_mj.control.blocks.faces import FixtureFaces
+from iiwa_mj.control.blocks.pose import PoseStage
 from iiwa_mj.control.blocks.stage2 import SecondaryStage
 from iiwa_mj.control.blocks.tip import TipStep
-from iiwa_mj.control.fixture import SphereFixture
+from iiwa_mj.control.fixture import SphereFixture, cone_fixture
 from iiwa_mj.control.layout import INFINITY, Layout, Scaling, free_A, stage_one_A, stage_one_P
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.control.weights import ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.validation import finite_number, joint_limits, positive_vector, whole_number
@@ -96,6 +98,10 @@ class IncrementProblem:
         fixture: The virtual fixture's polytope, or None for none.
         servo_lag_s: The servos' time constant ``tau`` [s], for the fixture.
         distance_rows: Distance-row slots of the full QP; 0: none.
+        orientation: The goal orientation, or None for a position goal: its
+            stage 2 is then a :class:`~iiwa_mj.control.blocks.pose.PoseStage`.
+        cone: The orientation fixture's polytope (:func:`~iiwa_mj.control.fixture.cone_fixture`
+            by default), with an orientation.
 
     Raises:
         InvalidInputError: If the limits are not ``n`` finite numbers each, a
@@ -115,6 +121,8 @@ class IncrementProblem:
         fixture: SphereFixture | None = None,
         servo_lag_s: float = 0.0,
         distance_rows: int = 0,
+        orientation: OrientationGoal | None = None,
+        cone: SphereFixture | None = None,
     ) -> None:
         n = int(np.size(q_lower))
         if n < 1:
@@ -134,6 +142,8 @@ class IncrementProblem:
         self.servo_lag_s = float(finite_number(servo_lag_s, "servo_lag_s", minimum=0.0, unit="s"))
         slots = whole_number(distance_rows, "distance_rows", minimum=0, maximum=MAX_DISTANCE_ROWS)
         self.fixture = fixture
+        self.orientation = orientation
+        self._cone = cone if cone is not None or orientation is None else cone_fixture()
         self.scaling = scaling = Scaling.of(qdot_max, self.dt)
         self.scale = scaling.scale
         """``s = qdot_max dt``, the increment per unit of ``z`` [rad], (n,)."""
@@ -205,17 +215,36 @@ class IncrementProblem:
             self.lower[row0:] = -INFINITY
             self.upper[row0:] = INFINITY
         self.distance = DistanceSlots(slots, n, scaling, self._A_dist_t, self.lower[row0 : row0 + slots])
-        self.stage2 = SecondaryStage(
-            weights,
-            self.dt,
-            self.q_lower,
-            self.q_upper,
-            scaling,
-            self._damping_diag,
-            self._free_A,
-            self.tip,
-            self.faces,
-        )
+        self.stage2: SecondaryStage | PoseStage
+        if self.orientation is not None:
+            assert self._cone is not None  # made with the orientation
+            self.stage2 = PoseStage(
+                self.orientation,
+                weights,
+                self.dt,
+                self.q_lower,
+                self.q_upper,
+                scaling,
+                self._damping_diag,
+                self._free_A,
+                self.tip,
+                self.faces,
+                self.distance,
+                self._cone,
+                self.servo_lag_s,
+            )
+        else:
+            self.stage2 = SecondaryStage(
+                weights,
+                self.dt,
+                self.q_lower,
+                self.q_upper,
+                scaling,
+                self._damping_diag,
+                self._free_A,
+                self.tip,
+                self.faces,
+            )
         self.box = JointBox(
             self.q_lower,
             self.q_upper,
@@ -245,6 +274,7 @@ class IncrementProblem:
         q_cmd: np.ndarray,
         qdot: np.ndarray | None = None,
         within_a_step: bool = False,
+        tip_matrix: np.ndarray | None = None,
     ) -> None:
         """Fills the buffers ``P_data``, ``c``, ``A_data``, ``lower``, ``upper`` (and stage 2's) for one tick.
 
@@ -263,6 +293,7 @@ class IncrementProblem:
                 :class:`~iiwa_mj.control.controller.Controller`'s commands are:
                 the joint box is then refilled only near a limit
                 (:class:`~iiwa_mj.control.blocks.box.JointBox`).
+            tip_matrix: The tip frame's rotation, row-major (9,) or (3, 3): needed with a goal orientation.
         """
         if self._motion is not None:
             self._lead(jac_pos, qdot)
@@ -270,9 +301,15 @@ class IncrementProblem:
         if self.has_secondary:
             stage2 = self.stage2
             if stage2.has_axis:
-                stage2.fill_axis(tool_axis, jac_rot)
+                stage2.fill_axis(tool_axis, jac_rot)  # type: ignore[union-attr]
             if stage2.has_posture:
-                stage2.fill_posture(q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez))
+                stage2.fill_posture(q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez))  # type: ignore[union-attr]
+            if stage2.has_orientation:
+                if tip_matrix is None:
+                    raise ValueError("tip_matrix is needed to build a goal orientation's stage 2")
+                stage2.fill_orientation(  # type: ignore[union-attr]
+                    tip_matrix, jac_rot, qdot, q_cmd, math.sqrt(ex * ex + ey * ey + ez * ez)
+                )
         box = self.box
         if within_a_step and box.builds_left > 0:
             # At the box's last fill every joint had room for this build's step and more, and each build since
@@ -305,8 +342,10 @@ class IncrementProblem:
         self._jac_last = None
 
     def reset_capture(self) -> None:
-        """Back to the approach rows (for a new goal)."""
+        """Back to the approach rows (for a new goal); a goal orientation's cone too."""
         self.captured = False
+        if self.orientation is not None:
+            self.stage2.reset_capture()  # type: ignore[union-attr]
 
     def set_goal_motion(self, velocity: np.ndarray, acceleration: np.ndarray) -> None:
         """The goal's velocity [m/s] and acceleration [m/s^2], (3,) each, for the builds from now on.

@@ -27,11 +27,13 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.control.orientation import OrientationGoal
 
 logger = logging.getLogger(__name__)
 
@@ -49,6 +51,19 @@ POSE_DAMPING = 1e-3
 
 POSE_MAX_STEP_RAD = 0.3
 """Largest joint change [rad] of one least-squares step."""
+
+POSE_ORIENTATION_SCALE_M = 0.1
+"""With a goal orientation, metres a radian of its error counts as in the search: a pose is found when the
+orientation is within ``POSE_TOLERANCE_M / POSE_ORIENTATION_SCALE_M`` (1 mrad) as well."""
+
+ROLLOUT_ITERATIONS = 300
+"""Steps of :meth:`GoalPoses.reaches_from`'s roll-out."""
+
+ROLLOUT_MAX_STEP_RAD = 0.05
+"""Largest joint change [rad] of one roll-out step: small, so that the roll-out follows the QP's way."""
+
+LINE_CHECK_RAD = 0.01
+"""Largest joint step [rad] between the points at which :meth:`GoalPoses.line_keeps_tip` checks the tip."""
 
 RANDOM_SEEDS = 8
 """Random seed poses tried after the structured ones."""
@@ -96,8 +111,10 @@ class GoalPoses:
         seed: Seed of the random seed poses (a search is deterministic).
     """
 
-    def __init__(self, arm: ArmModel, seed: int = 0) -> None:
+    def __init__(self, arm: ArmModel, seed: int = 0, orientation: OrientationGoal | None = None) -> None:
         self._arm = arm
+        self._orientation = orientation
+        self._jacr = np.zeros((3, arm.model.nv))
         self._model = arm.model
         self._data = mujoco.MjData(arm.model)
         self._rng_seed = seed
@@ -118,7 +135,12 @@ class GoalPoses:
         return data.site_xpos[arm.tip_site_id]
 
     def _descend(self, q: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, float]:
-        """Projected damped least squares on the tip position from ``q``: the pose and its error [m]."""
+        """Projected damped least squares on the tip position from ``q``: the pose and its error [m].
+
+        With a goal orientation, on the tip's pose (:meth:`_descend_pose`).
+        """
+        if self._orientation is not None:
+            return self._descend_pose(q, goal, self._orientation)
         arm, data = self._arm, self._data
         lower, upper = self._lower, self._upper
         q = np.clip(q, lower, upper)
@@ -143,6 +165,40 @@ class GoalPoses:
             q = np.clip(q + step, lower, upper)
         return q, error
 
+    def _descend_pose(self, q: np.ndarray, goal: np.ndarray, orientation: OrientationGoal) -> tuple[np.ndarray, float]:
+        """Projected damped least squares on the position and the orientation (``POSE_ORIENTATION_SCALE_M`` a
+        radian): the pose and its error, the larger of the position's [m] and the orientation's in metres."""
+        arm, data, model = self._arm, self._data, self._model
+        lower, upper = self._lower, self._upper
+        q = np.clip(q, lower, upper)
+        scale = POSE_ORIENTATION_SCALE_M
+        error = math.inf
+        e = np.zeros(6)
+        for _ in range(POSE_ITERATIONS):
+            e[:3] = goal - self.tip(q)
+            rotation = orientation.error(data.site_xmat[arm.tip_site_id])
+            e[3:] = scale * rotation
+            error = max(float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])))
+            if error <= POSE_TOLERANCE_M:
+                break
+            mujoco.mj_jacSite(model, data, self._jacp, self._jacr, arm.tip_site_id)
+            jr = self._jacr[:, arm.dof_adr]
+            if not orientation.full:  # the turn about the tool axis is free
+                a = data.site_xmat[arm.tip_site_id].reshape(3, 3)[:, 2]
+                jr = jr - np.outer(a, a @ jr)
+            jac = np.vstack([self._jacp[:, arm.dof_adr], scale * jr])
+            for _pass in range(2):
+                step = jac.T @ np.linalg.solve(jac @ jac.T + POSE_DAMPING * np.eye(6), e)
+                blocked = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
+                if not blocked.any():
+                    break
+                jac[:, blocked] = 0.0
+            biggest = float(np.max(np.abs(step)))
+            if biggest > POSE_MAX_STEP_RAD:
+                step *= POSE_MAX_STEP_RAD / biggest
+            q = np.clip(q + step, lower, upper)
+        return q, error
+
     def _clear_of_the_floor(self, q: np.ndarray) -> bool:
         data = self._data
         data.qpos[self._arm.qpos_adr] = q
@@ -150,19 +206,98 @@ class GoalPoses:
         return data.ncon == 0
 
     def seeds(self, q_now: np.ndarray) -> list[np.ndarray]:
-        """The seed poses of a search from ``q_now``: structured ones first, then seeded random ones."""
+        """The seed poses of a search from ``q_now``: structured ones first, then seeded random ones.
+
+        With a goal orientation, also ``q_now`` with its last joint across its range (the tool's roll the
+        other way round) and with the base turned too.
+        """
         turned = q_now.copy()
         turned[0] = turned[0] - math.copysign(math.pi, turned[0])
         rng = np.random.default_rng(self._rng_seed)
         randoms = rng.uniform(self._lower, self._upper, size=(RANDOM_SEEDS, len(q_now)))
-        return [q_now.copy(), turned, self._mid.copy(), *randoms]
+        structured = [q_now.copy(), turned, self._mid.copy()]
+        if self._orientation is not None:
+            for base in (q_now, turned):
+                rolled = base.copy()
+                rolled[-1] = 2.0 * self._mid[-1] - rolled[-1]  # mirrored about its range's centre
+                structured.append(rolled)
+        return [*structured, *randoms]
 
-    def search(self, goal: np.ndarray, q_now: np.ndarray) -> GoalPose | None:
+    def line_keeps(
+        self,
+        q_from: np.ndarray,
+        q_to: np.ndarray,
+        goal: np.ndarray,
+        tip_m: float | None = None,
+        orientation_rad: float | None = None,
+    ) -> bool:
+        """Whether the straight joint line between two poses keeps the tip within ``tip_m`` [m] of ``goal`` and
+        the orientation within ``orientation_rad`` [rad] of the goal orientation (each when given).
+
+        Checked at steps of at most ``LINE_CHECK_RAD`` in every joint (kinematics only).
+        """
+        steps = max(2, int(math.ceil(float(np.max(np.abs(q_to - q_from))) / LINE_CHECK_RAD)) + 1)
+        orientation, site = self._orientation, self._arm.tip_site_id
+        for s in np.linspace(0.0, 1.0, steps):
+            tip = self.tip(q_from + s * (q_to - q_from))
+            if tip_m is not None and np.linalg.norm(tip - goal) > tip_m:
+                return False
+            if orientation_rad is not None and orientation is not None:
+                if np.linalg.norm(orientation.error(self._data.site_xmat[site])) > orientation_rad:
+                    return False
+        return True
+
+    def reaches_from(self, goal: np.ndarray, q_now: np.ndarray) -> bool:
+        """Whether the local way from ``q_now`` finds the goal pose: a kinematic roll-out of the QP's strict
+        priority (the tip's damped least-squares step, the orientation's in what it leaves, inside the joint
+        limits), where a joint on a limit stops the orientation as it stops the QP. Needs a goal orientation."""
+        orientation = self._orientation
+        assert orientation is not None  # the roll-out is a goal orientation's
+        arm, data, model = self._arm, self._data, self._model
+        lower, upper = arm.q_lower, arm.q_upper
+        goal = np.asarray(goal, dtype=float)
+        q = np.clip(np.asarray(q_now, dtype=float), lower, upper)
+        eye = np.eye(len(q))
+        for _ in range(ROLLOUT_ITERATIONS):
+            e_p = goal - self.tip(q)
+            e_o = orientation.error(data.site_xmat[arm.tip_site_id])
+            if np.linalg.norm(e_p) <= POSE_TOLERANCE_M and np.linalg.norm(e_o) * POSE_ORIENTATION_SCALE_M <= (
+                POSE_TOLERANCE_M
+            ):
+                return True
+            mujoco.mj_jacSite(model, data, self._jacp, self._jacr, arm.tip_site_id)
+            jp, jr = self._jacp[:, arm.dof_adr].copy(), self._jacr[:, arm.dof_adr].copy()
+            if not orientation.full:
+                a = data.site_xmat[arm.tip_site_id].reshape(3, 3)[:, 2]
+                jr -= np.outer(a, a @ jr)
+            # Joints on a limit that the step would push on are frozen, as the QP's box holds them.
+            free = np.ones(len(q), dtype=bool)
+            for _pass in range(2):
+                jp_f, jr_f = jp * free, jr * free
+                pinv = jp_f.T @ np.linalg.inv(jp_f @ jp_f.T + POSE_DAMPING * np.eye(3))
+                step = pinv @ e_p
+                null = (eye - pinv @ jp_f) * free
+                jn = jr_f @ null
+                step += null @ (jn.T @ np.linalg.solve(jn @ jn.T + POSE_DAMPING * np.eye(3), e_o - jr_f @ step))
+                pushed = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
+                if not (pushed & free).any():
+                    break
+                free &= ~pushed
+            biggest = float(np.max(np.abs(step)))
+            if biggest > ROLLOUT_MAX_STEP_RAD:
+                step *= ROLLOUT_MAX_STEP_RAD / biggest
+            q = np.clip(q + step, lower, upper)
+        return False
+
+    def search(
+        self, goal: np.ndarray, q_now: np.ndarray, accept: Callable[[np.ndarray], bool] | None = None
+    ) -> GoalPose | None:
         """The pose for ``goal`` [m] the arm reaches soonest from ``q_now`` [rad], or None if no seed found one.
 
-        A pose must put the tip within ``POSE_TOLERANCE_M`` of the goal, keep
-        every joint inside ``POSE_RANGE_SHARE`` of its range, and leave the arm
-        clear of the floor.
+        A pose must put the tip within ``POSE_TOLERANCE_M`` of the goal (with a
+        goal orientation, the orientation within 1 mrad too), keep every joint
+        inside ``POSE_RANGE_SHARE`` of its range, leave the arm clear of the
+        floor, and pass ``accept`` if given.
         """
         self.searches += 1
         goal = np.asarray(goal, dtype=float)
@@ -172,6 +307,8 @@ class GoalPoses:
         for q0 in seeds:
             q, error = self._descend(q0, goal)
             if error > POSE_TOLERANCE_M or not self._clear_of_the_floor(q):
+                continue
+            if accept is not None and not accept(q):
                 continue
             transfer_s = float(np.max(np.abs(q - q_now) / self._arm.qdot_max))
             if best is None or transfer_s < best.transfer_s:

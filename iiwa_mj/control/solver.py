@@ -8,7 +8,9 @@ joint past the posture band), solves stage 2 with the tip step fixed to stage
 same tip step to ``TIP_STEP_TOLERANCE_M``, no fixture face or distance row
 broken more than stage 1's. A stage-2 answer that fails a check is never
 commanded: stage 1's is. A tick whose stage 1 needed the full QP skips stage
-2, so that no tick solves more than two QPs.
+2, so that no tick solves more than two QPs; a goal orientation's stage 2
+(:mod:`iiwa_mj.control.blocks.pose`) runs there too, the orientation driven
+every tick.
 """
 
 from __future__ import annotations
@@ -38,6 +40,12 @@ from iiwa_mj.control.solution import (
 )
 
 logger = logging.getLogger(__name__)
+
+POSE_STAGE_MAX_ITER = 500
+"""OSQP's iteration limit for a goal orientation's stage 2 (:mod:`iiwa_mj.control.blocks.pose`): where the
+orientation cannot be had (a joint on its limit, an orientation out of reach) its QP is degenerate and OSQP ran
+to 4000 iterations, a millisecond, tick after tick; an answer not solved by 500 is refused (stage 1's is
+commanded) and the next tick starts from its iterate. The median pose tick takes some 25."""
 
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
 _SOLVED_TICK = TickStatus.SOLVED
@@ -107,9 +115,12 @@ class IncrementSolver:
         self._full = (
             OsqpInstance(p.P_matrix(), p.c, p.A_matrix(), p.lower, p.upper, self.settings) if p.has_full else None
         )
+        sec_settings = self.settings
+        if p.stage2.has_orientation and settings is None:
+            sec_settings = {**self.settings, "max_iter": POSE_STAGE_MAX_ITER}
         self._sec = (
             OsqpInstance(
-                p.secondary_P_matrix(), p.sec_c, p.secondary_A_matrix(), p.sec_lower, p.sec_upper, self.settings
+                p.secondary_P_matrix(), p.sec_c, p.secondary_A_matrix(), p.sec_lower, p.sec_upper, sec_settings
             )
             if p.has_secondary
             else None
@@ -307,7 +318,8 @@ class IncrementSolver:
         else:
             # The faces without the slack: how far the commanded increment breaks them.
             excess = faces.excess(z) * f
-        if self._stage2.active and not full_ran:
+        stage2 = self._stage2
+        if stage2.active and (not full_ran or stage2.after_full):
             return self._secondary(z, excess, iterations, solve_time)
         if not self._distance.count:
             distance = -math.inf
@@ -336,6 +348,11 @@ class IncrementSolver:
         its iterations and solve time in the solution's.
         """
         p = self.problem
+        # A goal orientation's stage 2 runs after the full QP too: it may keep a distance row broken as far as
+        # stage 1's answer broke it, never farther (its rows are relaxed to that answer).
+        rows_allowed = self._dist_tol
+        if self._stage2.after_full and self._distance.count:
+            rows_allowed += max(0.0, self._distance.excess(z1))
         fixed = p.fix_tip_step(z1)
         sec = self._sec
         assert sec is not None  # stage 2 is active only where it exists
@@ -352,7 +369,7 @@ class IncrementSolver:
         self.secondary_runs += 1
         iterations += sec_iterations
         solve_time += sec_solve_s
-        excess = self._checked_secondary(status_val, x, excess1, fixed)
+        excess = self._checked_secondary(status_val, x, excess1, fixed, rows_allowed)
         if excess is None:
             self.secondary_rejected += 1
             logger.debug("stage 2 rejected: stage 1's answer commanded")
@@ -370,11 +387,17 @@ class IncrementSolver:
         )
 
     def _checked_secondary(
-        self, status_val: int, z: np.ndarray, excess1: float, fixed: tuple[float, float, float, float]
+        self,
+        status_val: int,
+        z: np.ndarray,
+        excess1: float,
+        fixed: tuple[float, float, float, float],
+        rows_allowed: float,
     ) -> float | None:
         """Stage 2's answer checked (clipped onto the box in place): its fixture excess [m], or None if refused.
 
-        ``fixed`` is stage 1's tip step ``y1`` (units of ``f``) and alpha's lower bound.
+        ``fixed`` is stage 1's tip step ``y1`` (units of ``f``) and alpha's lower bound; ``rows_allowed`` how
+        far a distance row may be broken [units of f].
         """
         if status_val != _SOLVED:
             return None
@@ -404,18 +427,18 @@ class IncrementSolver:
         sx, sy, sz = self._tip_step(dz, self._step_z).tolist()
         if not (abs(sx - alpha * fx) <= tol and abs(sy - alpha * fy) <= tol and abs(sz - alpha * fz) <= tol):
             return None
-        if not self._rows_hold(dz):
+        if not self._rows_hold(dz, rows_allowed):
             return None  # stage 1's answer kept every distance row (else the full QP had run): stage 2's must too
         if self._faces is None:
             return 0.0
         excess = self._faces.excess(dz) * self._f
         return excess if excess <= max(excess1, 0.0) + FIXTURE_TOLERANCE_M else None
 
-    def _rows_hold(self, z: np.ndarray) -> bool:
-        """Whether the joint step ``z`` keeps every distance row set this tick (to DISTANCE_TOLERANCE_M)."""
+    def _rows_hold(self, z: np.ndarray, allowed: float) -> bool:
+        """Whether the joint step ``z`` breaks no distance row set this tick by more than ``allowed`` [units of f]."""
         distance = self._distance
         self._sec_dist_excess = distance.excess(z) if distance.count else -math.inf
-        return self._sec_dist_excess <= self._dist_tol
+        return self._sec_dist_excess <= allowed
 
     def solve(self) -> Solution:
         """Updates OSQP from the problem's buffers, solves and checks the answer (see :meth:`check`)."""

@@ -23,6 +23,13 @@ from iiwa_mj.control.fixture import (
     check_fixture_parameters,
     sphere_fixture,
 )
+from iiwa_mj.control.orientation import (
+    DEFAULT_ORIENTATION_TOLERANCE_DEG,
+    OrientationGoal,
+    check_axis,
+    check_quaternion,
+    check_tolerance_deg,
+)
 from iiwa_mj.control.weights import DEFAULT_DAMPING, DEFAULT_GAIN_PER_S, DEFAULT_MAX_TIP_SPEED, ObjectiveWeights
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
@@ -64,6 +71,9 @@ def accepted_rates() -> list[int]:
     slow = [r for r in range(MIN_RATE_HZ, PHYSICS_RATE_HZ + 1) if PHYSICS_RATE_HZ % r == 0]
     return slow + [MAX_RATE_HZ]
 
+
+ORIENTATION_FIELDS = ("goal_quat", "goal_axis", "orientation_tolerance_deg")
+"""The fields of a goal orientation: left out of :meth:`RunConfig.to_dict` for a position goal."""
 
 FIXTURE_KINDS = ("none", "sphere")
 """Accepted values of ``RunConfig.fixture``."""
@@ -149,6 +159,11 @@ class RunConfig:
         track_from_s: When the tracking figures of a moving goal start [s].
         realtime: Pace the ticks to the wall clock (:mod:`iiwa_mj.sim.realtime`);
             the motion is the same, the summary adds its ``realtime`` figures.
+        goal_quat: The tip frame's goal orientation in the world, a quaternion
+            ``(w, x, y, z)`` (MuJoCo's order; normalised here), or None.
+        goal_axis: The goal direction of the tool axis (the tip frame's z) in
+            the world, roll free (normalised here), or None. Not with ``goal_quat``.
+        orientation_tolerance_deg: The orientation's convergence tolerance [deg].
 
     Every field is checked here, so that bad input fails before any work,
     naming the field and its accepted values:
@@ -187,6 +202,9 @@ class RunConfig:
                      point within the goal's distance of the shoulder
     track_from_s     [0, ``MAX_TRAJECTORY_S``] s
     realtime         True or False
+    goal_quat        4 finite numbers W X Y Z, not zero, or None
+    goal_axis        3 finite numbers, not zero, or None; not with goal_quat
+    orientation_tol  (0, 10] deg
     ===============  ==========================================================
 
     Raises:
@@ -221,8 +239,12 @@ class RunConfig:
     trajectory: TrajectorySpec | None = None
     track_from_s: float = DEFAULT_TRACK_FROM_S
     realtime: bool = False
+    goal_quat: tuple[float, ...] | None = None
+    goal_axis: tuple[float, ...] | None = None
+    orientation_tolerance_deg: float = DEFAULT_ORIENTATION_TOLERANCE_DEG
 
     def __post_init__(self) -> None:
+        self._check_orientation()
         limits = self._check_arm_and_goal()
         self._check_time()
         self._check_options()
@@ -233,6 +255,28 @@ class RunConfig:
     def _set(self, field: str, value: object) -> None:
         """Sets a field of this frozen config to its checked, normalised value."""
         object.__setattr__(self, field, value)
+
+    def _check_orientation(self) -> None:
+        """The goal orientation: a quaternion or a tool axis (not both), normalised; the tolerance."""
+        if self.goal_quat is not None and self.goal_axis is not None:
+            raise InvalidInputError(
+                "goal_axis",
+                "given with goal_quat; accepted: one of goal_quat (the full pose) or goal_axis (the tool axis, "
+                "roll free), or neither (a position goal)",
+            )
+        if self.goal_quat is not None:
+            self._set("goal_quat", check_quaternion(self.goal_quat, "goal_quat"))
+        if self.goal_axis is not None:
+            self._set("goal_axis", check_axis(self.goal_axis, "goal_axis"))
+        self._set("orientation_tolerance_deg", check_tolerance_deg(self.orientation_tolerance_deg))
+
+    def orientation_goal(self) -> OrientationGoal | None:
+        """The goal orientation (:class:`~iiwa_mj.control.orientation.OrientationGoal`), or None for a position goal."""
+        if self.goal_quat is not None:
+            return OrientationGoal.pose(self.goal_quat)
+        if self.goal_axis is not None:
+            return OrientationGoal.tool_axis(self.goal_axis)
+        return None
 
     def _check_arm_and_goal(self) -> ArmLimits:
         """The goal, the arm, the tip and the start pose; returns what the arm's limits are."""
@@ -471,6 +515,9 @@ class RunConfig:
         out["arm"] = self.arm.to_dict()
         out["obstacles"] = [o.to_dict() for o in self.obstacles]
         out["trajectory"] = None if self.trajectory is None else self.trajectory.to_dict()
+        if self.goal_quat is None and self.goal_axis is None:  # a position goal's config reads as it always has
+            for key in ORIENTATION_FIELDS:
+                del out[key]
         return out
 
     @classmethod

@@ -43,6 +43,7 @@ from iiwa_mj.arm.sensor import Measurement, Sensor
 from iiwa_mj.control.collision.guard import DISTANCE_SLOTS, CollisionGuard
 from iiwa_mj.control.collision.separation import run_pairs
 from iiwa_mj.control.controller import TRANSFER_RAMP_S, Controller
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
 from iiwa_mj.control.recovery import GoalPoses
 from iiwa_mj.control.solution import AnswerFault, Solution
 from iiwa_mj.control.time_scale import TimeScaler
@@ -55,6 +56,14 @@ from iiwa_mj.sim.stop import StopRules, distance_beyond_reach, joints_on_limits
 from iiwa_mj.validation import within_limits
 
 logger = logging.getLogger(__name__)
+
+KEEP_CONE_SHARE = 0.5
+"""A recovery once the orientation has been inside its cone takes only a pose whose straight joint line keeps it
+within this share of the cone's radius (the rest for the servos' lag)."""
+
+KEEP_TIP_M = 1e-3
+"""A goal orientation's recovery after the tip was captured takes only a pose whose straight joint line keeps
+the tip within this distance of the goal [m]: a third of the fixture's radius, the rest for the servos' lag."""
 
 STOPPED = "stopped"
 """How a run ends that was halted from outside (its pacer's ``halt``: a closed viewer, EOF, SIGINT)."""
@@ -171,6 +180,12 @@ class ClosedLoop:
         """The last tick's phase stamps [ns] (:mod:`iiwa_mj.sim.phases`), rewritten in place every tick."""
         self.scaler: TimeScaler | None = None
         """The time scaling of a trajectory known ahead (:mod:`iiwa_mj.control.time_scale`), once it runs."""
+        self.orientation: OrientationGoal | None = config.orientation_goal()
+        """The goal orientation (:mod:`iiwa_mj.control.orientation`), or None for a position goal."""
+        self.orientation_error_deg = 0.0
+        """The tip frame's orientation error this tick [deg]; 0 for a position goal."""
+        self._orientation_captured = False  # the pose captured: the tip in the sphere, the orientation in its cone
+        self._capture_m = config.fixture_radius
 
     # --- set-up -----------------------------------------------------------------------------------
 
@@ -205,6 +220,7 @@ class ClosedLoop:
             command_law=config.command_law,
             distance_rows=DISTANCE_SLOTS if config.collisions else 0,
             command=ctrl_view,
+            orientation=self.orientation,
         )
         self.controller, self.meas = controller, meas
         if config.collisions:
@@ -220,7 +236,9 @@ class ClosedLoop:
             )
             self.guard.update(data, meas.qdot)
         goal = controller.goal  # the controller's copy: moved in place with the source
-        self.rules = StopRules(arm, config, goal, _distance(self.true_tip, goal), self.guard)
+        self.rules = StopRules(
+            arm, config, goal, _distance(self.true_tip, goal), self.guard, math.radians(self.orientation_error_deg)
+        )
         self.rules.following = not self.goal.settled
         if isinstance(self.goal, TrajectoryGoal):
             self.scaler = TimeScaler(arm.qdot_max, self.dt, arm.servo_lag_s, config.max_tip_speed)
@@ -265,7 +283,11 @@ class ClosedLoop:
             mujoco.mj_step1(self.model, self.data)
             meas = self._measure()
             physics.check(_distance(self.true_tip, self.goal.position), 0)
+            if self.orientation is not None:
+                self.orientation_error_deg = self.orientation.error_deg(meas.tip_matrix)  # type: ignore[arg-type]
             self._set_up(meas)
+            if self.stop and self.orientation is not None:
+                self._check_the_way()
             for obs in self.observers:
                 obs.start(self)
             status, ticks = self._ticks(physics)
@@ -296,7 +318,7 @@ class ClosedLoop:
         ctrl_adr = None if self._ctrl_slice is not None else arm.ctrl_adr
         q_cmd = controller.q_cmd
         observers, stop, moving, substeps = self.observers, self.stop, not goal_source.static, self.substeps
-        pacer, end_status = self.pacer, "time_limit"
+        pacer, end_status, orientation = self.pacer, "time_limit", self.orientation
         k = 0
         while k < self.max_ticks:  # a slowed trajectory's end moves the limit on (_goal_moved)
             if pacer is not None and not pacer.wait(k):
@@ -309,11 +331,24 @@ class ClosedLoop:
                 self._goal_moved(k, meas)  # type: ignore[arg-type]
             error = self.error = _distance(true_tip, goal)
             physics.check(error, k)
+            if orientation is not None:
+                self.orientation_error_deg = orientation.error_deg(meas.tip_matrix)  # type: ignore[union-attr]
+                if self.orientation_error_deg <= CONE_RADIUS_DEG and error <= self._capture_m:
+                    self._orientation_captured = True  # the pose captured: sphere and cone
             if stop:
-                end = rules.end(k, error, meas, controller.q_cmd, controller.transferring)  # type: ignore[arg-type]
+                end = rules.end(
+                    k,
+                    error,
+                    meas,  # type: ignore[arg-type]
+                    controller.q_cmd,
+                    controller.transferring,
+                    self.orientation_error_deg,
+                )
                 if end is not None:
                     return end, k
-                if rules.recovery_due(k, error, controller.transferring) and self._recover(goal):
+                if rules.recovery_due(k, error, controller.transferring, self.orientation_error_deg) and self._recover(
+                    goal, rules.recovery_keeps_tip
+                ):
                     rules.recoveries += 1
             solution = step(meas)  # type: ignore[arg-type]
             if ctrl_adr is not None:
@@ -331,6 +366,8 @@ class ClosedLoop:
         self.meas = measure()
         self.error = _distance(true_tip, goal)
         physics.check(self.error, k)
+        if orientation is not None:
+            self.orientation_error_deg = orientation.error_deg(self.meas.tip_matrix)  # type: ignore[arg-type]
         return end_status, k
 
     def _goal_moved(self, k: int, meas: Measurement) -> None:
@@ -360,24 +397,61 @@ class ClosedLoop:
                 self._extend_limit = False
                 self.max_ticks = max(self.max_ticks, k + int(round(self.config.max_time_s * self.config.rate_hz)))
 
-    def _recover(self, goal: np.ndarray) -> bool:
+    def _check_the_way(self) -> None:
+        """A goal orientation's first recovery, before the first tick, where the local way would not get there.
+
+        The QP drives the tip first and the orientation in what is left
+        (strict priority): from some starts the tip arrives with the
+        orientation still to turn and a joint on its limit in the way (the
+        iiwa's last joint, the roll the other way round), and once the tip is
+        in the sphere it must stay there. So where the least-squares descent on
+        the whole pose from the start pose itself finds no goal pose, the run
+        starts with a transfer to the pose the search finds (it counts as a recovery).
+        """
+        controller, rules = self.controller, self.rules
+        assert controller is not None and rules is not None
+        goal = controller.goal
+        if distance_beyond_reach(self.arm, goal) > 0.0:
+            return
+        self._poses = poses = GoalPoses(self.arm, orientation=self.orientation)
+        rules.pose_exists = lambda q: poses.search(goal, q) is not None
+        if poses.reaches_from(goal, controller.q_cmd):
+            return
+        if self._recover(goal):
+            rules.recoveries += 1
+
+    def _recover(self, goal: np.ndarray, keep_tip: bool = False) -> bool:
         """Starts a transfer to a goal pose after a window without progress (:mod:`iiwa_mj.control.recovery`).
 
         Not once the fixture has captured the tip (it must not leave the
         sphere; the stop rules keep it from a tip once within 3 mm), nor
-        toward a goal beyond the reach sphere. Returns whether a transfer
-        started; the stop rules are then put off until it is over.
+        toward a goal beyond the reach sphere, but for a goal orientation's
+        transfer that keeps the tip (``keep_tip``): a pose whose straight
+        joint line keeps the tip within ``KEEP_TIP_M`` of the goal (the iiwa's
+        last joint turned the other way round, its axis through the tip).
+        Returns whether a transfer started; the stop rules are then put off
+        until it is over.
         """
         controller, rules = self.controller, self.rules
         assert controller is not None and rules is not None
-        if controller.problem.captured or distance_beyond_reach(self.arm, goal) > 0.0:
+        if distance_beyond_reach(self.arm, goal) > 0.0:
+            return False
+        if controller.problem.captured and not keep_tip:
             return False
         if self._poses is None:
-            self._poses = GoalPoses(self.arm)
-        pose = self._poses.search(goal, controller.q_cmd)
+            self._poses = GoalPoses(self.arm, orientation=self.orientation)
+        poses = self._poses
+        q_now = np.array(controller.q_cmd)
+        # What has been captured stays captured along the line: the tip (keep_tip), the orientation in its cone.
+        cone = math.radians(CONE_RADIUS_DEG) * KEEP_CONE_SHARE if self._orientation_captured else None
+        tip_m = KEEP_TIP_M if keep_tip else None
+        if tip_m is not None or cone is not None:
+            pose = poses.search(goal, q_now, accept=lambda q: poses.line_keeps(q_now, q, goal, tip_m, cone))
+        else:
+            pose = poses.search(goal, q_now)
         if pose is None:
             return False
-        controller.start_transfer(pose.q)
+        controller.start_transfer(pose.q, hold_tip=keep_tip)
         rules.defer(int(math.ceil((pose.transfer_s + TRANSFER_RAMP_S) * self.config.rate_hz)) + 1)
         logger.debug("recovery: transfer of %.2f s to a goal pose", pose.transfer_s)
         return True

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
 from iiwa_mj.control.solution import (
     FIXTURE_TOLERANCE_M,
     OSQP_STATUS_NAMES,
@@ -68,6 +69,8 @@ class RunRecord:
         goal_vel: The goal's velocity at each tick [m/s], (N, 3); 0 for a goal at rest.
         goal_moving: Whether the goal moved at each tick (a trajectory before
             its end, a dragged marker), (N,) bool: the stop rules judged nothing then.
+        orientation_error_deg: The tip frame's orientation error at each tick
+            [deg], (N,), for a goal with an orientation; None (and not saved) for a position goal.
     """
 
     t: np.ndarray
@@ -98,6 +101,7 @@ class RunRecord:
     goal_pos: np.ndarray
     goal_vel: np.ndarray
     goal_moving: np.ndarray
+    orientation_error_deg: np.ndarray | None = None
 
     @property
     def ticks(self) -> int:
@@ -129,7 +133,8 @@ class RunRecord:
 
     def save_npz(self, path: Path) -> None:
         """Writes every field to ``path`` (numpy ``.npz``)."""
-        np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        np.savez_compressed(path, **{name: value for name, value in fields.items() if value is not None})
 
     @classmethod
     def load_npz(cls, path: Path) -> RunRecord:
@@ -230,6 +235,13 @@ class RunSummary:
         time_scale_min: The slowest rate of a trajectory's clock (1: never slowed,
             :mod:`iiwa_mj.control.time_scale`); None without a trajectory known ahead.
         time_delay_s: How far the trajectory's clock fell behind [s].
+        orientation_goal: The goal orientation (:meth:`~iiwa_mj.control.orientation.OrientationGoal.to_dict`:
+            its kind and quaternion or axis) with its tolerance [deg]; None for a position goal, and then this
+            key and the next two are not in :meth:`to_dict`.
+        final_orientation_error_deg: The orientation error at the end [deg].
+        max_orientation_error_after_capture_deg: Largest orientation error after the pose was first captured,
+            the orientation within the orientation fixture's cone (1 deg) with the tip within the sphere
+            [deg]; None if it never was.
         realtime: A run paced to the wall clock: its pacer's figures
             (:meth:`iiwa_mj.sim.realtime.Pacer.figures`: ticks, lateness p50,
             p99 and max, deadline misses, wall time); None, and not in
@@ -272,11 +284,17 @@ class RunSummary:
     time_scale_min: float | None = None
     time_delay_s: float | None = None
     realtime: dict[str, object] | None = None
+    orientation_goal: dict[str, object] | None = None
+    final_orientation_error_deg: float | None = None
+    max_orientation_error_after_capture_deg: float | None = None
 
     def to_dict(self) -> dict[str, object]:
         """The summary as JSON-ready builtins (the tracking keys only for a goal that moved, ``realtime``
-        only for a paced run)."""
+        only for a paced run, the orientation keys only for a goal with an orientation)."""
         out = dataclasses.asdict(self)
+        if self.orientation_goal is None:
+            for key in ORIENTATION_KEYS:
+                del out[key]
         if self.tracking_ticks is None:
             for key in TRACKING_KEYS:
                 del out[key]
@@ -296,6 +314,9 @@ TRACKING_KEYS = (
     "time_delay_s",
 )
 """The summary's keys for a goal that moves."""
+
+ORIENTATION_KEYS = ("orientation_goal", "final_orientation_error_deg", "max_orientation_error_after_capture_deg")
+"""The summary's keys for a goal with an orientation."""
 
 
 class SummaryAccumulator:
@@ -341,6 +362,8 @@ class SummaryAccumulator:
         self._holds: dict[str, int] = {}
         self._slack_ticks = 0
         self._best_error = math.inf
+        self._orientation_captured = False
+        self._orientation_after_capture = -math.inf
 
     def fold(
         self,
@@ -459,6 +482,35 @@ class SummaryAccumulator:
             self._captured = True
             self._after_capture = float(errors[inside[0] :].max())
 
+    def fold_orientation(self, errors_deg: np.ndarray, errors_m: np.ndarray) -> None:
+        """Adds a block of consecutive ticks' orientation errors [deg] and tip errors [m] (a goal orientation).
+
+        The orientation is captured from the first tick both the tip is within the fixture's radius and the
+        orientation within the cone (``CONE_RADIUS_DEG``): the pose fixture, sphere and cone, holds from there.
+        """
+        if not len(errors_deg):
+            return
+        if self._orientation_captured:
+            self._orientation_after_capture = max(self._orientation_after_capture, float(errors_deg.max()))
+            return
+        inside = np.flatnonzero((errors_deg <= CONE_RADIUS_DEG) & (errors_m <= self._radius))
+        if inside.size:
+            self._orientation_captured = True
+            self._orientation_after_capture = float(errors_deg[inside[0] :].max())
+
+    def orientation_figures(
+        self, goal: OrientationGoal, tolerance_deg: float, final_error_deg: float, final_error_m: float
+    ) -> dict[str, object]:
+        """The summary's orientation keys (:data:`ORIENTATION_KEYS`), with the errors after the last tick."""
+        self.fold_orientation(np.array([final_error_deg]), np.array([final_error_m]))
+        return {
+            "orientation_goal": {**goal.to_dict(), "tolerance_deg": float(tolerance_deg)},
+            "final_orientation_error_deg": float(final_error_deg),
+            "max_orientation_error_after_capture_deg": (
+                self._orientation_after_capture if self._orientation_captured else None
+            ),
+        }
+
     def _fold_axes(self, axes: np.ndarray) -> None:
         if self._first_axis is None:
             self._first_axis = np.array(axes[0], dtype=float)
@@ -480,6 +532,7 @@ class SummaryAccumulator:
         collisions: dict[str, object] | None = None,
         time_scale: dict[str, object] | None = None,
         realtime: dict[str, object] | None = None,
+        orientation: dict[str, object] | None = None,
     ) -> RunSummary:
         """The summary of the ticks folded so far and the state after the last.
 
@@ -522,6 +575,7 @@ class SummaryAccumulator:
             **(collisions or {}),  # type: ignore[arg-type]
             **self._tracking_figures(time_scale),  # type: ignore[arg-type]
             realtime=realtime,
+            **(orientation or {}),  # type: ignore[arg-type]
         )
 
     def _tracking_figures(self, time_scale: dict[str, object] | None) -> dict[str, object]:

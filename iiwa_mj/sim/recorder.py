@@ -36,6 +36,9 @@ RECORD_ROWS: tuple[str, ...] = (
 )
 """The per-tick fields of :class:`RunRecord`, in its order."""
 
+ORIENTATION_ROW = "orientation_error_deg"
+"""The per-tick field a goal with an orientation adds (:attr:`RunRecord.orientation_error_deg`)."""
+
 BLOCK_TICKS = 1024
 """Rows a run that keeps fewer than every tick buffers before folding them into its summary."""
 
@@ -76,8 +79,11 @@ class Recorder:
         block_ticks: int = BLOCK_TICKS,
         track_from_s: float = 0.0,
         radius_m: float | None = None,
+        orientation: bool = False,
     ) -> None:
         self.every = every
+        # A goal orientation adds its error's row (and its summary figures); a position goal's rows are as before.
+        self._names = (*RECORD_ROWS, ORIENTATION_ROW) if orientation else RECORD_ROWS
         self._size = max_ticks if every == 1 else max(1, min(max_ticks, block_ticks))
         size = self._size
         shapes: dict[str, tuple[tuple[int, ...], type]] = {
@@ -101,11 +107,13 @@ class Recorder:
             "goal_vel": ((size, 3), float),
             "goal_moving": ((size,), bool),
         }
+        if orientation:
+            shapes[ORIENTATION_ROW] = ((size,), float)
         self.rows = {name: np.zeros(shape, dtype=dtype) for name, (shape, dtype) in shapes.items()}
         self._bind()
         self._i = 0  # next row of the block
         self._block_start = 0  # tick index of the block's first row
-        self._kept: dict[str, list[np.ndarray]] = {name: [] for name in RECORD_ROWS}
+        self._kept: dict[str, list[np.ndarray]] = {name: [] for name in self._names}
         self.summary = SummaryAccumulator(step_max, q_lower, q_upper, track_from_s, radius_m)
 
     def start(self, loop: object) -> None:
@@ -135,6 +143,8 @@ class Recorder:
         self._goal_pos[i] = loop.controller.goal
         self._goal_vel[i] = source.velocity
         self._goal_moving[i] = not source.settled
+        if self._orientation is not None:
+            self._orientation[i] = loop.orientation_error_deg
         i += 1
         if i == self._size:
             if self.every != 1:
@@ -167,11 +177,12 @@ class Recorder:
             self._goal_vel,
             self._goal_moving,
         ) = (self.rows[name] for name in RECORD_ROWS)
+        self._orientation = self.rows.get(ORIENTATION_ROW)
 
     def _grow(self) -> None:
         """Doubles the rows of a recorder that keeps every tick (a run longer than its first tick limit)."""
         self._size *= 2
-        for name in RECORD_ROWS:
+        for name in self._names:
             old = self.rows[name]
             grown = np.zeros((self._size, *old.shape[1:]), dtype=old.dtype)
             grown[: len(old)] = old
@@ -185,9 +196,11 @@ class Recorder:
         """Folds the block's first ``m`` rows into the summary and keeps the policy's rows of them."""
         rows = self.rows
         self.summary.fold(*(rows[name][:m] for name in _SUMMARY_ROWS))
+        if self._orientation is not None:
+            self.summary.fold_orientation(self._orientation[:m], rows["error"][:m])
         if self.every > 1:
             first = (-self._block_start) % self.every
-            for name in RECORD_ROWS:
+            for name in self._names:
                 self._kept[name].append(rows[name][first : m : self.every].copy())
         self._block_start += m
 
@@ -198,8 +211,10 @@ class Recorder:
         """
         m = self._i
         if self.every == 1:
-            rows = {name: self.rows[name][:m].copy() for name in RECORD_ROWS}
+            rows = {name: self.rows[name][:m].copy() for name in self._names}
             self.summary.fold(*(rows[name] for name in _SUMMARY_ROWS))
+            if ORIENTATION_ROW in rows:
+                self.summary.fold_orientation(rows[ORIENTATION_ROW], rows["error"])
             self._i = 0
             return RunRecord(**rows, **state)  # type: ignore[arg-type]
         self._flush(m)
@@ -208,7 +223,7 @@ class Recorder:
             return None
         kept = {
             name: np.concatenate(self._kept[name]) if self._kept[name] else self.rows[name][:0].copy()
-            for name in RECORD_ROWS
+            for name in self._names
         }
         return RunRecord(**kept, **state)  # type: ignore[arg-type]
 

@@ -173,6 +173,7 @@ def simulate(
         arm.q_upper,
         track_from_s=config.track_from_s,
         radius_m=config.fixture_radius,
+        orientation=loop.orientation is not None,
     )
     loop.observers = (recorder,)
     end = loop.run()
@@ -204,6 +205,14 @@ def simulate(
         _collision_figures(loop),
         _time_scale_figures(loop),
         None if pacer is None else pacer.figures(),
+        None
+        if loop.orientation is None
+        else recorder.summary.orientation_figures(
+            loop.orientation,
+            config.orientation_tolerance_deg,
+            loop.orientation_error_deg,
+            float(np.linalg.norm(loop.true_tip - goal_now)),
+        ),
     )
     logger.info(
         "run %s after %d ticks, %.3f s: error %.3g m",

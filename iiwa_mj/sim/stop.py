@@ -19,11 +19,13 @@ why they are these: docs/controller.md, "Stop rules".
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Measurement
+from iiwa_mj.control.blocks.pose import MAX_TOOL_RATE_RAD_S
 from iiwa_mj.control.collision.guard import CollisionGuard
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.control.recovery import MAX_RECOVERIES, RECOVERY_PROGRESS_RATIO, RECOVERY_WINDOW_S
@@ -203,9 +205,22 @@ class StopRules:
         goal: np.ndarray,
         first_error_m: float,
         guard: CollisionGuard | None,
+        first_orientation_rad: float = 0.0,
     ) -> None:
         self._arm, self._goal, self._guard = arm, goal, guard
         self._tolerance = config.tolerance_m
+        oriented = config.goal_quat is not None or config.goal_axis is not None
+        self._orientation_tol_deg = config.orientation_tolerance_deg if oriented else math.inf
+        self.orientation_stall: StallWatch | None = None
+        """The orientation's stall rule (a goal orientation): the run's watch on the angle [rad], or None."""
+        if oriented:
+            self.orientation_stall = StallWatch(
+                config.rate_hz,
+                math.radians(config.orientation_tolerance_deg),
+                config.gain_per_s,
+                MAX_TOOL_RATE_RAD_S,
+                first_orientation_rad,
+            )
         watch = (config.rate_hz, config.tolerance_m, config.gain_per_s, config.max_tip_speed, first_error_m)
         self.stall = StallWatch(*watch)
         """The run's stall rule."""
@@ -214,6 +229,27 @@ class StopRules:
         )
         """The recovery's watch: one short window without progress starts one."""
         self.recovery.defer(self.recovery.window_ticks)
+        self.orientation_recovery: StallWatch | None = None
+        """The recovery's watch on the orientation (a goal orientation), checked with :attr:`recovery`, or None."""
+        if oriented:
+            self.orientation_recovery = StallWatch(
+                config.rate_hz,
+                math.radians(config.orientation_tolerance_deg),
+                config.gain_per_s,
+                MAX_TOOL_RATE_RAD_S,
+                first_orientation_rad,
+                window_s=RECOVERY_WINDOW_S,
+                windows=1,
+                progress_ratio=RECOVERY_PROGRESS_RATIO,
+            )
+            self.orientation_recovery.defer(self.orientation_recovery.window_ticks)
+        self.pose_exists: Callable[[np.ndarray], bool] | None = None
+        """With a goal orientation, set by the loop: whether a pose search from the command finds a pose with the
+        goal's position and orientation. A stall with the orientation off and no joint on a limit then ends
+        ``'unreachable'`` where none is found, ``'local_minimum'`` where one is."""
+        self.recovery_keeps_tip = False
+        """Whether the recovery :meth:`recovery_due` asked for must keep the tip where it is: an orientation's,
+        once the tip has been within the fixture's radius (it must not leave the sphere)."""
         self.recoveries = 0
         """Recoveries started so far (the loop counts them)."""
         self.best_error_m = math.inf
@@ -225,6 +261,8 @@ class StopRules:
     def restart(self, tick: int, error_m: float) -> None:
         """A new goal: the stall rule counts progress from here."""
         self.stall.restart(tick, error_m)
+        if self.orientation_stall is not None:
+            self.orientation_stall.restart(tick, math.inf)
 
     def goal_moved(self, tick: int, error_m: float, settled: bool) -> None:
         """The goal moved this tick: a jump to rest (``settled``) or a step of a moving goal.
@@ -240,14 +278,31 @@ class StopRules:
         if self.following:  # a moving goal came to rest: the recovery's watch starts afresh too
             self.following = False
             self.recovery.restart(tick, error_m)
+            if self.orientation_recovery is not None:
+                self.orientation_recovery.restart(tick, math.inf)
 
     def defer(self, ticks: int) -> None:
         """Puts both watches off by ``ticks`` (a recovery's transfer)."""
         self.stall.defer(ticks)
         self.recovery.defer(ticks)
+        for watch in (self.orientation_stall, self.orientation_recovery):
+            if watch is not None:
+                watch.defer(ticks)
 
-    def end(self, tick: int, error_m: float, meas: Measurement, q_cmd: np.ndarray, transferring: bool) -> str | None:
+    def end(
+        self,
+        tick: int,
+        error_m: float,
+        meas: Measurement,
+        q_cmd: np.ndarray,
+        transferring: bool,
+        orientation_deg: float = 0.0,
+    ) -> str | None:
         """How the run ends at this tick: ``'converged'``, a stall's status, or None to go on.
+
+        With a goal orientation a run converges only with the orientation
+        within its tolerance too, and stalls when neither the tip nor the
+        orientation makes progress (one within its tolerance needs none).
 
         Args:
             tick: The tick index.
@@ -255,12 +310,13 @@ class StopRules:
             meas: This tick's measurement (the tip speed ``Jp qdot`` and the joint speeds).
             q_cmd: The command now [rad] (joints on a limit name a stall ``joint_limits``).
             transferring: Whether a recovery's transfer is under way (no stall is judged then).
+            orientation_deg: The orientation error [deg] (a goal orientation's).
         """
         if self.following:  # a moving goal: judged once it rests
             if error_m < self.best_error_m:
                 self.best_error_m = error_m
             return None
-        if error_m <= self._tolerance:  # the tip speed is asked only there
+        if error_m <= self._tolerance and orientation_deg <= self._orientation_tol_deg:  # tip speed asked only there
             np.matmul(meas.jac_pos, meas.qdot, out=self._tip_vel)
             if (
                 np.linalg.norm(self._tip_vel) <= REST_TIP_SPEED_M_S
@@ -270,17 +326,45 @@ class StopRules:
         if error_m < self.best_error_m:
             self.best_error_m = error_m
         stall = self.stall
-        if tick == stall.next_check and not transferring and stall.stalled(error_m):
-            blocked = self._guard is not None and self._guard.blocked
-            return stall_status(self._arm, self._goal, q_cmd, blocked=blocked)
+        if tick == stall.next_check and not transferring:
+            watch = self.orientation_stall
+            if watch is None:
+                stalled = stall.stalled(error_m)
+            else:  # both watches checked at once: neither error makes progress, or it is within its tolerance
+                position_stalled = stall.stalled(error_m) or error_m <= self._tolerance
+                orientation_stalled = watch.stalled(math.radians(orientation_deg))
+                orientation_done = orientation_deg <= self._orientation_tol_deg
+                stalled = (
+                    position_stalled
+                    and (orientation_stalled or orientation_done)
+                    and not (error_m <= self._tolerance and orientation_done)  # both there: at rest soon
+                )
+            if stalled:
+                blocked = self._guard is not None and self._guard.blocked
+                status = stall_status(self._arm, self._goal, q_cmd, blocked=blocked)
+                if (
+                    status == LOCAL_MINIMUM
+                    and orientation_deg > self._orientation_tol_deg
+                    and self.pose_exists is not None
+                    and not self.pose_exists(q_cmd)
+                ):
+                    status = UNREACHABLE  # no pose takes the goal's position and orientation at once
+                return status
         return None
 
-    def recovery_due(self, tick: int, error_m: float, transferring: bool) -> bool:
+    def recovery_due(self, tick: int, error_m: float, transferring: bool, orientation_deg: float = 0.0) -> bool:
         """Whether to try a recovery now: a window without progress, one left, and the tip never within 3 mm.
 
         Not once the tip has been within the fixture's radius of the goal
         (``CAPTURE_RADIUS_M``, on the true tip): it must not leave the sphere.
+        With a goal orientation (:meth:`_orientation_recovery_due`) a window
+        in which the orientation made no progress, with the tip stalled or
+        within 3 mm, is due too; once the tip has been within 3 mm it sets
+        :attr:`recovery_keeps_tip`, and the loop takes only a transfer that
+        keeps the tip in the sphere.
         """
+        if self.orientation_recovery is not None:
+            return self._orientation_recovery_due(tick, error_m, transferring, orientation_deg)
         watch = self.recovery
         if self.following and error_m <= FOLLOW_M:
             if tick >= watch.next_check:
@@ -289,3 +373,26 @@ class StopRules:
         if tick == watch.next_check and not transferring and watch.stalled(error_m):
             return self.recoveries < MAX_RECOVERIES and self.best_error_m > CAPTURE_RADIUS_M
         return False
+
+    def _orientation_recovery_due(self, tick: int, error_m: float, transferring: bool, orientation_deg: float) -> bool:
+        """:meth:`recovery_due` with a goal orientation: both watches are checked at the same ticks."""
+        watch, orientation = self.recovery, self.orientation_recovery
+        assert orientation is not None  # called only with a goal orientation
+        angle = math.radians(orientation_deg)
+        if self.following and error_m <= FOLLOW_M:
+            if tick >= watch.next_check:
+                watch.restart(tick, error_m)
+                orientation.restart(tick, angle)
+            return False
+        if tick != watch.next_check or transferring:
+            return False
+        position_stalled = watch.stalled(error_m)
+        orientation_stalled = orientation.stalled(angle)
+        if self.recoveries >= MAX_RECOVERIES:
+            return False
+        if self.best_error_m > CAPTURE_RADIUS_M:  # the tip never within 3 mm: as for a position goal, or the turn
+            self.recovery_keeps_tip = False
+            return position_stalled or (orientation_stalled and error_m <= FOLLOW_M)
+        # The tip has been captured: only the orientation may ask, and only for a transfer that keeps the tip.
+        self.recovery_keeps_tip = True
+        return orientation_stalled

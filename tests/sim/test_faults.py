@@ -246,7 +246,8 @@ def test_mujoco_warning_handler_is_put_back(arm: ArmModel) -> None:
 def test_a_record_saved_without_osqp_status_reads_back_with_it(arm: ArmModel, tmp_path) -> None:
     """A record.npz from before osqp_status was kept loads, 'solved' on commanded ticks and 'unknown' on held ones."""
     rec = simulate(scenario("A-close").config(max_time_s=0.1), arm, solver_fault=Injector({3: "max_iter"})).record
-    fields = {f: getattr(rec, f) for f in rec.__dataclass_fields__ if f != "osqp_status"}
+    kept = [f for f in rec.__dataclass_fields__ if f != "osqp_status" and getattr(rec, f) is not None]
+    fields = {f: getattr(rec, f) for f in kept}
     np.savez_compressed(tmp_path / "old.npz", **fields)
     loaded = type(rec).load_npz(tmp_path / "old.npz")
     expected = np.where(rec.status == TickStatus.SOLVED, SOLVED, 0)

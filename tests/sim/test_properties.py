@@ -57,6 +57,10 @@ def _check_run(result: RunResult) -> None:
     max_ticks = round(config.max_time_s * config.rate_hz)
     assert 0 < s.ticks == rec.ticks <= max_ticks
     for name in PER_TICK:
+        if name == "orientation_error_deg":  # a goal orientation's row only
+            assert (getattr(rec, name) is None) == (config.orientation_goal() is None), name
+            if getattr(rec, name) is None:
+                continue
         assert len(getattr(rec, name)) == rec.ticks, name
     np.testing.assert_allclose(np.diff(rec.t), config.dt, atol=1e-9)
     # The summary's counters add up.

@@ -50,6 +50,16 @@ class DistanceSlots:
         self._value_views = [self._value[:c] for c in range(slots + 1)]
         self._written = 0  # rows with a bound in l
 
+    @property
+    def rows(self) -> np.ndarray:
+        """The rows ``C S / f`` per unit of ``z``, (slots, n): the first :attr:`count` set this tick, the rest zero."""
+        return self._rows
+
+    @property
+    def bounds(self) -> list[float]:
+        """The rows' bounds in units of ``f``: the first :attr:`count` entries are this tick's."""
+        return self._bound
+
     def set_rows(self, coeffs: np.ndarray, lower_m: np.ndarray | list[float]) -> None:
         """Sets this tick's rows ``coeffs @ dq >= lower_m`` in the first slots.
 

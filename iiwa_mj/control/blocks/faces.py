@@ -66,6 +66,8 @@ class FixtureFaces:
         slack_index: int,
     ) -> None:
         k = fixture.rows
+        self.radius = fixture.radius
+        """The sphere's radius [m]."""
         self.captured = False
         """Whether the fixture has captured the tip (class docstring)."""
         self.state = OFF

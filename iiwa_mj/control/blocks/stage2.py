@@ -66,6 +66,11 @@ class SecondaryStage:
         faces: The fixture's faces, or None: with faces acting the tip step is kept whole.
     """
 
+    has_orientation = False
+    """No goal orientation here (:class:`~iiwa_mj.control.blocks.pose.PoseStage` has one)."""
+    after_full = False
+    """Skipped after a stage 1 that needed the full QP: no tick solves more than two QPs."""
+
     def __init__(
         self,
         weights: ObjectiveWeights,

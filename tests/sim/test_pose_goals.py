@@ -1,0 +1,156 @@
+"""Goals with an orientation: reached to 0.1 mm and 0.1 deg, held, refused when out of reach; positions untouched."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from iiwa_mj import RunConfig, simulate
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
+from iiwa_mj.control.solution import TIP_STEP_TOLERANCE_M, Secondary
+from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.record import ORIENTATION_KEYS, RunRecord
+
+DOWN_TURNED = (0.0, 1.0, 0.0, 0.0)
+"""The tool pointing down, turned half a turn about the vertical from q0's tip frame."""
+
+ROLL_THE_OTHER_WAY = (
+    (-0.4546623179365637, 0.8091594411459476, 0.37714897945997305),
+    (0.23940455775663308, -0.8882932342664479, 0.033944013123181405, 0.39047201135919696),
+)
+"""A reachable pose (the tip pose of a clear configuration) whose roll the iiwa's last joint reaches only the
+other way round from q0: the QP alone ends 'joint_limits' 21 deg off, with joint 7 on its limit."""
+
+
+def _check_pose_run(config: RunConfig, arm: ArmModel) -> None:
+    result = simulate(config, arm)
+    s, rec = result.summary, result.record
+    assert s.status == "converged", s
+    assert s.final_error_m <= config.tolerance_m
+    assert s.final_orientation_error_deg <= config.orientation_tolerance_deg
+    # Held once captured: the sphere and the cone.
+    assert s.max_error_after_capture_m is not None and s.max_error_after_capture_m <= 3e-3
+    assert s.max_orientation_error_after_capture_deg is not None
+    assert s.max_orientation_error_after_capture_deg <= CONE_RADIUS_DEG
+    assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + 1e-9
+    # The record's row is the angle of the tip frame it recorded.
+    goal = config.orientation_goal()
+    assert goal is not None and rec is not None and rec.orientation_error_deg is not None
+    assert len(rec.orientation_error_deg) == rec.ticks
+    out = s.to_dict()
+    assert out["orientation_goal"]["kind"] == goal.kind
+    assert out["orientation_goal"]["tolerance_deg"] == config.orientation_tolerance_deg
+
+
+def test_a_full_pose_goal_is_reached_and_held(arm: ArmModel) -> None:
+    _check_pose_run(RunConfig(goal=(0.5, 0.0, 0.4), goal_quat=DOWN_TURNED), arm)
+
+
+def test_a_tool_axis_goal_is_reached_with_the_roll_free(arm: ArmModel) -> None:
+    config = RunConfig(goal=(0.5, 0.0, 0.4), goal_axis=(0.0, 1.0, -1.0))
+    _check_pose_run(config, arm)
+    result = simulate(config, arm)
+    axis = result.record.final_tool_axis
+    angle = math.degrees(math.acos(np.clip(axis @ np.array(config.goal_axis), -1, 1)))
+    assert angle <= config.orientation_tolerance_deg
+
+
+def test_the_roll_the_other_way_round_is_reached_through_a_recovery(arm: ArmModel) -> None:
+    goal, quat = ROLL_THE_OTHER_WAY
+    result = simulate(RunConfig(goal=goal, goal_quat=quat, record_every=0), arm)
+    s = result.summary
+    assert s.status == "converged" and s.recoveries >= 1
+    assert s.final_orientation_error_deg <= 0.1 and s.final_error_m <= 1e-4
+
+
+@pytest.mark.parametrize(
+    ("goal", "direction", "status"),
+    [
+        # The tool pointing back at the shoulder from 0.8 m out in front: no pose takes it.
+        ((0.8, 0.0, 0.36), (-1.0, 0.0, 0.0), "unreachable"),
+        # Pointing straight ahead from 0.5 m: the wrist would sit 0.28 m from the shoulder, and the elbow
+        # folds only to 120 deg (141 needed).
+        ((0.5, 0.0, 0.4), (1.0, 0.0, 0.0), "joint_limits"),
+    ],
+)
+def test_an_orientation_out_of_reach_ends_unreachable_not_at_the_time_limit(arm: ArmModel, goal, direction, status):
+    s = simulate(RunConfig(goal=goal, goal_axis=direction, record_every=0), arm).summary
+    assert s.status == status
+    assert s.final_error_m <= 1e-3 and s.final_orientation_error_deg > 45.0
+    assert s.sim_time_s < 10.0
+
+
+def test_a_position_goal_has_no_orientation_figures(arm: ArmModel, tmp_path) -> None:
+    result = simulate(RunConfig(goal=(0.5, 0.0, 0.4), max_time_s=0.2), arm)
+    assert result.record.orientation_error_deg is None
+    assert not set(ORIENTATION_KEYS) & set(result.summary.to_dict())
+    result.record.save_npz(tmp_path / "record.npz")
+    with np.load(tmp_path / "record.npz") as npz:
+        assert "orientation_error_deg" not in npz.files
+    assert RunRecord.load_npz(tmp_path / "record.npz").orientation_error_deg is None
+
+
+class _StageTwoAudit:
+    """Checks every commanded stage-2 answer of a pose goal against its constraints, apart from OSQP."""
+
+    def __init__(self) -> None:
+        self.checked = 0
+
+    def start(self, loop: ClosedLoop) -> None:
+        pass
+
+    def finish(self, loop: ClosedLoop) -> None:
+        pass
+
+    def tick(self, loop: ClosedLoop, k: int, solution) -> None:
+        if solution.secondary != Secondary.COMMANDED:
+            return
+        problem = loop.controller.problem
+        qp = problem.secondary_snapshot()
+        n = problem.n
+        z = solution.dq / problem.scale
+        tol = 1e-6
+        # The joint box (the position and speed limits).
+        assert np.all(z >= qp.lower[:n] - tol) and np.all(z <= qp.upper[:n] + tol)
+        # The tip step: stage 1's, shortened at most to alpha's lower bound, never turned.
+        y1 = np.array(problem.fixed_tip_step)
+        step = problem.tip_step(z, np.zeros(3))
+        if np.linalg.norm(y1) > 1e-9:
+            low = qp.lower[n + 3]
+            alpha = min(1.0, max(low, float(step @ y1 / (y1 @ y1))))
+            np.testing.assert_array_less(np.abs(step - alpha * y1), TIP_STEP_TOLERANCE_M / problem.fixture_scale * 1.01)
+        # Every distance row set this tick holds as far as stage 1 kept it.
+        assert problem.distance_excess(z) * problem.fixture_scale <= 1e-6 or problem.distance.count == 0
+        self.checked += 1
+
+
+def test_stage_two_answers_keep_the_box_the_tip_step_and_the_rows(arm: ArmModel) -> None:
+    config = RunConfig(goal=(0.3, 0.5, 0.7), goal_quat=(0.0, 0.7071, 0.7071, 0.0))
+    audit = _StageTwoAudit()
+    loop = ClosedLoop(config, config.arm_limits(arm), observers=[audit], ticks=1500)
+    loop.run()
+    assert audit.checked > 1000
+
+
+def test_an_orientation_goal_is_driven_by_stage_two_on_every_tick_it_can(arm: ArmModel) -> None:
+    """The orientation's stage 2 runs after a full stage 1 too (a position goal's skips it there)."""
+    config = RunConfig(goal=(0.5, 0.0, 0.4), goal_quat=DOWN_TURNED, record_every=0)
+    loop = ClosedLoop(config, config.arm_limits(arm), ticks=1000)
+    loop.run()
+    solver = loop.controller.solver
+    assert solver.secondary_runs == 1000
+    assert loop.controller.problem.stage2.after_full
+    assert OrientationGoal.pose(DOWN_TURNED).error_deg(loop.meas.tip_matrix) < 180.0
+
+
+@pytest.mark.parametrize("field", ["goal_quat", "goal_axis"])
+def test_the_orientation_reaches_the_controller(arm: ArmModel, field: str) -> None:
+    value = DOWN_TURNED if field == "goal_quat" else (0.0, 0.0, -1.0)
+    config = RunConfig(goal=(0.5, 0.0, 0.4), max_time_s=0.01, **{field: value})
+    loop = ClosedLoop(config, config.arm_limits(arm))
+    loop.run()
+    assert loop.controller.orientation == config.orientation_goal()
+    assert loop.controller.problem.stage2.has_orientation
