@@ -1,10 +1,13 @@
-"""The goal of ``iiwa-mj run``: a fixed point, waypoints from a CSV file, or a named path, and their options."""
+"""The goal of ``iiwa-mj run``: a fixed point, waypoints from a CSV file, or a named path, and their options; the
+goal's orientation (``--goal-quat`` or ``--goal-axis``), which ``run``, ``view`` and ``serve`` share."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TypedDict
 
+from iiwa_mj.control.orientation import DEFAULT_ORIENTATION_TOLERANCE_DEG, MAX_ORIENTATION_TOLERANCE_DEG
 from iiwa_mj.sim.config import DEFAULT_TRACK_FROM_S
 from iiwa_mj.sim.trajectory import (
     DEFAULT_PATH_AXIS,
@@ -51,6 +54,58 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
         "for the joint speed limits has its clock slowed",
     )
     add_path_shape_options(path)
+
+
+def add_orientation_options(parser: argparse.ArgumentParser) -> None:
+    """Adds the goal's orientation: ``--goal-quat`` | ``--goal-axis`` (at most one) and ``--orientation-tolerance``;
+    :func:`orientation_fields` reads them back."""
+    group = parser.add_argument_group(
+        "goal orientation (default none: a position goal, the tool's orientation free but for --r)"
+    )
+    kind = group.add_mutually_exclusive_group()
+    kind.add_argument(
+        "--goal-quat",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("W", "X", "Y", "Z"),
+        help="the full pose: the tip site frame's goal orientation in the world, a quaternion in MuJoCo's order "
+        "(w first), normalised here, not zero; 1 0 0 0 is the world's own axes",
+    )
+    kind.add_argument(
+        "--goal-axis",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("AX", "AY", "AZ"),
+        help="the tool axis only (the tip frame's z) as a direction in the world, normalised here, not zero; the "
+        "roll about it is free",
+    )
+    group.add_argument(
+        "--orientation-tolerance",
+        type=float,
+        default=DEFAULT_ORIENTATION_TOLERANCE_DEG,
+        metavar="DEG",
+        help=f"convergence tolerance of the orientation [deg], in (0, {MAX_ORIENTATION_TOLERANCE_DEG:g}] "
+        f"(default {DEFAULT_ORIENTATION_TOLERANCE_DEG:g}); used with --goal-quat or --goal-axis",
+    )
+
+
+class OrientationFields(TypedDict):
+    """The RunConfig fields the orientation options give."""
+
+    goal_quat: tuple[float, ...] | None
+    goal_axis: tuple[float, ...] | None
+    orientation_tolerance_deg: float
+
+
+def orientation_fields(args: argparse.Namespace) -> OrientationFields:
+    """The RunConfig fields of the options :func:`add_orientation_options` added (RunConfig checks them)."""
+    return {
+        "goal_quat": None if args.goal_quat is None else tuple(args.goal_quat),
+        "goal_axis": None if args.goal_axis is None else tuple(args.goal_axis),
+        "orientation_tolerance_deg": args.orientation_tolerance,
+    }
 
 
 def add_path_shape_options(group: argparse._ArgumentGroup, with_defaults: bool = True) -> None:

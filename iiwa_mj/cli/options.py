@@ -45,6 +45,9 @@ EXIT_FAILED = 1
 
 FIELD_FLAGS: dict[str, str] = {
     "goal": "--goal",
+    "goal_quat": "--goal-quat",
+    "goal_axis": "--goal-axis",
+    "orientation_tolerance_deg": "--orientation-tolerance",
     "r": "--r",
     "tip_offset": "--tip",
     "q0": "--q0",

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from iiwa_mj.cli.goal_options import add_goal_options, trajectory_spec
+from iiwa_mj.cli.goal_options import add_goal_options, add_orientation_options, orientation_fields, trajectory_spec
 from iiwa_mj.cli.options import (
     RUN_FILES,
     Subparsers,
@@ -19,6 +19,7 @@ from iiwa_mj.cli.options import (
     controller_overrides,
 )
 from iiwa_mj.cli.output import fmt_mm, json_ready
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.config import Push, RunConfig
@@ -36,6 +37,7 @@ def add_parser(sub: Subparsers) -> None:
         "to its end and the settling on it, at most --max-time after the end.",
     )
     add_goal_options(run)
+    add_orientation_options(run)
     run.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
     _add_pose_options(run)
     run.add_argument(
@@ -150,6 +152,7 @@ def execute(args: argparse.Namespace) -> int:
         seed=args.seed,
         # Each obstacle the kind and its numbers as typed (Obstacle.parse reads them).
         obstacles=() if args.obstacle is None else tuple(args.obstacle),
+        **orientation_fields(args),
         **controller_overrides(args),
     )
     if args.view and args.out is not None:
@@ -167,19 +170,20 @@ def execute(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_ready(result.summary.to_dict())))
     else:
-        _print_summary(result.summary)
+        _print_summary(result.summary, config.orientation_goal(), config.orientation_tolerance_deg)
         if args.out is not None:
             print(f"saved to {args.out}/")
     return 0
 
 
-def _print_summary(summary: RunSummary) -> None:
+def _print_summary(summary: RunSummary, orientation: OrientationGoal | None, tolerance_deg: float) -> None:
     rows = [
         ("status", summary.status),
         ("ticks", str(summary.ticks)),
         ("simulated time", f"{summary.sim_time_s:.3f} s"),
         ("final error", f"{fmt_mm(summary.final_error_m)} mm"),
         ("worst error after 3 mm", f"{fmt_mm(summary.max_error_after_capture_m, 3)} mm"),
+        *orientation_rows(summary.to_dict(), orientation, tolerance_deg),
         ("tool-axis tilt", f"{summary.tilt_deg:.2f} deg (max {summary.max_tilt_deg:.2f})"),
         ("min joint-limit margin", f"{summary.min_limit_margin_rad:.4f} rad"),
         ("max |dq|/(qdot_max dt)", f"{summary.max_speed_ratio:.6f}"),
@@ -211,6 +215,35 @@ def _print_summary(summary: RunSummary) -> None:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
+
+
+ORIENTATION_ROWS = (
+    ("final_orientation_error_deg", "final angle error"),
+    ("max_orientation_error_after_capture_deg", f"worst angle after {CONE_RADIUS_DEG:g} deg"),
+)
+"""The summary's orientation figures [deg] and their rows' names: a row each where the summary has the key."""
+
+
+def orientation_rows(
+    summary: Mapping[str, Any], orientation: OrientationGoal | None, tolerance_deg: float
+) -> list[tuple[str, str]]:
+    """The goal orientation and the summary's orientation figures as table rows; none for a position goal."""
+    if orientation is None:
+        return []
+    if orientation.quat is not None:
+        goal = f"pose, quaternion (w x y z) {_numbers(orientation.quat)}"
+    else:
+        goal = f"tool axis {_numbers(orientation.axis)}, roll free"
+    rows = [("orientation goal", f"{goal}; tolerance {tolerance_deg:g} deg")]
+    for key, name in ORIENTATION_ROWS:
+        if key in summary:
+            value = summary[key]
+            rows.append((name, f"{'-' if value is None else f'{float(value):.4f}'} deg"))
+    return rows
+
+
+def _numbers(values: tuple[float, ...]) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
 
 
 def realtime_rows(figures: Mapping[str, Any] | None) -> list[tuple[str, str]]:

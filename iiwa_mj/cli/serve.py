@@ -26,6 +26,7 @@ import numpy as np
 
 from iiwa_mj.arm.kinematics import tip_at
 from iiwa_mj.arm.loader import arm_limits
+from iiwa_mj.cli.goal_options import add_orientation_options, orientation_fields
 from iiwa_mj.cli.options import Subparsers, add_arm_options, add_controller_options, arm_spec, controller_overrides
 from iiwa_mj.control.solution import Solution
 from iiwa_mj.sim.config import RunConfig
@@ -78,6 +79,7 @@ def add_parser(sub: Subparsers) -> None:
         metavar=("X", "Y", "Z"),
         help="the start goal [m] (default: where the tip starts)",
     )
+    add_orientation_options(serve)
     serve.add_argument(
         "--command-timeout",
         type=float,
@@ -328,6 +330,7 @@ def _config(args: argparse.Namespace) -> tuple[RunConfig, float | None]:
         q0=None if args.q0 is None else tuple(args.q0),
         record_every=SUMMARY_ONLY,
         realtime=not args.no_realtime,
+        **orientation_fields(args),
         **overrides,
     )
     finite_number(args.state_rate, "--state-rate", minimum=0.0, strict=True, maximum=config.rate_hz, unit="Hz")

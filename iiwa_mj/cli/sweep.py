@@ -14,6 +14,7 @@ from pathlib import Path
 from iiwa_mj.arm.profile import load_profile
 from iiwa_mj.cli.goal_options import add_path_shape_options
 from iiwa_mj.cli.options import Subparsers
+from iiwa_mj.control.orientation import DEFAULT_ORIENTATION_TOLERANCE_DEG, MAX_ORIENTATION_TOLERANCE_DEG
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.trajectory import (
     DEFAULT_PATH_SPEED,
@@ -33,6 +34,8 @@ SWEEP_AXIS_OPTIONS = (
     "goals_box",
     "goals_shell",
     "goals_reachable",
+    "goal_quat",
+    "goal_axis",
     "q0",
     "starts_random",
     "waypoints",
@@ -86,7 +89,14 @@ def _add_goal_options(parser: argparse.ArgumentParser) -> None:
     goals.add_argument(
         "--goal", type=float, nargs=3, action="append", default=None, metavar=("X", "Y", "Z"), help="a goal [m]; repeat"
     )
-    goals.add_argument("--goals-csv", type=Path, default=None, metavar="FILE", help="goals from a CSV with x, y, z")
+    goals.add_argument(
+        "--goals-csv",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="goals from a CSV with the columns x, y, z [m], and optionally qw, qx, qy, qz (each row's full pose, "
+        "w first) or ax, ay, az (its tool axis, roll free)",
+    )
     goals.add_argument(
         "--goals-grid", type=float, nargs=9, default=None, metavar="V", help="X0 X1 NX Y0 Y1 NY Z0 Z1 NZ: a grid [m]"
     )
@@ -109,6 +119,27 @@ def _add_goal_options(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="N goals the arm reaches: tips of random configurations in the central 90%% of its ranges, "
         "0.1 m above the floor, 0.15 m from the base axis",
+    )
+    orientation = parser.add_argument_group(
+        "goal orientation (at most one, the same for every goal; default none, or a goals CSV's own columns)"
+    )
+    kind = orientation.add_mutually_exclusive_group()
+    kind.add_argument(
+        "--goal-quat",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("W", "X", "Y", "Z"),
+        help="the full pose: the tip site frame's goal orientation in the world, a quaternion (w first), as "
+        "`iiwa-mj run --goal-quat`",
+    )
+    kind.add_argument(
+        "--goal-axis",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("AX", "AY", "AZ"),
+        help="the tool axis only, a direction in the world (the roll free), as `iiwa-mj run --goal-axis`",
     )
 
 
@@ -173,6 +204,14 @@ def _add_start_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+_PARAM_HELP = {
+    "collisions": "collision rows: on (the default, as in a run) or off (the bare controller); both: an axis",
+    "orientation_tolerance_deg": f"orientation_tolerance_deg [deg], in (0, {MAX_ORIENTATION_TOLERANCE_DEG:g}] "
+    f"(default {DEFAULT_ORIENTATION_TOLERANCE_DEG:g}); with a goal orientation only",
+}
+"""The help of a parameter flag that says more than its field and unit."""
+
+
 def _add_param_options(parser: argparse.ArgumentParser) -> None:
     """Adds a flag per RunConfig field a sweep may give several values (:data:`PARAMS`)."""
     params = parser.add_argument_group("parameters (each value a run; several values an axis)")
@@ -185,11 +224,7 @@ def _add_param_options(parser: argparse.ArgumentParser) -> None:
             nargs="+",
             default=None,
             metavar="V",
-            help=(
-                "collision rows: on (the default, as in a run) or off (the bare controller); both: an axis"
-                if field == "collisions"
-                else f"{field}{f' [{unit}]' if unit else ''}"
-            ),
+            help=_PARAM_HELP.get(field, f"{field}{f' [{unit}]' if unit else ''}"),
         )
 
 
@@ -243,6 +278,8 @@ def sweep_options(args: argparse.Namespace) -> SweepOptions:
         params={f: getattr(args, f"param_{f}") for f in PARAMS if getattr(args, f"param_{f}") is not None},
         arms=() if args.arm is None else tuple(load_profile(p) for p in args.arm),
         trajectories=_trajectory_options(args),
+        goal_quat=args.goal_quat,
+        goal_axis=args.goal_axis,
     )
 
 

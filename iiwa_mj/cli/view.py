@@ -18,6 +18,7 @@ from types import FrameType
 
 from iiwa_mj.arm.kinematics import tip_at
 from iiwa_mj.arm.loader import arm_limits
+from iiwa_mj.cli.goal_options import add_orientation_options, orientation_fields
 from iiwa_mj.cli.options import Subparsers, add_arm_options, add_controller_options, arm_spec, controller_overrides
 from iiwa_mj.cli.output import fmt_mm, json_ready
 from iiwa_mj.sim.config import DEFAULT_MAX_TIME_S, RunConfig
@@ -44,6 +45,7 @@ def add_parser(sub: Subparsers) -> None:
         metavar=("X", "Y", "Z"),
         help="where the goal marker starts [m] (default: the tip at the start pose, the arm at rest on it)",
     )
+    add_orientation_options(view)
     view.add_argument("--r", type=float, default=0.0, help="axis weight [m^2/rad^2]; 0 = position only (default 0)")
     view.add_argument(
         "--tip",
@@ -78,6 +80,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         arm=spec,
         tip_offset=None if args.tip is None else tuple(args.tip),
         q0=None if args.q0 is None else tuple(args.q0),
+        **orientation_fields(args),
         **fields,  # type: ignore[arg-type]
     )
     if args.goal is None:

@@ -1,5 +1,5 @@
-"""A sweep's goal and start axes: goal lists from a grid, a CSV, random points in a box or a shell, reachable points,
-and random starts.
+"""A sweep's goal and start axes: goal lists from a grid, a CSV (positions, optionally with an orientation each),
+random points in a box or a shell, reachable points, and random starts.
 
 The random axes draw from the generator they are given (:func:`~iiwa_mj.sweep.options.build_spec` seeds one
 stream for the goals and another for the starts); each returns plain tuples of floats, as a
@@ -13,11 +13,13 @@ import itertools
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sweep.spec import MAX_AXIS, MAX_RUNS, Goal, Start
 from iiwa_mj.validation import finite_number, finite_vector, whole_number
@@ -27,6 +29,24 @@ MAX_RANDOM_M = 100.0
 
 BOX_DEFAULT = (-0.8, 0.8, -0.8, 0.8, 0.1, 1.0)
 """The default box of ``--goals-random`` [m]: around the iiwa's shoulder, above the floor."""
+
+QUAT_COLUMNS = ("qw", "qx", "qy", "qz")
+"""A goals CSV's columns of a full pose: the tip frame's orientation, a quaternion in MuJoCo's order (w first)."""
+
+AXIS_COLUMNS = ("ax", "ay", "az")
+"""A goals CSV's columns of a tool axis direction (the roll free)."""
+
+
+class GoalTable(NamedTuple):
+    """What a goals CSV holds: the positions [m] and, where it has the columns, each row's orientation.
+
+    Attributes:
+        goals: One position a row.
+        orientations: One orientation a row (its pose or tool axis, normalised), or none.
+    """
+
+    goals: tuple[Goal, ...]
+    orientations: tuple[OrientationGoal, ...]
 
 
 def as_goal(values: Sequence[float] | np.ndarray) -> Goal:
@@ -60,11 +80,13 @@ def goals_grid(values: Sequence[float]) -> tuple[Goal, ...]:
     return tuple((float(x), float(y), float(z)) for x, y, z in itertools.product(*grids))
 
 
-def goals_csv(path: str | Path) -> tuple[Goal, ...]:
-    """Goals read from a CSV file with a header naming columns x, y and z [m] (other columns ignored).
+def goals_csv(path: str | Path) -> GoalTable:
+    """Goals read from a CSV file with a header naming columns x, y and z [m] and, optionally, qw, qx, qy, qz (a
+    full pose) or ax, ay, az (a tool axis) for each row's orientation; other columns ignored.
 
     Raises:
-        InvalidInputError: Naming 'goals_csv', the file, and the line of a bad row.
+        InvalidInputError: Naming 'goals_csv', the file, and the line of a bad row, or the columns of a header
+            that names both orientations or a part of one.
     """
     path = Path(path)
     try:
@@ -72,11 +94,13 @@ def goals_csv(path: str | Path) -> tuple[Goal, ...]:
     except OSError as err:
         raise InvalidInputError("goals_csv", f"{path}: cannot read it ({err.strerror}); accepted: a CSV file") from err
     reader = csv.DictReader(text.splitlines())
-    if reader.fieldnames is None or not {"x", "y", "z"} <= {f.strip() for f in reader.fieldnames}:
+    columns = {f.strip() for f in reader.fieldnames or ()}
+    if not {"x", "y", "z"} <= columns:
         raise InvalidInputError(
             "goals_csv", f"{path}: header {reader.fieldnames}; accepted: a header naming the columns x, y and z"
         )
-    goals = []
+    orientation = _orientation_columns(path, columns)
+    goals, orientations = [], []
     for row in reader:
         values = {k.strip(): v for k, v in row.items() if k is not None}
         try:
@@ -87,9 +111,48 @@ def goals_csv(path: str | Path) -> tuple[Goal, ...]:
                 f"{path}, line {reader.line_num}: {[values.get(a) for a in 'xyz']}; accepted: 3 finite numbers [m]",
             ) from err
         goals.append(as_goal(goal))
+        if orientation:
+            orientations.append(_row_orientation(path, reader.line_num, orientation, values))
     if not goals:
         raise InvalidInputError("goals_csv", f"{path}: no rows; accepted: one goal a row")
-    return tuple(goals)
+    return GoalTable(tuple(goals), tuple(orientations))
+
+
+_ORIENTATION_ACCEPTED = (
+    "accepted: beside x,y,z either qw,qx,qy,qz (the full pose, w first) or ax,ay,az (the tool axis, roll free), "
+    "all of one set, or neither (positions only)"
+)
+
+
+def _orientation_columns(path: Path, columns: set[str]) -> tuple[str, ...]:
+    """The orientation columns a goals CSV's header names (all of one set, or none)."""
+    quat = [c for c in QUAT_COLUMNS if c in columns]
+    axis = [c for c in AXIS_COLUMNS if c in columns]
+    if quat and axis:
+        raise InvalidInputError("goals_csv", f"{path}: header names both {quat} and {axis}; {_ORIENTATION_ACCEPTED}")
+    for named, full in ((quat, QUAT_COLUMNS), (axis, AXIS_COLUMNS)):
+        if named and len(named) != len(full):
+            missing = [c for c in full if c not in named]
+            raise InvalidInputError(
+                "goals_csv", f"{path}: header names {named} but not {missing}; {_ORIENTATION_ACCEPTED}"
+            )
+    return tuple(quat or axis)
+
+
+def _row_orientation(path: Path, line: int, columns: tuple[str, ...], values: dict[str, str | None]) -> OrientationGoal:
+    """A goals CSV row's orientation, from its ``columns`` (:data:`QUAT_COLUMNS` or :data:`AXIS_COLUMNS`)."""
+    cells = [values.get(c) for c in columns]
+    pose = columns == QUAT_COLUMNS
+    try:
+        numbers = [float(c) for c in cells]  # type: ignore[arg-type]
+        return OrientationGoal.pose(numbers) if pose else OrientationGoal.tool_axis(numbers)
+    except (TypeError, ValueError, InvalidInputError) as err:
+        kind = "W X Y Z, a quaternion" if pose else "AX AY AZ, a direction"
+        raise InvalidInputError(
+            "goals_csv",
+            f"{path}, line {line}: {','.join(columns)} = {cells}; accepted: {len(columns)} finite numbers {kind}, "
+            "not all zero (normalised)",
+        ) from err
 
 
 def goals_random_box(n: int, box: Sequence[float], rng: np.random.Generator) -> tuple[Goal, ...]:

@@ -22,7 +22,8 @@ SWEEP_FILE_KEYS = {
     "seed": "a whole number >= 0",
     "pair_starts": "true or false",
     "arms": "a list of arm profile paths",
-    "goals": "a table: one of list, csv, grid, random (with box or shell), reachable",
+    "goals": "a table: one of list, csv, grid, random (with box or shell), reachable; quat or axis (an orientation "
+    "for every goal)",
     "trajectories": "a table, in place of goals: waypoints (a list of CSV files) and/or path (a list of "
     "names) with speed (a list of m/s), center, size, laps, normal, axis, ramp_s; track_from_s",
     "starts": "a table: q0 (a list of starts) or random",
@@ -38,10 +39,12 @@ GOAL_KEYS = {
     "box": "goals_box",
     "shell": "goals_shell",
     "reachable": "goals_reachable",
+    "quat": "goal_quat",
+    "axis": "goal_axis",
 }
 """The keys of a sweep file's ``[goals]`` table, and the option each gives."""
 
-SHAPE_SIZES = {"grid": 9, "box": 6, "shell": 2}
+SHAPE_SIZES = {"grid": 9, "box": 6, "shell": 2, "quat": 4, "axis": 3}
 """How many numbers each list of ``[goals]`` holds."""
 
 TRAJECTORY_KEYS = {
@@ -150,6 +153,8 @@ def _goal_options(path: Path, goals: dict[str, object]) -> SweepOptions:
         goals_box=lists.get("box"),
         goals_shell=lists.get("shell"),
         goals_reachable=counts.get("reachable"),
+        goal_quat=lists.get("quat"),
+        goal_axis=lists.get("axis"),
     )
 
 

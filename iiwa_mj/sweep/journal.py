@@ -162,7 +162,7 @@ class Journal:
         ids = {run.id for run in self.spec.runs()}
         entries, starts = self.index()
         offsets = {run: entry[0] for run, entry in entries.items() if run in ids}
-        header = table_columns(starts, moving=bool(self.spec.trajectories))
+        header = table_columns(starts, moving=bool(self.spec.trajectories), oriented=bool(self.spec.orientations))
         out = self.out_dir / RESULTS_FILE
         tmp = out.with_suffix(".partial")
         try:

@@ -3,7 +3,8 @@ and draws the random axes into a :class:`~iiwa_mj.sweep.spec.SweepSpec`.
 
 The options are checked here, at the boundary, each error naming its option (the CLI shows the flag):
 exactly one way to give the goals (or trajectories in their place,
-:mod:`iiwa_mj.sweep.trajectories`), counts and shapes in range, and no more than
+:mod:`iiwa_mj.sweep.trajectories`), at most one orientation for them all (or a
+goals CSV's own, not both), counts and shapes in range, and no more than
 :data:`~iiwa_mj.sweep.spec.MAX_RUNS` runs before any axis is drawn.
 """
 
@@ -20,6 +21,7 @@ import numpy as np
 from iiwa_mj.arm.loader import load_arm
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sweep.axes import (
     BOX_DEFAULT,
@@ -46,7 +48,7 @@ class SweepOptions:
 
     Attributes:
         goal: Goals [m], a list.
-        goals_csv: A CSV file of goals (columns x, y, z).
+        goals_csv: A CSV file of goals (columns x, y, z; optionally qw, qx, qy, qz or ax, ay, az).
         goals_grid: ``X0 X1 NX Y0 Y1 NY Z0 Z1 NZ``: a grid of goals.
         goals_random: A count of random goals, in ``goals_box`` or ``goals_shell``.
         goals_box: ``X0 X1 Y0 Y1 Z0 Z1`` [m], with ``goals_random``.
@@ -60,6 +62,9 @@ class SweepOptions:
         arms: The arms; the built-in iiwa 14 if empty.
         trajectories: Trajectories to follow, in place of the goals (waypoint files, named paths at
             several speeds), or None.
+        goal_quat: One goal orientation for every goal (or trajectory), a quaternion ``(w, x, y, z)``:
+            the full pose; or None.
+        goal_axis: One goal tool axis for every goal (or trajectory), the roll free; or None.
     """
 
     goal: Sequence[Sequence[float]] | None = None
@@ -76,6 +81,8 @@ class SweepOptions:
     params: Mapping[str, object] = dataclasses.field(default_factory=dict)
     arms: Sequence[ArmSpec] = ()
     trajectories: TrajectoryOptions | None = None
+    goal_quat: Sequence[float] | None = None
+    goal_axis: Sequence[float] | None = None
 
     def goal_kind(self) -> str:
         """The one option of :data:`GOAL_OPTIONS` that gives the goals, or 'trajectories'.
@@ -128,7 +135,8 @@ def build_spec(options: SweepOptions, base: Path | None = None) -> SweepSpec:
     track_from_s = track_from(options.trajectories)
     # Built whenever given: a path's option without --path is refused, not left unused.
     trajectories = () if options.trajectories is None else build_trajectories(options.trajectories, base)
-    goals = () if kind == "trajectories" else _goals(options, kind, base, arm_model, goal_rng)
+    goals, orientations = ((), ()) if kind == "trajectories" else _goals(options, kind, base, arm_model, goal_rng)
+    orientations = _orientations(options, orientations)
     starts = _starts(options, arm_model, start_rng)
     params = []
     for field, values in dict(options.params).items():
@@ -142,6 +150,7 @@ def build_spec(options: SweepOptions, base: Path | None = None) -> SweepSpec:
         pair_starts=bool(options.pair_starts),
         trajectories=trajectories,
         track_from_s=track_from_s,
+        orientations=orientations,
     )
 
 
@@ -151,13 +160,20 @@ def _goals(
     base: Path | None,
     arm_model: Callable[[], ArmModel],
     rng: np.random.Generator,
-) -> tuple[Goal, ...]:
-    """The goal axis the one goal option ``kind`` gives."""
-    if options.goal is not None:
-        return tuple(as_goal(finite_vector(g, "goal", 3, "m")) for g in options.goal)
+) -> tuple[tuple[Goal, ...], tuple[OrientationGoal, ...]]:
+    """The goal axis the one goal option ``kind`` gives, and its orientations (a goals CSV's; none else)."""
     if options.goals_csv is not None:
         path = Path(str(options.goals_csv))
         return goals_csv(path if path.is_absolute() or base is None else base / path)
+    return _positions(options, kind, arm_model, rng), ()
+
+
+def _positions(
+    options: SweepOptions, kind: str, arm_model: Callable[[], ArmModel], rng: np.random.Generator
+) -> tuple[Goal, ...]:
+    """The goal axis of a goal option other than a CSV: positions only."""
+    if options.goal is not None:
+        return tuple(as_goal(finite_vector(g, "goal", 3, "m")) for g in options.goal)
     if options.goals_grid is not None:
         return goals_grid(options.goals_grid)
     if kind == "goals_random":
@@ -179,6 +195,33 @@ def _goals(
         return goals_random_box(n, box, rng)
     n = whole_number(options.goals_reachable, "goals_reachable", minimum=1, maximum=MAX_RUNS)
     return goals_reachable(arm_model(), n, rng)
+
+
+def _orientations(options: SweepOptions, from_file: tuple[OrientationGoal, ...]) -> tuple[OrientationGoal, ...]:
+    """The goals' orientations: the one ``goal_quat`` or ``goal_axis`` gives every goal, or a goals CSV's own.
+
+    Raises:
+        InvalidInputError: Naming 'goal_axis' when both are given, the option when its value is refused or it
+            is given beside a goals CSV that has orientation columns.
+    """
+    if options.goal_quat is not None and options.goal_axis is not None:
+        raise InvalidInputError(
+            "goal_axis",
+            "--goal-axis and --goal-quat both given; accepted: one of them (the tool axis, or the full pose)",
+        )
+    if options.goal_quat is not None:
+        field, shared = "goal_quat", OrientationGoal.pose(options.goal_quat, "goal_quat")
+    elif options.goal_axis is not None:
+        field, shared = "goal_axis", OrientationGoal.tool_axis(options.goal_axis, "goal_axis")
+    else:
+        return from_file
+    if from_file:
+        raise InvalidInputError(
+            field,
+            f"given with a goals CSV that has its own orientation columns ({options.goals_csv}); accepted: the "
+            "orientation in the file or in the option, not both",
+        )
+    return (shared,)
 
 
 def _starts(

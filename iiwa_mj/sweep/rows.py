@@ -9,9 +9,11 @@ trajectory's :data:`TRAJECTORY_COLUMNS` after the inputs and the tracking
 figures (:data:`~iiwa_mj.sim.record.TRACKING_KEYS`) after the summary; its
 goal columns are the trajectory's first point, and its start, when the sweep
 gives none, the pose found with the tip there (as ``iiwa-mj run`` starts it).
-A row carries no timing, so it is the same, bit for bit, whatever the engine,
-the number of workers or the batch size. Each worker process loads an arm's
-model once.
+A sweep whose goals have an orientation also has :data:`ORIENTATION_COLUMNS`
+after the inputs and :data:`ORIENTATION_SUMMARY_KEYS` after the summary; a
+sweep of positions has neither. A row carries no timing, so it is the same,
+bit for bit, whatever the engine, the number of workers or the batch size.
+Each worker process loads an arm's model once.
 """
 
 from __future__ import annotations
@@ -29,22 +31,39 @@ from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import ArmSpec
 from iiwa_mj.errors import IiwaMjError
 from iiwa_mj.sim.config import DEFAULT_TRACK_FROM_S, RunConfig
-from iiwa_mj.sim.record import TRACKING_KEYS, RunSummary
+from iiwa_mj.sim.record import ORIENTATION_KEYS, TRACKING_KEYS, RunSummary
 from iiwa_mj.sim.simulate import simulate, start_on_trajectory
-from iiwa_mj.sweep.spec import PARAM_DEFAULTS, PARAMS, Run, trajectory_identity
+from iiwa_mj.sweep.spec import ORIENTATION_PARAMS, PARAM_DEFAULTS, PARAMS, Run, trajectory_identity
 
 logger = logging.getLogger(__name__)
 
-INPUT_COLUMNS: tuple[str, ...] = ("arm", "goal_x", "goal_y", "goal_z", *PARAMS, "seed")
+POSITION_PARAMS: tuple[str, ...] = tuple(field for field in PARAMS if field not in ORIENTATION_PARAMS)
+"""The swept fields every row has as columns (the orientation's are columns of a sweep with orientations only)."""
+
+INPUT_COLUMNS: tuple[str, ...] = ("arm", "goal_x", "goal_y", "goal_z", *POSITION_PARAMS, "seed")
 """The inputs of a row, before the start's ``q0_1``.. columns."""
+
+QUAT_COLUMNS = ("goal_qw", "goal_qx", "goal_qy", "goal_qz")
+"""A full pose goal's quaternion (w first, unit) in a row."""
+AXIS_COLUMNS = ("goal_ax", "goal_ay", "goal_az")
+"""A tool axis goal's direction (unit) in a row."""
+
+ORIENTATION_COLUMNS: tuple[str, ...] = (*QUAT_COLUMNS, *AXIS_COLUMNS, *ORIENTATION_PARAMS)
+"""A sweep with orientations' columns after the inputs: a full pose's quaternion (w first, unit; empty for a
+tool axis), a tool axis's direction (unit; empty for a pose), and the orientation tolerance [deg]."""
+
+ORIENTATION_SUMMARY_KEYS: tuple[str, ...] = ("final_orientation_error_deg", "max_orientation_error_after_capture_deg")
+"""The summary's orientation figures [deg]: columns of a sweep with orientations, after the summary's (the
+summary's ``orientation_goal`` is the inputs' :data:`ORIENTATION_COLUMNS` already)."""
 
 SUMMARY_COLUMNS: tuple[str, ...] = tuple(
     "fixture_polytope" if f.name == "fixture" else f.name
     for f in dataclasses.fields(RunSummary)
-    if f.name not in ("goal", "r", "rate_hz", "realtime") and f.name not in TRACKING_KEYS
+    if f.name not in ("goal", "r", "rate_hz", "realtime") and f.name not in (*TRACKING_KEYS, *ORIENTATION_KEYS)
 )
 """The summary of a row: every key of ``iiwa-mj run --json`` (goal, r and rate are inputs already; the
-summary's ``fixture``, the polytope's description, is ``fixture_polytope``: ``fixture`` is the input)."""
+summary's ``fixture``, the polytope's description, is ``fixture_polytope``: ``fixture`` is the input) but the
+tracking and orientation keys, which only sweeps of moving or oriented goals have."""
 
 TRAJECTORY_COLUMNS: tuple[str, ...] = ("trajectory", "trajectory_id", "path_speed", "track_from_s")
 """A trajectory's run's columns after the inputs: the waypoint file's name or the path's, the trajectory's
@@ -54,15 +73,18 @@ content hash (:func:`~iiwa_mj.sweep.spec.trajectory_identity`: an edited file is
 ERROR_COLUMNS = ("error_kind", "error")
 
 
-def table_columns(starts: list[str], moving: bool) -> list[str]:
+def table_columns(starts: list[str], moving: bool, oriented: bool = False) -> list[str]:
     """A results table's header: with ``moving`` (a sweep of trajectories) the trajectory and tracking columns
-    too; without, the columns of a sweep of fixed goals, as they have always been."""
+    too, with ``oriented`` (goals with an orientation) the orientation's; without, the columns of a sweep of
+    fixed positions, as they have always been."""
     return [
         "id",
         *INPUT_COLUMNS,
+        *(ORIENTATION_COLUMNS if oriented else ()),
         *(TRAJECTORY_COLUMNS if moving else ()),
         *starts,
         *SUMMARY_COLUMNS,
+        *(ORIENTATION_SUMMARY_KEYS if oriented else ()),
         *(TRACKING_KEYS if moving else ()),
         *ERROR_COLUMNS,
     ]
@@ -142,9 +164,15 @@ def input_row(run: Run) -> Row:
     arm = inputs["arm"]
     row: Row = {"id": run.id, "arm": arm.get("name") if isinstance(arm, dict) else str(arm)}
     row["goal_x"], row["goal_y"], row["goal_z"] = inputs["goal"]
-    for field in PARAMS:
+    for field in POSITION_PARAMS:
         row[field] = inputs.get(field, PARAM_DEFAULTS[field])
     row["seed"] = inputs.get("seed")
+    quat, axis = inputs.get("goal_quat"), inputs.get("goal_axis")
+    if quat is not None or axis is not None:  # a position goal's row has no orientation columns
+        row.update(zip(QUAT_COLUMNS, quat or (None,) * 4, strict=True))
+        row.update(zip(AXIS_COLUMNS, axis or (None,) * 3, strict=True))
+        for field in ORIENTATION_PARAMS:
+            row[field] = inputs.get(field, PARAM_DEFAULTS[field])
     trajectory = inputs.get("trajectory")
     if trajectory is not None:
         row["trajectory"] = Path(trajectory["file"]).name if trajectory.get("file") else trajectory["kind"]
@@ -170,6 +198,7 @@ def summary_row(summary: RunSummary) -> Row:
     values["fixture_polytope"] = values.pop("fixture")
     row = {key: values[key] for key in SUMMARY_COLUMNS}
     row.update((key, values[key]) for key in TRACKING_KEYS if key in values)  # a goal that moved
+    row.update((key, values[key]) for key in ORIENTATION_SUMMARY_KEYS if values.get(key) is not None)
     row["holds_by_reason"] = json.dumps(values["holds_by_reason"], sort_keys=True, separators=(",", ":"))
     row["limited_joints"] = json.dumps(values["limited_joints"], separators=(",", ":"))
     polytope = values["fixture_polytope"]

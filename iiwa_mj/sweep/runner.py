@@ -21,7 +21,7 @@ from iiwa_mj.sim.trajectory import TrajectorySpec
 from iiwa_mj.sweep.engine import ENGINES, Engine
 from iiwa_mj.sweep.journal import Journal
 from iiwa_mj.sweep.local_engine import LocalEngine
-from iiwa_mj.sweep.spec import SweepSpec, normalized
+from iiwa_mj.sweep.spec import SweepSpec, normalized, orientation_inputs
 
 if TYPE_CHECKING:
     from tqdm import tqdm
@@ -81,7 +81,7 @@ class SweepReport:
 
 def check_runs(spec: SweepSpec) -> None:
     """Checks what every run shares before any work: each arm loads, each trajectory and each swept value alone
-    is accepted.
+    is accepted (with the first goal orientation, if the goals have one).
 
     A combination that is refused (a start outside a swept limit, say) is a row
     with its error, not a refusal of the sweep; a value no run could take is.
@@ -96,16 +96,19 @@ def check_runs(spec: SweepSpec) -> None:
                 raise InvalidInputError(
                     "q0", f"expected {len(limits.joint_names)} numbers for arm {arm.name!r}, got {len(start)}"
                 )
+    orientation = orientation_inputs(spec.orientations[0]) if spec.orientations else {}
     for trajectory in spec.trajectories:
-        _check_trajectory(spec, trajectory)
+        _check_trajectory(spec, trajectory, orientation)
     goal = spec.first_goal()
+    if orientation:
+        RunConfig(goal=goal, arm=spec.arms[0], **orientation)  # type: ignore[arg-type]
     for field, values in spec.params:
         for value in values:
-            swept: dict[str, Any] = {field: normalized(field, value)}
+            swept: dict[str, Any] = {field: normalized(field, value), **orientation}
             RunConfig(goal=goal, arm=spec.arms[0], **swept)
 
 
-def _check_trajectory(spec: SweepSpec, trajectory: TrajectorySpec) -> None:
+def _check_trajectory(spec: SweepSpec, trajectory: TrajectorySpec, orientation: dict[str, list[float]]) -> None:
     """Refuses a trajectory that no arm of the sweep takes (too long, or a point far beyond every arm's reach).
 
     Raises:
@@ -115,7 +118,7 @@ def _check_trajectory(spec: SweepSpec, trajectory: TrajectorySpec) -> None:
     refusals = []
     for arm in spec.arms:
         try:
-            RunConfig(trajectory=trajectory, arm=arm, track_from_s=spec.track_from_s)
+            RunConfig(trajectory=trajectory, arm=arm, track_from_s=spec.track_from_s, **orientation)  # type: ignore[arg-type]
         except InvalidInputError as err:
             refusals.append(err)
         else:

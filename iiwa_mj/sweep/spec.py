@@ -3,11 +3,13 @@
 A sweep's runs are the product of its goals (or its trajectories: a run that
 follows one has its goal from it), starts (or starts paired with the goals),
 arms and any :class:`~iiwa_mj.sim.config.RunConfig` field of :data:`PARAMS`
-given several values. A run's id (:func:`run_id`) hashes its inputs only: the
-arm by its model's content (:func:`arm_identity`), a trajectory by its waypoints
-or its path's values, not its file's name (:func:`trajectory_identity`), each
-swept value as RunConfig holds it (:func:`normalized`), a value equal to its
-default left out. See docs/sweeps.md.
+given several values. A goal may carry an orientation (a full pose or a tool
+axis: :attr:`SweepSpec.orientations`), one for every goal or one per goal.
+A run's id (:func:`run_id`) hashes its inputs only: the arm by its model's
+content (:func:`arm_identity`), a trajectory by its waypoints or its path's
+values, not its file's name (:func:`trajectory_identity`), each swept value as
+RunConfig holds it (:func:`normalized`), a value equal to its default left
+out. See docs/sweeps.md.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 from iiwa_mj.arm.loader import load_arm
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import DEFAULT_TRACK_FROM_S, RunConfig
 from iiwa_mj.sim.trajectory import TrajectorySpec
@@ -47,8 +50,13 @@ PARAMS: dict[str, tuple[str, str]] = {
     "max_tip_speed": ("max-tip-speed", "m/s"),
     "damping": ("damping", "m^2/rad^2"),
     "collisions": ("collisions", ""),
+    "orientation_tolerance_deg": ("orientation-tolerance", "deg"),
 }
 """The RunConfig fields a sweep may give several values, and their ``iiwa-mj sweep`` flags (without ``--``)."""
+
+ORIENTATION_PARAMS = ("orientation_tolerance_deg",)
+"""The fields of :data:`PARAMS` that only a goal with an orientation uses: swept only with one, and columns of
+the results table only then (a sweep of positions keeps the columns it had)."""
 
 PARAM_DEFAULTS: dict[str, object] = {f.name: f.default for f in dataclasses.fields(RunConfig)}
 """Each RunConfig field's default: a swept value equal to it is left out of a run's inputs."""
@@ -70,6 +78,13 @@ Start = tuple[float, ...]
 """A start pose [rad], one angle per arm joint."""
 
 
+def orientation_inputs(orientation: OrientationGoal) -> dict[str, list[float]]:
+    """A goal orientation as a run's inputs: ``goal_quat`` for a full pose, ``goal_axis`` for a tool axis."""
+    if orientation.quat is not None:
+        return {"goal_quat": list(orientation.quat)}
+    return {"goal_axis": list(orientation.axis)}
+
+
 @dataclasses.dataclass(frozen=True)
 class Run:
     """One run of a sweep: its id and its inputs.
@@ -81,7 +96,8 @@ class Run:
             trajectory a pose on its first point), ``seed`` and the swept
             fields; a run that follows a trajectory also ``trajectory`` (the
             TrajectorySpec as a dict; ``goal`` is its first point) and
-            ``track_from_s`` where it is not the default.
+            ``track_from_s`` where it is not the default; a goal with an
+            orientation ``goal_quat`` or ``goal_axis`` (unit, as RunConfig holds it).
     """
 
     id: str
@@ -96,6 +112,9 @@ class Run:
         fields = dict(self.inputs)
         fields["arm"] = ArmSpec.from_dict(fields["arm"])
         fields["goal"] = tuple(fields["goal"])
+        for field in ("goal_quat", "goal_axis"):
+            if fields.get(field) is not None:
+                fields[field] = tuple(fields[field])
         if fields.get("q0") is not None:
             fields["q0"] = tuple(fields["q0"])
         if fields.get("trajectory") is not None:
@@ -231,11 +250,15 @@ class SweepSpec:
         trajectories: Goals that move, one axis in place of ``goals``: each
             run follows one, its goal its first point.
         track_from_s: When the tracking figures of a trajectory's run start [s].
+        orientations: The goals' orientations (each a full pose or a tool
+            axis): none (position goals), one for every goal (or trajectory),
+            or one per goal, in their order.
 
     Raises:
         InvalidInputError: If an axis is empty, both goals and trajectories are
-            given, a field is not one of :data:`PARAMS`, or the run count is
-            above :data:`MAX_RUNS`.
+            given, a field is not one of :data:`PARAMS` (or is of
+            :data:`ORIENTATION_PARAMS` with no orientation), the orientations
+            do not match the goals, or the run count is above :data:`MAX_RUNS`.
     """
 
     goals: tuple[Goal, ...] = ()
@@ -246,6 +269,7 @@ class SweepSpec:
     pair_starts: bool = False
     trajectories: tuple[TrajectorySpec, ...] = ()
     track_from_s: float = DEFAULT_TRACK_FROM_S
+    orientations: tuple[OrientationGoal, ...] = ()
 
     def __post_init__(self) -> None:
         if self.goals and self.trajectories:
@@ -259,6 +283,18 @@ class SweepSpec:
                 raise InvalidInputError(field, f"cannot be swept; accepted: one of {list(PARAMS)}")
             if not swept:
                 raise InvalidInputError(field, "no values; accepted: one or more")
+            if field in ORIENTATION_PARAMS and not self.orientations:
+                raise InvalidInputError(
+                    field,
+                    "swept with goals of no orientation; accepted: with --goal-quat or --goal-axis, or a goals CSV "
+                    "with the columns qw,qx,qy,qz or ax,ay,az",
+                )
+        if len(self.orientations) not in (0, 1, len(self._targets())):
+            raise InvalidInputError(
+                "goals",
+                f"{len(self.orientations)} orientations for {len(self._targets())} {targets}; accepted: none, one "
+                f"for every goal, or one per goal",
+            )
         if self.pair_starts and len(self.starts) != len(self._targets()):
             n = len(self._targets())
             raise InvalidInputError(
@@ -290,17 +326,24 @@ class SweepSpec:
         return self.goals[0]
 
     def _target_inputs(self) -> list[tuple[dict[str, Any], str | None]]:
-        """Each goal's inputs (``goal``, and a trajectory's ``trajectory`` and ``track_from_s``), and the
-        trajectory's identity (None for a fixed goal)."""
+        """Each goal's inputs (``goal``, its orientation's, and a trajectory's ``trajectory`` and
+        ``track_from_s``), and the trajectory's identity (None for a fixed goal)."""
         if not self.trajectories:
-            return [({"goal": [float(x) for x in goal]}, None) for goal in self.goals]
-        targets = []
-        for spec in self.trajectories:
-            start = spec.trajectory().start  # the goal RunConfig gives a trajectory's run
-            inputs: dict[str, Any] = {"goal": [float(x) for x in start], "trajectory": spec.to_dict()}
-            if self.track_from_s != DEFAULT_TRACK_FROM_S:
-                inputs["track_from_s"] = float(self.track_from_s)
-            targets.append((inputs, trajectory_identity(inputs["trajectory"])))
+            targets: list[tuple[dict[str, Any], str | None]] = [
+                ({"goal": [float(x) for x in goal]}, None) for goal in self.goals
+            ]
+        else:
+            targets = []
+            for spec in self.trajectories:
+                start = spec.trajectory().start  # the goal RunConfig gives a trajectory's run
+                inputs: dict[str, Any] = {"goal": [float(x) for x in start], "trajectory": spec.to_dict()}
+                if self.track_from_s != DEFAULT_TRACK_FROM_S:
+                    inputs["track_from_s"] = float(self.track_from_s)
+                targets.append((inputs, trajectory_identity(inputs["trajectory"])))
+        if self.orientations:
+            each = self.orientations * len(targets) if len(self.orientations) == 1 else self.orientations
+            for (inputs, _), orientation in zip(targets, each, strict=True):
+                inputs.update(orientation_inputs(orientation))
         return targets
 
     def runs(self) -> Iterator[Run]:
@@ -322,8 +365,7 @@ class SweepSpec:
                         "q0": None if start is None else [float(x) for x in start],
                         "seed": self.seed,
                     }
-                    if identity is not None:
-                        inputs.update((k, v) for k, v in target.items() if k != "goal")
+                    inputs.update((k, v) for k, v in target.items() if k != "goal")  # a fixed goal's: none
                     for field, value in zip(names, values, strict=True):
                         if value != PARAM_DEFAULTS[field]:  # a default stated or not is the same run
                             inputs[field] = value
@@ -346,6 +388,8 @@ class SweepSpec:
         if self.trajectories:  # a sweep of fixed goals keeps the record (and the digest) it had before them
             out["trajectories"] = [t.to_dict() for t in self.trajectories]
             out["track_from_s"] = float(self.track_from_s)
+        if self.orientations:  # as does a sweep of positions
+            out["orientations"] = [o.to_dict() for o in self.orientations]
         return out
 
     def digest(self) -> str:

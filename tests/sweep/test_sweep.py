@@ -165,7 +165,7 @@ def test_a_goals_csv_with_a_bad_row_names_its_line(tmp_path: Path) -> None:
     """A goal CSV's bad row is refused with the file and its line number; a good one is read in order."""
     good = tmp_path / "goals.csv"
     good.write_text("x,y,z,label\n0.1,0.2,0.3,a\n-0.4,0,0.5,b\n")
-    assert goals_csv(good) == ((0.1, 0.2, 0.3), (-0.4, 0.0, 0.5))
+    assert goals_csv(good) == (((0.1, 0.2, 0.3), (-0.4, 0.0, 0.5)), ())  # no orientation columns: none
     bad = tmp_path / "bad.csv"
     bad.write_text("x,y,z\n0.1,0.2,0.3\n0.1,oops,0.3\n")
     with pytest.raises(InvalidInputError, match=r"bad.csv, line 3") as info:
