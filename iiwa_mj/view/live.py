@@ -23,8 +23,10 @@ renders its copy of the state):
   the position it read from the marker the same tick, so the write never
   undoes a drag: the only writer between two syncs is the loop, with the
   marker's own value.
-- The trail and the goal sphere are written under ``Handle.lock()``
-  (``Handle.sync`` takes the same lock itself, so it is called after). The
+- The trail and the goal sphere (for an orientation goal the goal frame
+  too: x red, y green, z blue, only z for a tool-axis goal) are written
+  under ``Handle.lock()`` (``Handle.sync`` takes the same lock itself, so it
+  is called after). The
   trail is a ring of line segments kept in the viewer's ``user_scn`` itself:
   one segment is written a frame, whatever its length. The text overlay goes
   through a thread of its own (:class:`_TextPoster`): ``Handle.set_texts``
@@ -59,6 +61,7 @@ import mujoco
 import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.control.solution import Solution, TickStatus
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.sim.config import RunConfig
@@ -67,7 +70,17 @@ from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.stop import distance_beyond_reach
 from iiwa_mj.view.cameras import WORKSPACE_AZIMUTH_DEG, WORKSPACE_ELEVATION_DEG
-from iiwa_mj.view.markers import GOAL_MARKER_RADIUS_M, GOAL_RGBA, TRAIL_RGBA, TRAIL_TYPE, TRAIL_WIDTH_PX
+from iiwa_mj.view.markers import (
+    GOAL_FRAME_LENGTH_M,
+    GOAL_FRAME_RADIUS_M,
+    GOAL_MARKER_RADIUS_M,
+    GOAL_RGBA,
+    TRAIL_RGBA,
+    TRAIL_TYPE,
+    TRAIL_WIDTH_PX,
+    add_frame,
+    frame_axes,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -203,7 +216,15 @@ def _spare_a_core() -> None:
 class _LiveView:
     """The observer that shows the loop in a passive viewer (module docstring)."""
 
-    def __init__(self, viewer: ModuleType, *, sync_hz: float, select_goal: bool, script: GoalScript | None) -> None:
+    def __init__(
+        self,
+        viewer: ModuleType,
+        *,
+        sync_hz: float,
+        select_goal: bool,
+        script: GoalScript | None,
+        orientation: OrientationGoal | None = None,
+    ) -> None:
         self._viewer_module = viewer
         self._sync_hz = sync_hz
         self._select_goal = select_goal
@@ -213,6 +234,8 @@ class _LiveView:
         self._every = 1
         self._last_tip: np.ndarray | None = None
         self._segments = 0
+        # The goal frame's matrix and the axes drawn of it, or None for a position goal.
+        self._goal_frame = None if orientation is None else (orientation.matrix, frame_axes(orientation))
         self.frames = 0
         self.held = 0
         self._poster: _TextPoster | None = None
@@ -301,21 +324,28 @@ class _LiveView:
     # --- drawing -----------------------------------------------------------------------------------
 
     def _draw(self, scene: mujoco.MjvScene, loop: ClosedLoop) -> None:
-        """The goal sphere in slot 0, then this frame's trail segment in its slot of the ring after it."""
+        """The goal sphere in slot 0 (the goal frame's axes after it), then this frame's trail segment in its slot
+        of the ring after them."""
         goal = loop.controller.goal  # type: ignore[union-attr]
         size = np.full(3, GOAL_MARKER_RADIUS_M)
         mujoco.mjv_initGeom(scene.geoms[0], mujoco.mjtGeom.mjGEOM_SPHERE, size, goal, np.eye(3).ravel(), GOAL_RGBA)
+        base = 1
+        if self._goal_frame is not None:
+            matrix, axes = self._goal_frame
+            scene.ngeom = base
+            add_frame(scene, goal, matrix, GOAL_FRAME_LENGTH_M, GOAL_FRAME_RADIUS_M, axes)
+            base = scene.ngeom
         tip, last = loop.true_tip, self._last_tip
         if last is None:
             self._last_tip = tip.copy()
         elif float(np.dot(tip - last, tip - last)) >= 1e-12:  # under 1 um: nothing to draw
-            segments = min(TRAIL_SEGMENTS, scene.maxgeom - 1)
-            geom = scene.geoms[1 + self._segments % segments]
+            segments = min(TRAIL_SEGMENTS, scene.maxgeom - base)
+            geom = scene.geoms[base + self._segments % segments]
             mujoco.mjv_initGeom(geom, TRAIL_TYPE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), TRAIL_RGBA)
             mujoco.mjv_connector(geom, TRAIL_TYPE, TRAIL_WIDTH_PX, last, tip)
             self._segments += 1
             last[:] = tip
-        scene.ngeom = 1 + min(self._segments, TRAIL_SEGMENTS, scene.maxgeom - 1)
+        scene.ngeom = base + min(self._segments, TRAIL_SEGMENTS, scene.maxgeom - base)
 
 
 class _TextPoster:
@@ -469,7 +499,9 @@ def view_live(
     pacer = pacer if pacer is not None else Pacer(config.rate_hz)
     end_s = (source.end_s or 0.0) + (max_time_s if max_time_s is not None else math.inf)
     ticks = int(round(end_s * config.rate_hz)) if math.isfinite(end_s) else _FOREVER_TICKS
-    live = _LiveView(viewer, sync_hz=sync_hz, select_goal=goal is None, script=script)
+    live = _LiveView(
+        viewer, sync_hz=sync_hz, select_goal=goal is None, script=script, orientation=config.orientation_goal()
+    )
     loop = ClosedLoop(config, arm, source, (live,), stop=False, ticks=ticks, pacer=pacer)
     started = time.perf_counter()
     try:

@@ -1,4 +1,4 @@
-"""The geoms a frame adds to the model's own: the goal marker, the tip's trail, a moving goal's path, the ellipsoids.
+"""The geoms a frame adds to the model's own: goal marker and frame, goal path, tip trail and frame, ellipsoids.
 
 Each is written into the next free slot of a built ``mujoco.MjvScene`` (after
 ``update_scene``, before ``render``) and silently left out when the scene is
@@ -10,6 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.view.metrics import Manipulability
 
 ELLIPSOID_SCALE_RAD = 0.25
@@ -44,6 +45,21 @@ PATH_AHEAD_RGBA = np.array([0.95, 0.6, 0.6, 1.0], dtype=np.float32)
 GOAL_MARKER_RADIUS_M = 0.015
 """Radius of the red see-through sphere drawn around the goal [m]: the model's
 own goal geoms (1.5 mm marker, 3 mm sphere) are under a pixel in the workspace view."""
+
+FRAME_TYPE = mujoco.mjtGeom.mjGEOM_CAPSULE
+"""A frame's axes are capsules: shaded, so their direction toward or away from the camera reads."""
+FRAME_AXIS_RGBA = np.array([[0.9, 0.1, 0.1, 1.0], [0.1, 0.8, 0.1, 1.0], [0.15, 0.3, 1.0, 1.0]], dtype=np.float32)
+"""Colours of a frame's x, y and z axes, rows: red, green, blue, as MuJoCo's own frames are drawn."""
+GOAL_FRAME_LENGTH_M = 0.08
+"""Length of each axis of the goal frame [m]."""
+GOAL_FRAME_RADIUS_M = 0.004
+"""Radius of the goal frame's axes [m]: about 2 px across in the 480 x 360 workspace view."""
+TIP_FRAME_LENGTH_M = 0.08
+"""Length of each axis of the tip's own frame [m]: the goal frame's, so once they agree the tip's is inside it."""
+TIP_FRAME_RADIUS_M = 0.0015
+"""Radius of the tip frame's axes [m]: thinner than the goal's, so the two read apart where they differ."""
+FRAME_GEOMS = 6
+"""Most geoms the goal and tip frames add together."""
 
 
 def add_trail(scene: mujoco.MjvScene, points: np.ndarray) -> None:
@@ -89,6 +105,34 @@ def add_sphere(scene: mujoco.MjvScene, center: np.ndarray, radius: float, rgba: 
     size = np.full(3, radius)
     mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, size, np.asarray(center, float), np.eye(3).ravel(), rgba)
     scene.ngeom += 1
+
+
+def add_frame(
+    scene: mujoco.MjvScene,
+    origin: np.ndarray,
+    matrix: np.ndarray,
+    length_m: float,
+    radius_m: float,
+    axes: tuple[int, ...] = (0, 1, 2),
+) -> None:
+    """Adds the axes ``axes`` of the frame ``matrix`` (3, 3) at ``origin`` (3,) [m], in :data:`FRAME_AXIS_RGBA`.
+
+    Axis ``k`` is a capsule of ``radius_m`` from ``origin`` to ``origin + length_m * matrix[:, k]``.
+    """
+    origin = np.asarray(origin, dtype=float)
+    for k in axes:
+        if scene.ngeom >= scene.maxgeom:
+            return
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, FRAME_TYPE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), FRAME_AXIS_RGBA[k])
+        mujoco.mjv_connector(geom, FRAME_TYPE, radius_m, origin, origin + length_m * matrix[:, k])
+        scene.ngeom += 1
+
+
+def frame_axes(orientation: OrientationGoal) -> tuple[int, ...]:
+    """The axes of a frame drawn for ``orientation``: x, y and z for a full pose, only z (the tool axis) for an axis
+    goal, whose roll is free."""
+    return (0, 1, 2) if orientation.full else (2,)
 
 
 def add_ellipsoid(

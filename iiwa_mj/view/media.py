@@ -25,6 +25,7 @@ import numpy as np
 from iiwa_mj.arm.loader import load_arm, load_model
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.spec import BUILTIN_ARM, ArmSpec
+from iiwa_mj.control.orientation import DEFAULT_ORIENTATION_TOLERANCE_DEG, OrientationGoal
 from iiwa_mj.errors import IiwaMjError, InvalidInputError
 from iiwa_mj.sim.config import DEFAULT_RATE_HZ, RunConfig
 from iiwa_mj.sim.record import RunRecord, save_run
@@ -145,6 +146,15 @@ class MediaResult:
     plot_s: float
 
 
+class _Drawn(NamedTuple):
+    """The run :func:`_write_files` draws: its record and metrics, its goal orientation and tolerance."""
+
+    record: RunRecord
+    metrics: RunMetrics
+    orientation: OrientationGoal | None
+    orientation_tolerance_deg: float
+
+
 class _Written(NamedTuple):
     """What :func:`_write_files` took and made."""
 
@@ -189,6 +199,8 @@ def write_media(
     progress: ProgressCallback | None = None,
     renderer: RunRenderer | None = None,
     metrics: RunMetrics | None = None,
+    orientation: OrientationGoal | None = None,
+    orientation_tolerance_deg: float = DEFAULT_ORIENTATION_TOLERANCE_DEG,
 ) -> MediaResult:
     """Writes :data:`MEDIA_FILES` for one recorded run into ``out_dir``.
 
@@ -202,7 +214,11 @@ def write_media(
     manipulability ellipsoid drawn at the tip (see-through blue, the tip
     displacements of joint steps of norm ``options.ellipsoid_scale_rad``).
     Every frame carries a caption of time, tip error and the condition numbers
-    of ``Jp`` and ``Jr``. ``initial.png`` and ``final.png``: the first and
+    of ``Jp`` and ``Jr``. A run with an orientation goal draws the goal frame
+    at the goal and the tip's frame at the tip (x red, y green, z blue; only z
+    for a tool-axis goal), its captions add the orientation error, and its
+    ``metrics.png`` the orientation error's panel (when the record has
+    ``orientation_error_deg``). ``initial.png`` and ``final.png``: the first and
     final states. ``ellipsoids_final.png`` (angular and linear ellipsoids at
     the final pose) and ``metrics.png``: :mod:`iiwa_mj.view.plots`.
 
@@ -222,6 +238,11 @@ def write_media(
             closed here if None.
         metrics: The run's metrics (:func:`iiwa_mj.view.metrics.run_metrics`),
             computed here if None.
+        orientation: The run's goal orientation
+            (:meth:`~iiwa_mj.sim.config.RunConfig.orientation_goal`), or None
+            for a position goal.
+        orientation_tolerance_deg: The run's orientation tolerance [deg], drawn
+            on the orientation error's panel.
 
     Returns:
         What was written and how long it took.
@@ -268,7 +289,8 @@ def write_media(
     # failure leaves earlier media in out_dir as they were, and no half-written set.
     paths = {name: out_dir / f".partial-{name}" for name in MEDIA_FILES}
     try:
-        written = _write_files(paths, record, arm, options, title, report, renderer, metrics, states)
+        drawn = _Drawn(record, metrics, orientation, orientation_tolerance_deg)
+        written = _write_files(paths, drawn, arm, options, title, report, renderer, states)
         for name in MEDIA_FILES:
             os.replace(paths[name], out_dir / name)
     finally:
@@ -289,16 +311,16 @@ def write_media(
 
 def _write_files(
     paths: dict[str, Path],
-    record: RunRecord,
+    drawn: _Drawn,
     arm: ArmModel,
     options: MediaOptions,
     title: str,
     report: Callable[[str], None],
     renderer: RunRenderer | None,
-    metrics: RunMetrics,
     states: np.ndarray,
 ) -> _Written:
     """Draws and writes every media file to ``paths``."""
+    record, metrics = drawn.record, drawn.metrics
     # matplotlib is imported here, not with this module: it costs 0.4 s that
     # every other command (run, scenarios, bench) would pay for nothing.
     from iiwa_mj.view.plots import save_ellipsoids_png, save_metrics_png
@@ -313,10 +335,11 @@ def _write_files(
             height=options.height,
             metrics=metrics,
             ellipsoid_scale_rad=options.ellipsoid_scale_rad,
+            orientation=drawn.orientation,
         )
     else:
         renderer.ellipsoid_scale_rad = options.ellipsoid_scale_rad
-        renderer.load(record, metrics)
+        renderer.load(record, metrics, drawn.orientation)
         context = contextlib.nullcontext(renderer)
     with context as drawing:
         close_up = close_up_camera(record, metrics, options.ellipsoid_scale_rad)
@@ -332,7 +355,7 @@ def _write_files(
     started = time.perf_counter()
     save_ellipsoids_png(paths["ellipsoids_final.png"], final_linear, final_angular, title)
     report("ellipsoids_final.png")
-    save_metrics_png(paths["metrics.png"], record, metrics, title)
+    save_metrics_png(paths["metrics.png"], record, metrics, title, drawn.orientation_tolerance_deg)
     report("metrics.png")
     plot_s = time.perf_counter() - started
     return _Written(render_s, plot_s, min(frames, frames_ellipsoid))
@@ -365,7 +388,14 @@ def write_run_media(
     arm = config.load_arm()
     start_gl_probe()  # on another core, while write_media imports matplotlib
     return write_media(
-        out_dir if out_dir is not None else run_dir, record, arm, options=options, title=title, progress=progress
+        out_dir if out_dir is not None else run_dir,
+        record,
+        arm,
+        options=options,
+        title=title,
+        progress=progress,
+        orientation=config.orientation_goal(),
+        orientation_tolerance_deg=config.orientation_tolerance_deg,
     )
 
 
@@ -443,6 +473,8 @@ def write_demo(
                     progress=named,
                     renderer=renderer,
                     metrics=metrics,
+                    orientation=result.config.orientation_goal(),
+                    orientation_tolerance_deg=result.config.orientation_tolerance_deg,
                 )
             )
     finally:

@@ -1,4 +1,4 @@
-"""Figures of a run (matplotlib, Agg, no display): error and manipulability over ticks, final ellipsoids."""
+"""Figures of a run (matplotlib, Agg, no display): errors and manipulability over ticks, final ellipsoids."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from matplotlib.ticker import FuncFormatter
 from mpl_toolkits.mplot3d import Axes3D
 
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG, DEFAULT_ORIENTATION_TOLERANCE_DEG
 from iiwa_mj.sim.record import RunRecord
 from iiwa_mj.view.metrics import Manipulability, RunMetrics
 
@@ -73,10 +74,24 @@ def _mark_goal_motion(axes: Sequence[Axes], spans: list[tuple[int, int]], jumps:
             ax.axvline(tick, color=GOAL_COLOR, ls=":", lw=1, label="goal set" if i == 0 and k == 0 else None)
 
 
-def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> Figure:
+def orientation_errors_deg(record: RunRecord) -> np.ndarray | None:
+    """The record's orientation error at each tick [deg], (N,), or None for a run with no orientation goal."""
+    values = getattr(record, "orientation_error_deg", None)
+    return None if values is None else np.asarray(values, dtype=float)
+
+
+def metrics_figure(
+    record: RunRecord,
+    metrics: RunMetrics,
+    title: str = "",
+    orientation_tolerance_deg: float = DEFAULT_ORIENTATION_TOLERANCE_DEG,
+) -> Figure:
     """Distance error (log axis), isotropy and condition number against tick, linear and angular.
 
-    The error is the tip's distance to the goal of each tick. Where the goal
+    The error is the tip's distance to the goal of each tick. A run with an
+    orientation goal (a record with ``orientation_error_deg``) has a second
+    panel under it: the orientation error [deg] (log axis), with the
+    tolerance and the orientation fixture's 1 degree cone. Where the goal
     moved (:func:`goal_motion`) the ticks it moved over are shaded on every
     axis and the ticks it was set anew marked; a fixed goal's figure has neither.
 
@@ -84,13 +99,24 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
         record: The run.
         metrics: Its per-tick metrics (:func:`iiwa_mj.view.metrics.run_metrics`).
         title: Figure title (the scenario's name, say).
+        orientation_tolerance_deg: The run's orientation tolerance [deg], drawn
+            on the orientation panel (none for a position goal).
 
     Returns:
         The figure (save it with ``savefig``).
     """
-    figure = _new_figure(7.0, 7.5)
-    figure.subplots_adjust(left=0.12, right=0.97, top=0.94, bottom=0.07, hspace=0.1)
-    ax_err, ax_iso, ax_cond = figure.subplots(3, 1, sharex=True)
+    orientation_deg = orientation_errors_deg(record)
+    if orientation_deg is None:
+        figure = _new_figure(7.0, 7.5)
+        figure.subplots_adjust(left=0.12, right=0.97, top=0.94, bottom=0.07, hspace=0.1)
+        ax_err, ax_iso, ax_cond = figure.subplots(3, 1, sharex=True)
+        panels = (ax_err, ax_iso, ax_cond)
+    else:
+        # The same margins in inches as the three panels' figure, 2 in more for the fourth.
+        figure = _new_figure(7.0, 9.5)
+        figure.subplots_adjust(left=0.12, right=0.97, top=1.0 - 0.45 / 9.5, bottom=0.525 / 9.5, hspace=0.1)
+        ax_err, ax_rot, ax_iso, ax_cond = figure.subplots(4, 1, sharex=True)
+        panels = (ax_err, ax_rot, ax_iso, ax_cond)
     ticks = np.arange(record.ticks + 1)
     errors_mm = np.maximum(record.errors_with_final() * 1e3, 1e-6)
     spans, jumps = goal_motion(record)
@@ -98,15 +124,13 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
     ax_err.semilogy(ticks, errors_mm, color="k", lw=1.2, label="tip error to the moving goal" if moved else "tip error")
     ax_err.axhline(CAPTURE_RADIUS_M * 1e3, color="tab:green", ls="--", lw=1, label="3 mm")
     if moved:
-        _mark_goal_motion((ax_err, ax_iso, ax_cond), spans, jumps)
-    # Decades as plain numbers (0.1, 1, 10), and minor ticks labelled only
-    # when the axis spans less than a decade: the log axis's default labels
-    # are mathtext, which cost a fifth of the figure.
-    ax_err.yaxis.set_major_formatter(FuncFormatter(_plain))
-    ax_err.yaxis.set_minor_formatter(FuncFormatter(lambda value, _: minor_log_label(ax_err, value)))
+        _mark_goal_motion(panels, spans, jumps)
+    _plain_log_axis(ax_err)
     ax_err.set_ylabel("distance error [mm]")
     ax_err.legend(loc="upper right", fontsize=8)
     ax_err.grid(True, which="both", alpha=0.3)
+    if orientation_deg is not None:
+        _draw_orientation_error(ax_rot, orientation_deg, orientation_tolerance_deg)
 
     tick_rows = np.arange(record.ticks)
     for ax, field, label in (
@@ -122,6 +146,26 @@ def metrics_figure(record: RunRecord, metrics: RunMetrics, title: str = "") -> F
     if title:
         figure.suptitle(title)
     return figure
+
+
+def _plain_log_axis(ax: Axes) -> None:
+    """Labels the log y axis ``ax`` with decades as plain numbers (0.1, 1, 10), minor ticks only within a decade.
+
+    The log axis's default labels are mathtext, which cost a fifth of the figure.
+    """
+    ax.yaxis.set_major_formatter(FuncFormatter(_plain))
+    ax.yaxis.set_minor_formatter(FuncFormatter(lambda value, _: minor_log_label(ax, value)))
+
+
+def _draw_orientation_error(ax: Axes, errors_deg: np.ndarray, tolerance_deg: float) -> None:
+    """The orientation error [deg] of each tick on the log axis ``ax``, with the tolerance and the 1 degree cone."""
+    ax.semilogy(np.arange(len(errors_deg)), np.maximum(errors_deg, 1e-6), color="k", lw=1.2, label="orientation error")
+    ax.axhline(CONE_RADIUS_DEG, color="tab:green", ls="--", lw=1, label=f"{CONE_RADIUS_DEG:g}° cone")
+    ax.axhline(tolerance_deg, color="tab:purple", ls=":", lw=1.2, label=f"{tolerance_deg:g}° tolerance")
+    _plain_log_axis(ax)
+    ax.set_ylabel("orientation error [deg]")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
 
 
 def _ellipsoid_surface(m: Manipulability, resolution: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -187,9 +231,15 @@ def save_figure(figure: Figure, path: Path) -> Path:
     return path
 
 
-def save_metrics_png(path: Path, record: RunRecord, metrics: RunMetrics, title: str = "") -> Path:
+def save_metrics_png(
+    path: Path,
+    record: RunRecord,
+    metrics: RunMetrics,
+    title: str = "",
+    orientation_tolerance_deg: float = DEFAULT_ORIENTATION_TOLERANCE_DEG,
+) -> Path:
     """Writes :func:`metrics_figure` to ``path`` (``metrics.png``)."""
-    return save_figure(metrics_figure(record, metrics, title), path)
+    return save_figure(metrics_figure(record, metrics, title, orientation_tolerance_deg), path)
 
 
 def save_ellipsoids_png(path: Path, linear: Manipulability, angular: Manipulability, title: str = "") -> Path:

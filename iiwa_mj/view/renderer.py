@@ -1,4 +1,4 @@
-"""RunRenderer: the states of a recorded run drawn off-screen, with its goal (and path), tip trail, ellipsoids, caption.
+"""RunRenderer: a recorded run drawn off-screen, with its goal (path, frame), tip trail and frame, ellipsoids, caption.
 
 MuJoCo's ``Renderer`` under a run's record: a context manager with an
 idempotent :meth:`RunRenderer.close`, and per frame two phases, ``update_scene``
@@ -18,6 +18,7 @@ import numpy as np
 
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.arm.sensor import Sensor
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.sim.record import RunRecord
 from iiwa_mj.view.cameras import DEFAULT_HEIGHT, DEFAULT_WIDTH, start_data, workspace_camera
 from iiwa_mj.view.caption import burn_caption, caption_text
@@ -26,15 +27,22 @@ from iiwa_mj.view.markers import (
     ANGULAR_ELLIPSOID_SCALE_M,
     ANGULAR_RGBA,
     ELLIPSOID_SCALE_RAD,
+    FRAME_GEOMS,
+    GOAL_FRAME_LENGTH_M,
+    GOAL_FRAME_RADIUS_M,
     GOAL_MARKER_RADIUS_M,
     GOAL_RGBA,
     LINEAR_RGBA,
     MAX_PATH_SEGMENTS,
     MAX_TRAIL_SEGMENTS,
+    TIP_FRAME_LENGTH_M,
+    TIP_FRAME_RADIUS_M,
     add_ellipsoid,
+    add_frame,
     add_goal_path,
     add_sphere,
     add_trail,
+    frame_axes,
 )
 from iiwa_mj.view.metrics import Manipulability, RunMetrics, manipulability, run_metrics
 
@@ -103,6 +111,12 @@ class RunRenderer:
     red ahead of it, under the tip's green trail. A fixed goal's frames have
     no path and are what they were before goals moved, pixel for pixel.
 
+    A run with an orientation goal draws the goal frame at the goal, x red,
+    y green, z blue (for a tool-axis goal only z, the roll being free), and
+    the tip's own frame, the same axes thinner, at the tip; its caption adds
+    the tip's orientation error. A position goal's frames have neither and
+    are what they were before goals had orientations, pixel for pixel.
+
     Args:
         arm: A model loaded with the run's tip offset.
         record: The run.
@@ -116,6 +130,9 @@ class RunRenderer:
         reflection: Draw the floor's reflection (about half the frame rate).
         antialias: 4x multisampling. Off by default: in software GL it costs
             about 2.5 times the frame time, and GIFs of hard edges are smaller.
+        orientation: The run's goal orientation
+            (:meth:`~iiwa_mj.sim.config.RunConfig.orientation_goal`), or None
+            for a position goal.
 
     Raises:
         GLBackendError: If no off-screen OpenGL backend works.
@@ -134,6 +151,7 @@ class RunRenderer:
         shadows: bool = False,
         reflection: bool = False,
         antialias: bool = False,
+        orientation: OrientationGoal | None = None,
     ) -> None:
         self._renderer: mujoco.Renderer | None = None
         if width <= 0 or height <= 0:
@@ -150,7 +168,10 @@ class RunRenderer:
         self._option.geomgroup[GOAL_GEOM_GROUP] = 1
         try:
             self._renderer = mujoco.Renderer(
-                model, height=height, width=width, max_geom=model.ngeom + MAX_TRAIL_SEGMENTS + MAX_PATH_SEGMENTS + 16
+                model,
+                height=height,
+                width=width,
+                max_geom=model.ngeom + MAX_TRAIL_SEGMENTS + MAX_PATH_SEGMENTS + FRAME_GEOMS + 16,
             )
         except Exception as err:  # mujoco raises FatalError, ImportError or OSError depending on the backend
             why = str(err).strip().rstrip(".")
@@ -161,10 +182,12 @@ class RunRenderer:
         }
         self._frame = np.zeros((height, width, 3), dtype=np.uint8)
         self._caption = ""
-        self.load(record, metrics)
+        self.load(record, metrics, orientation)
         logger.debug("renderer %d x %d on %s", width, height, backend)
 
-    def load(self, record: RunRecord, metrics: RunMetrics | None = None) -> None:
+    def load(
+        self, record: RunRecord, metrics: RunMetrics | None = None, orientation: OrientationGoal | None = None
+    ) -> None:
         """Renders ``record`` from now on, in the same GL context.
 
         Creating the context costs about 0.2 s in software GL, several frames'
@@ -173,15 +196,22 @@ class RunRenderer:
         Args:
             record: A run of a model with this renderer's tip offset.
             metrics: Its metrics (computed here if None).
+            orientation: Its goal orientation, or None for a position goal.
         """
         start_data(self._arm, self._data)
         self._record = record
+        self._orientation = orientation
         self._camera = workspace_camera(self._arm, record, aspect=self.width / self.height)
         self._metrics = metrics if metrics is not None else run_metrics(record)
         self._final = self._final_metrics()
         stride = max(1, int(np.ceil(record.ticks / MAX_TRAIL_SEGMENTS)))
         self._trail_ticks = np.arange(0, record.ticks, stride)
         self._path_ticks = goal_path_ticks(record)
+
+    @property
+    def orientation(self) -> OrientationGoal | None:
+        """The loaded run's goal orientation, or None for a position goal."""
+        return self._orientation
 
     @property
     def goal_moves(self) -> bool:
@@ -237,6 +267,11 @@ class RunRenderer:
         return self._frame.shape[0]
 
     @property
+    def caption(self) -> str:
+        """The caption of the last :meth:`update_scene`, burnt in by :meth:`render` ('' when off)."""
+        return self._caption
+
+    @property
     def scene(self) -> mujoco.MjvScene:
         """The scene of the last :meth:`update_scene` (extra geoms can be added to it)."""
         return self._require().scene
@@ -262,6 +297,10 @@ class RunRenderer:
         mujoco.mj_comPos(self._model, self._data)
         mujoco.mj_camlight(self._model, self._data)
 
+    def tip_matrix(self) -> np.ndarray:
+        """The tip frame's rotation in the world (3, 3) at the state last posed (:meth:`update_scene`)."""
+        return self._data.site_xmat[self._arm.tip_site_id].reshape(3, 3).copy()
+
     def _require(self) -> mujoco.Renderer:
         if self._renderer is None:
             raise RuntimeError("the renderer is closed")
@@ -275,6 +314,7 @@ class RunRenderer:
         goal: bool = True,
         path: bool = True,
         trail: bool = True,
+        tip_frame: bool = True,
         ellipsoid: bool = False,
         angular_ellipsoid: bool = False,
         caption: bool = True,
@@ -285,17 +325,20 @@ class RunRenderer:
             state: Tick index, or ``record.ticks`` for the final state.
             camera: The model camera's name, a free camera
                 (:func:`close_up_camera`), or None for :attr:`camera`.
-            goal: Draw the goal marker and its 3 mm sphere, at the goal of this state (:meth:`goal_at`).
+            goal: Draw the goal marker and its 3 mm sphere, at the goal of this state (:meth:`goal_at`),
+                and with an orientation goal the goal frame there.
             path: Draw a moving goal's path, red up to this state and pale
                 red ahead of it (nothing for a fixed goal).
             trail: Draw the tip's path up to this state.
+            tip_frame: With an orientation goal, draw the tip's own frame (the
+                goal frame's axes, thinner) at the tip.
             ellipsoid: Draw the linear manipulability ellipsoid at the tip
                 (see-through blue, scaled by ``ellipsoid_scale_rad``).
             angular_ellipsoid: Draw the angular one, at the tip too (see-through
                 orange, :data:`ANGULAR_ELLIPSOID_SCALE_M` m/rad); the two
                 overlap, so draw one at a time.
-            caption: Burn time, tip error and the condition numbers of ``Jp``
-                and ``Jr`` into the frame.
+            caption: Burn time, tip error (and orientation error) and the
+                condition numbers of ``Jp`` and ``Jr`` into the frame.
 
         Raises:
             IndexError: If ``state`` is outside ``0 .. record.ticks``.
@@ -315,8 +358,14 @@ class RunRenderer:
         for flag, value in self._flags.items():
             scene.flags[flag] = value
         linear, angular = self.state_metrics(state)
+        orientation = self._orientation
         if goal:
             add_sphere(scene, goal_now, GOAL_MARKER_RADIUS_M, GOAL_RGBA)
+            if orientation is not None:
+                axes = frame_axes(orientation)
+                add_frame(scene, goal_now, orientation.matrix, GOAL_FRAME_LENGTH_M, GOAL_FRAME_RADIUS_M, axes)
+        if tip_frame and orientation is not None:
+            add_frame(scene, tip, self.tip_matrix(), TIP_FRAME_LENGTH_M, TIP_FRAME_RADIUS_M, frame_axes(orientation))
         if path and self._path_ticks is not None:
             add_goal_path(scene, *self._goal_path(self._path_ticks, state, goal_now))
         if trail:
@@ -330,6 +379,8 @@ class RunRenderer:
             t = record.final_t if final else float(record.t[state])
             error = record.final_error if final else float(record.error[state])
             self._caption = caption_text(t, error, linear, angular)
+            if orientation is not None:
+                self._caption += f"  rot {orientation.error_deg(self.tip_matrix()):.2f} deg"
         else:
             self._caption = ""
 
