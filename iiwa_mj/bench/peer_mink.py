@@ -1,10 +1,13 @@
 """mink as a peer of our controller: the same tip task and limits, solved by ``mink.solve_ik``, for the benchmark.
 
-Each tick the peer poses mink's version of our Part A problem (position only,
-``r = 0``) on our own model and limits, so that the benchmark's ratio compares
-two solvers of one problem (the problem is written out in :class:`MinkPeer`).
-:class:`StretchTimer` times it along the joint angles and goals our loop
-measured. mink, qpsolvers and the QP backends are optional (``pip install
+Each tick :class:`MinkPeer` poses mink's version of our Part A problem
+(position only, ``r = 0``) on our own model and limits, so that the
+benchmark's ratio compares two solvers of one problem (the problem is written
+out in its docstring). :class:`MinkPosePeer` poses mink's own problem for a
+pose goal (issue 22): a ``FrameTask`` with position and orientation cost, or,
+for a tool-axis goal, a position-only ``FrameTask`` and an ``AxisAlignTask``,
+under the same limits. :class:`StretchTimer` times either along the joint
+angles and goals our loop measured. mink, qpsolvers and the QP backends are optional (``pip install
 'iiwa-mj[compare]'``) and imported when a peer is built, not with this module.
 """
 
@@ -17,7 +20,7 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from types import ModuleType
-from typing import Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -25,7 +28,8 @@ import numpy as np
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.collision.guard import DEFAULT_APPROACH_SPEED, DEFAULT_DETECT_M, DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.pairs import CollisionPair
-from iiwa_mj.control.weights import ObjectiveWeights
+from iiwa_mj.control.orientation import OrientationGoal
+from iiwa_mj.control.weights import DEFAULT_DAMPING, ObjectiveWeights
 from iiwa_mj.errors import IiwaMjError, InvalidInputError, SolverError
 
 PEER_SOLVERS: tuple[str, ...] = ("osqp", "daqp")
@@ -137,6 +141,40 @@ def _collision_limit(
     )
 
 
+def _limits(
+    mink: ModuleType,
+    arm: ArmModel,
+    dt: float,
+    collision_pairs: Sequence[CollisionPair],
+    safety_m: float,
+    detect_m: float,
+    approach_speed: float,
+) -> list[Any]:
+    """mink's limits on our arm: its joint range and speed limits, and with pairs its collision avoidance."""
+    model = arm.model
+    ranged = model
+    lower, upper = model.jnt_range[arm.joint_ids, 0], model.jnt_range[arm.joint_ids, 1]
+    if not (np.array_equal(lower, arm.q_lower) and np.array_equal(upper, arm.q_upper)):
+        # Software limits (RunConfig's q_lower, q_upper) narrower than the model's: mink reads jnt_range.
+        ranged = copy.copy(model)
+        ranged.jnt_range[arm.joint_ids] = np.column_stack([arm.q_lower, arm.q_upper])
+    limits = [
+        # gain 1: the whole distance to a limit may be used in one tick, as ours allows.
+        mink.ConfigurationLimit(ranged, gain=1.0),
+        mink.VelocityLimit(
+            model, dict(zip(arm.joint_names, np.asarray(arm.qdot_max, dtype=float).tolist(), strict=True))
+        ),
+    ]
+    if collision_pairs:
+        limits.append(_collision_limit(mink, model, collision_pairs, dt, safety_m, detect_m, approach_speed))
+    return limits
+
+
+def _pairs_kept(limits: Sequence[Any]) -> int:
+    """How many pairs the collision limit among ``limits`` kept (0 without one)."""
+    return sum(len(limit.geom_id_pairs) for limit in limits if hasattr(limit, "geom_id_pairs"))
+
+
 class MinkPeer:
     """mink's ``solve_ik`` on our model, task and limits, one call per tick.
 
@@ -226,19 +264,9 @@ class MinkPeer:
             gain=1.0,
         )
         self.tasks = [self.task]
-        self.limits = [
-            # gain 1: the whole distance to a limit may be used in one tick, as ours allows.
-            mink.ConfigurationLimit(model, gain=1.0),
-            mink.VelocityLimit(
-                model, dict(zip(arm.joint_names, np.asarray(arm.qdot_max, dtype=float).tolist(), strict=True))
-            ),
-        ]
-        self.pairs = 0
+        self.limits = _limits(mink, arm, self.dt, collision_pairs, safety_m, detect_m, approach_speed)
+        self.pairs = _pairs_kept(self.limits)
         """Collision pairs mink's limit kept."""
-        if collision_pairs:
-            limit = _collision_limit(mink, model, collision_pairs, self.dt, safety_m, detect_m, approach_speed)
-            self.pairs = len(limit.geom_id_pairs)
-            self.limits.append(limit)
         self._site = arm.tip_site_id
         self._qpos_adr = np.asarray(arm.qpos_adr)
         self._dof_adr = np.asarray(arm.dof_adr)
@@ -289,6 +317,202 @@ class MinkPeer:
         return v[self._dof_adr] * self.dt
 
 
+def _check_pose_inputs(solver: str, dt: float, gain: float, costs: Mapping[str, float], lm_damping: float) -> None:
+    """The inputs of :class:`MinkPosePeer`, checked.
+
+    Raises:
+        InvalidInputError: As :class:`MinkPosePeer` says.
+    """
+    if solver not in PEER_SOLVERS:
+        raise InvalidInputError("solver", f"{solver!r}; accepted: {list(PEER_SOLVERS)}")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise InvalidInputError("dt", f"must be a finite number > 0 [s], got {dt}")
+    if not (np.isfinite(gain) and 0.0 < gain <= 1.0):
+        raise InvalidInputError("gain", f"{gain}; accepted: (0, 1], mink's task gain (1: the whole error a tick)")
+    for field, cost in costs.items():
+        if not (np.isfinite(cost) and cost >= 0.0):
+            raise InvalidInputError(field, f"{cost}; accepted: a finite number >= 0")
+    if not (np.isfinite(lm_damping) and lm_damping >= 0.0):
+        raise InvalidInputError("lm_damping", f"{lm_damping}; accepted: a finite number >= 0")
+
+
+class MinkPosePeer:
+    """mink's ``solve_ik`` toward a goal pose, or a goal position and tool axis, one call per tick.
+
+    The problem of a tick, for the full pose (``FrameTask``, position and
+    orientation cost)::
+
+        min  1/2 ||C (J dq + g e)||^2 + 1/2 (lambda + mu) ||dq||^2
+        s.t. q_L - q  <=  dq  <=  q_U - q                     (ConfigurationLimit, gain 1)
+             -qdot_max dt  <=  dq  <=  qdot_max dt            (VelocityLimit)
+             collision avoidance on our pairs, as MinkPeer    (CollisionAvoidanceLimit)
+
+    with ``e = log(T_tip^-1 T_goal)`` the tip frame's SE(3) error to the goal
+    pose, a twist in the tip frame (position first), ``J`` its Jacobian in
+    ``q``, ``C = diag(position_cost I, orientation_cost I)``, ``g`` the task
+    gain and ``mu = lm_damping ||C g e||^2`` mink's Levenberg-Marquardt term.
+    Unlike :class:`MinkPeer` there is no sub-goal: the target is the goal
+    itself (mink's way), the gain sets the pace and the speed limits cap it.
+
+    For a tool-axis goal (5-D: the roll about the axis free) the FrameTask
+    keeps position cost only, its target's orientation the tip's own (as in
+    :class:`MinkPeer`: no rotation leaks into the position rows), and mink's
+    ``AxisAlignTask`` on the tip frame's z axis, cost ``orientation_cost``,
+    adds ``1/2 orientation_cost^2 ||J_a dq + g (z - R' a)||^2``
+    (``R`` the tip's rotation, ``a`` the goal axis): an error of rank two.
+
+    Args:
+        arm: The loaded model; its ``model`` is shared, never modified.
+        dt: Control period [s].
+        solver: qpsolvers backend, one of :data:`PEER_SOLVERS`.
+        orientation: The goal orientation (:class:`~iiwa_mj.control.orientation.OrientationGoal`);
+            :meth:`set_orientation` changes it.
+        gain: mink's task gain ``g`` in (0, 1]: 1, mink's default, asks for the whole error each tick.
+        position_cost: The FrameTask's position cost.
+        orientation_cost: Its orientation cost (the AxisAlignTask's cost for an axis goal).
+        damping: mink's ``damping`` ``lambda`` [m^2/rad^2], ours by default.
+        lm_damping: mink's Levenberg-Marquardt scale on the tasks (0: mink's default).
+        solver_settings: As :class:`MinkPeer`.
+        collision_pairs, safety_m, detect_m, approach_speed: As :class:`MinkPeer`.
+
+    Raises:
+        InvalidInputError: If ``solver`` is not one of :data:`PEER_SOLVERS`,
+            ``dt`` is not a positive number, ``gain`` is outside (0, 1], or a
+            cost or ``lm_damping`` is negative or not finite.
+        PeerUnavailableError: If mink, qpsolvers or the backend is missing.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        dt: float,
+        solver: str,
+        orientation: OrientationGoal,
+        gain: float = 1.0,
+        position_cost: float = 1.0,
+        orientation_cost: float = 1.0,
+        damping: float = DEFAULT_DAMPING,
+        lm_damping: float = 0.0,
+        solver_settings: Mapping[str, object] | None = None,
+        collision_pairs: Sequence[CollisionPair] = (),
+        safety_m: float = DEFAULT_SAFETY_M,
+        detect_m: float = DEFAULT_DETECT_M,
+        approach_speed: float = DEFAULT_APPROACH_SPEED,
+    ) -> None:
+        costs = {"position_cost": position_cost, "orientation_cost": orientation_cost, "damping": damping}
+        _check_pose_inputs(solver, dt, gain, costs, lm_damping)
+        mink = _import_mink(solver)
+        self._mink = mink
+        self.arm = arm
+        self.dt = float(dt)
+        self.solver = solver
+        self.gain = float(gain)
+        self.damping = float(damping)
+        self.settings: dict[str, object] = dict(
+            MATCHED_SOLVER_SETTINGS[solver] if solver_settings is None else solver_settings
+        )
+        model = arm.model
+        site = model.site(arm.tip_site_id).name
+        self.configuration = mink.Configuration(model)
+        self._pose_task = mink.FrameTask(
+            site, "site", position_cost, orientation_cost, gain=gain, lm_damping=lm_damping
+        )
+        self._position_task = mink.FrameTask(site, "site", position_cost, 0.0, gain=gain, lm_damping=lm_damping)
+        self._axis_task = mink.AxisAlignTask(site, "site", (0.0, 0.0, 1.0), orientation_cost, gain, lm_damping)
+        self.limits = _limits(mink, arm, self.dt, collision_pairs, safety_m, detect_m, approach_speed)
+        self.pairs = _pairs_kept(self.limits)
+        """Collision pairs mink's limit kept."""
+        self._site = arm.tip_site_id
+        self._qpos_adr = np.asarray(arm.qpos_adr)
+        self._dof_adr = np.asarray(arm.dof_adr)
+        self._qpos = model.qpos0.copy()
+        self._target = np.zeros(7)  # wxyz_xyz
+        self.tasks: list[Any] = []
+        self.orientation = orientation
+        self.set_orientation(orientation)
+
+    def set_orientation(self, orientation: OrientationGoal) -> None:
+        """Aims the following ticks at ``orientation`` (the tasks of its kind, module docstring)."""
+        self.orientation = orientation
+        if orientation.full:
+            self.tasks = [self._pose_task]
+        else:
+            self._axis_task.set_target(np.asarray(orientation.axis))
+            self.tasks = [self._position_task, self._axis_task]
+
+    def error(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """The tasks' errors at ``q`` toward ``goal``, stacked: mink's ``compute_error`` of each (costs unapplied)."""
+        self._update(q, goal)
+        return np.concatenate([task.compute_error(self.configuration) for task in self.tasks])
+
+    def build(self, q: np.ndarray, goal: np.ndarray) -> Any:
+        """The tick's QP from ``q`` toward ``goal`` (mink's ``build_ik``: a qpsolvers ``Problem``), not solved.
+
+        Its variable is ``dq`` over the model's ``nv`` dofs.
+        """
+        self._update(q, goal)
+        return self._mink.build_ik(self.configuration, self.tasks, self.dt, self.damping, self.limits)
+
+    def _update(self, q: np.ndarray, goal: np.ndarray) -> None:
+        """The configuration at ``q``, the tasks' targets at ``goal`` (and the goal orientation)."""
+        cfg = self.configuration
+        self._qpos[self._qpos_adr] = q
+        cfg.update(self._qpos)
+        target = self._target
+        quat = self.orientation.quat
+        if quat is None:  # an axis goal: the FrameTask's target turns with the tip, its position rows exact
+            mujoco.mju_mat2Quat(target[:4], cfg.data.site_xmat[self._site])
+        else:
+            target[:4] = quat
+        target[4:] = goal
+        task = self.tasks[0]
+        task.set_target(self._mink.SE3(wxyz_xyz=target))
+
+    def tick(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """One ``solve_ik`` from ``q`` toward ``goal`` and the goal orientation.
+
+        Args:
+            q: Joint angles [rad], (n,); also where the limits are measured from.
+            goal: Tip goal position in the world [m], (3,).
+
+        Returns:
+            The joint increment ``dq = v dt`` [rad], (n,), a new array.
+
+        Raises:
+            SolverError: If mink's backend reports no solution.
+            InvalidInputError: If the backend rejects ``solver_settings``.
+        """
+        self._update(q, goal)
+        mink = self._mink
+        try:
+            v = mink.solve_ik(
+                self.configuration,
+                self.tasks,
+                self.dt,
+                self.solver,
+                damping=self.damping,
+                limits=self.limits,
+                **self.settings,
+            )
+        except mink.NoSolutionFound as err:
+            raise SolverError(f"mink/{self.solver} found no increment: {err}") from err
+        except ValueError as err:
+            raise InvalidInputError(
+                "solver_settings", f"{self.solver} rejected {sorted(self.settings)}: {err}"
+            ) from err
+        return v[self._dof_adr] * self.dt
+
+
+class TickPeer(Protocol):
+    """What :class:`StretchTimer` times: a peer's backend name and its tick."""
+
+    solver: str
+
+    def tick(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """One increment from ``q`` toward ``goal``; raises :class:`~iiwa_mj.errors.SolverError` on a failure."""
+        ...
+
+
 @dataclasses.dataclass(frozen=True)
 class PeerTiming:
     """Per-tick wall times of a peer over a sequence of ticks.
@@ -322,7 +546,7 @@ class StretchTimer:
         warmup: Untimed ticks before the first timed one.
     """
 
-    def __init__(self, peer: MinkPeer, ticks: int, warmup: int) -> None:
+    def __init__(self, peer: TickPeer, ticks: int, warmup: int) -> None:
         self.peer = peer
         self._durations = np.zeros(ticks, dtype=np.int64)
         self._timed = 0
