@@ -7,13 +7,16 @@ import json
 import sys
 from pathlib import Path
 
+from iiwa_mj.arm.loader import load_arm
 from iiwa_mj.arm.spec import ArmSpec
 from iiwa_mj.bench.benchmark import run_benchmark
+from iiwa_mj.bench.pose_timing import DEFAULT_POSE_GOALS, DEFAULT_POSE_PERIOD_S, format_pose_timing, pose_timing
 from iiwa_mj.bench.realtime import DEFAULT_REALTIME_TICKS, REALTIME_RATES, format_realtime, run_realtime_benchmark
 from iiwa_mj.bench.report import format_comparison, format_report
 from iiwa_mj.bench.task import DEFAULT_WARMUP_S, DEFAULT_WINDOW_S
 from iiwa_mj.cli.options import Subparsers, add_arm_options, add_fixture_grid, arm_spec
 from iiwa_mj.cli.output import json_ready
+from iiwa_mj.control.orientation import ORIENTATION_KINDS
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.out_dir import probe_folder
 from iiwa_mj.sim.config import DEFAULT_FIXTURE, DEFAULT_RATE_HZ, FIXTURE_KINDS
@@ -84,6 +87,21 @@ def add_parser(sub: Subparsers) -> None:
         "(not beside --peer; the mink peer then with CollisionAvoidanceLimit on the same pairs); default on, "
         "--no-collisions: the bare tick alone",
     )
+    bench.add_argument(
+        "--pose",
+        choices=ORIENTATION_KINDS,
+        default=None,
+        help="time the tick of goals with an orientation instead: the full pose or the tool axis, toward "
+        f"--pose-goals seeded goal poses ({DEFAULT_POSE_PERIOD_S:g} s each) at the first --rate, with --peer mink "
+        "mink's FrameTask (with AxisAlignTask for the axis) replaying the same states",
+    )
+    bench.add_argument(
+        "--pose-goals",
+        type=int,
+        default=DEFAULT_POSE_GOALS,
+        metavar="N",
+        help=f"goal poses of --pose (default {DEFAULT_POSE_GOALS})",
+    )
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON")
     bench.add_argument("--compare", type=Path, default=None, metavar="FILE", help="print ratios against a saved result")
     add_arm_options(bench)
@@ -104,6 +122,8 @@ def execute(args: argparse.Namespace) -> int:
     arm = arm_spec(args)
     if args.realtime:
         return _realtime(args, arm)
+    if args.pose is not None:
+        return _pose(args, arm)
     result = run_benchmark(
         args.rate or [DEFAULT_RATE_HZ],
         arm=arm,
@@ -145,5 +165,24 @@ def _realtime(args: argparse.Namespace, arm: ArmSpec) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(json_ready(result), indent=2) + "\n")
+        print(f"saved to {args.json}")
+    return 0
+
+
+def _pose(args: argparse.Namespace, arm: ArmSpec) -> int:
+    """``iiwa-mj bench --pose``: the pose-goal tick, ours and mink's (:mod:`iiwa_mj.bench.pose_timing`)."""
+    print(f"timing the {args.pose} tick toward {args.pose_goals} goal poses ...", file=sys.stderr, flush=True)
+    timing = pose_timing(
+        load_arm(arm),
+        rate_hz=(args.rate or [DEFAULT_RATE_HZ])[0],
+        goals=args.pose_goals,
+        kind=args.pose,
+        collisions=args.collisions,
+        peers=args.peer is not None,
+    )
+    print(format_pose_timing(timing))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(timing.to_dict(), indent=2) + "\n")
         print(f"saved to {args.json}")
     return 0

@@ -16,6 +16,7 @@ what stage 2 drives to zero (:mod:`iiwa_mj.control.blocks.pose`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import mujoco
@@ -170,12 +171,21 @@ class OrientationGoal:
 
     @property
     def matrix(self) -> np.ndarray:
-        """The goal frame's rotation matrix (3, 3): the pose's; for an axis goal, a frame whose z is the axis."""
+        """The goal frame's rotation matrix (3, 3), a new array: the pose's; for an axis goal, a frame whose z
+        is the axis."""
+        return self._matrix.copy()
+
+    @functools.cached_property
+    def _matrix(self) -> np.ndarray:
         if self.quat is not None:
             return quat_to_matrix(self.quat)
         z = np.asarray(self.axis)
         x = _any_perpendicular(z)
         return np.column_stack([x, np.cross(z, x), z])
+
+    @functools.cached_property
+    def _axis_array(self) -> np.ndarray:
+        return np.asarray(self.axis, dtype=float)
 
     def error(self, tip_matrix: np.ndarray) -> np.ndarray:
         """The orientation error [rad], a world rotation vector (module docstring), of the tip frame ``tip_matrix``.
@@ -185,8 +195,8 @@ class OrientationGoal:
         """
         tip = np.asarray(tip_matrix, dtype=float).reshape(3, 3)
         if self.quat is not None:
-            return rotation_log(quat_to_matrix(self.quat) @ tip.T)
-        return axis_error(tip[:, 2], np.asarray(self.axis))
+            return rotation_log(self._matrix @ tip.T)
+        return axis_error(tip[:, 2], self._axis_array)
 
     def error_deg(self, tip_matrix: np.ndarray) -> float:
         """The orientation error's angle [deg] (:meth:`error`)."""
