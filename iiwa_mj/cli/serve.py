@@ -288,6 +288,9 @@ class StateLines:
             "commands": goal.commands,
             "errors": self._errors.count,
         }
+        if loop.orientation is not None:  # a goal orientation: the goal's and the tip's angle to it
+            state["goal_orientation"] = loop.orientation.to_dict()
+            state["orientation_error_deg"] = round(loop.orientation_error_deg, 6)
         self.lines += 1
         self._writer.put(json.dumps(state))
 
@@ -356,7 +359,15 @@ def execute(args: argparse.Namespace) -> int:
 
     writer = LineWriter(sys.stdout.fileno(), not config.realtime, closed, lambda: pacer.halt)
     state = StateLines(writer, goal, pacer, errors, ending, args.state_rate, config.rate_hz)
-    recorder = Recorder(SUMMARY_ONLY, loop.max_ticks, arm.nq, arm.qdot_max * config.dt, arm.q_lower, arm.q_upper)
+    recorder = Recorder(
+        SUMMARY_ONLY,
+        loop.max_ticks,
+        arm.nq,
+        arm.qdot_max * config.dt,
+        arm.q_lower,
+        arm.q_upper,
+        orientation=loop.orientation is not None,
+    )
     loop.observers = (recorder, state)
     reader = CommandReader(sys.stdin.fileno(), goal, errors)
     with _halt_on_signals(pacer, ending):
@@ -376,6 +387,11 @@ def execute(args: argparse.Namespace) -> int:
         config.rate_hz,
         config.fixture_polytope(),
         realtime=pacer.figures(),
+        orientation=None
+        if loop.orientation is None
+        else recorder.summary.orientation_figures(
+            loop.orientation, config.orientation_tolerance_deg, loop.orientation_error_deg, loop.error
+        ),
     )
     figures = _summary_figures(summary, ending, goal, reader.lines, errors.count, state.lines, writer.dropped)
     print(json.dumps({"summary": figures}) if args.json else _summary_text(figures), file=sys.stderr, flush=True)
@@ -410,6 +426,11 @@ def _summary_figures(
         "holds": summary.holds,
         "holds_by_reason": summary.holds_by_reason,
         "fixture_slack_ticks": summary.fixture_slack_ticks,
+        **(
+            {"final_orientation_error_deg": summary.final_orientation_error_deg}
+            if summary.final_orientation_error_deg is not None
+            else {}
+        ),
     }
 
 

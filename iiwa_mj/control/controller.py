@@ -190,6 +190,26 @@ class Controller:
         goal[:] = position
         self.problem.set_goal_motion(velocity, acceleration)
 
+    def set_orientation(self, orientation: OrientationGoal) -> bool:
+        """Turns the goal orientation (a goal source that carries one); a turn past the cone's radius is a jump.
+
+        Returns:
+            Whether it was a jump (the cone starts afresh).
+
+        Raises:
+            InvalidInputError: If the controller has no goal orientation, or ``orientation`` is of another
+                kind (field 'orientation').
+        """
+        if self.orientation is None or orientation.kind != self.orientation.kind:
+            have = "none" if self.orientation is None else repr(self.orientation.kind)
+            raise InvalidInputError(
+                "orientation",
+                f"a {orientation.kind!r} goal orientation for a run with {have}; accepted: one of the run's kind "
+                "(a run given goal_quat turns to quaternions, one given goal_axis to axes)",
+            )
+        self.orientation = orientation
+        return self.problem.stage2.set_goal(orientation)  # type: ignore[union-attr]
+
     def build(self, meas: Measurement) -> None:
         """Builds this tick's QP from the measurement and the current command."""
         # within_a_step: the command moves only through apply(), by at most a step.

@@ -113,7 +113,8 @@ class GoalPoses:
 
     def __init__(self, arm: ArmModel, seed: int = 0, orientation: OrientationGoal | None = None) -> None:
         self._arm = arm
-        self._orientation = orientation
+        self.orientation = orientation
+        """The goal orientation the search takes poses for (the loop turns it with a goal that turns), or None."""
         self._jacr = np.zeros((3, arm.model.nv))
         self._model = arm.model
         self._data = mujoco.MjData(arm.model)
@@ -139,8 +140,8 @@ class GoalPoses:
 
         With a goal orientation, on the tip's pose (:meth:`_descend_pose`).
         """
-        if self._orientation is not None:
-            return self._descend_pose(q, goal, self._orientation)
+        if self.orientation is not None:
+            return self._descend_pose(q, goal, self.orientation)
         arm, data = self._arm, self._data
         lower, upper = self._lower, self._upper
         q = np.clip(q, lower, upper)
@@ -216,7 +217,7 @@ class GoalPoses:
         rng = np.random.default_rng(self._rng_seed)
         randoms = rng.uniform(self._lower, self._upper, size=(RANDOM_SEEDS, len(q_now)))
         structured = [q_now.copy(), turned, self._mid.copy()]
-        if self._orientation is not None:
+        if self.orientation is not None:
             for base in (q_now, turned):
                 rolled = base.copy()
                 rolled[-1] = 2.0 * self._mid[-1] - rolled[-1]  # mirrored about its range's centre
@@ -237,7 +238,7 @@ class GoalPoses:
         Checked at steps of at most ``LINE_CHECK_RAD`` in every joint (kinematics only).
         """
         steps = max(2, int(math.ceil(float(np.max(np.abs(q_to - q_from))) / LINE_CHECK_RAD)) + 1)
-        orientation, site = self._orientation, self._arm.tip_site_id
+        orientation, site = self.orientation, self._arm.tip_site_id
         for s in np.linspace(0.0, 1.0, steps):
             tip = self.tip(q_from + s * (q_to - q_from))
             if tip_m is not None and np.linalg.norm(tip - goal) > tip_m:
@@ -251,7 +252,7 @@ class GoalPoses:
         """Whether the local way from ``q_now`` finds the goal pose: a kinematic roll-out of the QP's strict
         priority (the tip's damped least-squares step, the orientation's in what it leaves, inside the joint
         limits), where a joint on a limit stops the orientation as it stops the QP. Needs a goal orientation."""
-        orientation = self._orientation
+        orientation = self.orientation
         assert orientation is not None  # the roll-out is a goal orientation's
         arm, data, model = self._arm, self._data, self._model
         lower, upper = arm.q_lower, arm.q_upper

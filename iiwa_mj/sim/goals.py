@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.control.orientation import OrientationGoal, matrix_to_quat, quat_to_matrix
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.trajectory import Trajectory
 from iiwa_mj.validation import finite_number, finite_vector
@@ -39,6 +40,9 @@ MAX_GOAL_COORDINATE_M = 1e6
 
 DEFAULT_FILTER_BANDWIDTH = 20.0
 """:class:`MotionFilter`'s default bandwidth ``w`` [rad/s]: its three poles at ``-w`` settle in about 0.3 s."""
+
+MOCAP_TURN_STEP = 1e-12
+"""The step [m] a turn of the marker counts as, when its position stays: a move smaller than any jump."""
 
 MOCAP_SETTLE_S = 0.2
 """A mocap goal that has not moved for this long [s] is settled (at rest, velocity and acceleration 0)."""
@@ -81,6 +85,10 @@ class GoalSource:
         self.position = _goal(position)
         self.velocity = np.zeros(3)
         self.acceleration = np.zeros(3)
+        self.orientation: OrientationGoal | None = None
+        """The goal orientation now: the loop sets it to the run's before :meth:`start` (None for a position
+        goal); a source that turns it (a marker turned in the viewer, a streamed quaternion) puts a new
+        :class:`~iiwa_mj.control.orientation.OrientationGoal` here, of the same kind, and says it moved."""
 
     @property
     def settled(self) -> bool:
@@ -279,8 +287,17 @@ class MocapGoal(GoalSource):
     def settled(self) -> bool:
         return self._settled
 
+    def _turn(self, quat: np.ndarray) -> None:
+        """Takes the body's new orientation as the goal's: the frame itself, or its z axis for an axis goal."""
+        self._quat = np.array(quat, dtype=float)
+        assert self.orientation is not None  # turned only with a goal orientation
+        if self.orientation.full:
+            self.orientation = OrientationGoal.pose(self._quat)
+        else:
+            self.orientation = OrientationGoal.tool_axis(quat_to_matrix(self._quat)[:, 2])
+
     def start(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Finds the body and takes its position as the goal.
+        """Finds the body and takes its position as the goal (and, with a goal orientation, turns the body to it).
 
         Raises:
             InvalidInputError: If the model has no mocap body of that name (field 'mocap_body').
@@ -298,6 +315,9 @@ class MocapGoal(GoalSource):
         self.position = _goal(data.mocap_pos[mocap_id])
         self.filter.reset(self.position)
         self._t_last = self._still_since = float(data.time)
+        if self.orientation is not None:  # the body turned to the goal orientation: turning it turns the goal
+            data.mocap_quat[mocap_id] = matrix_to_quat(self.orientation.matrix)
+            self._quat = data.mocap_quat[mocap_id].copy()
 
     def update(self, tick: int, t: float) -> bool:
         data = self._data
@@ -305,6 +325,9 @@ class MocapGoal(GoalSource):
             return False
         measured = data.mocap_pos[self._mocap_id]
         step = float(np.linalg.norm(measured - self.position))
+        if self.orientation is not None and not np.array_equal(data.mocap_quat[self._mocap_id], self._quat):
+            self._turn(data.mocap_quat[self._mocap_id])
+            step = max(step, MOCAP_TURN_STEP)  # a turn is a move: the goal is not settled
         dt, self._t_last = t - self._t_last, t
         if step > self.jump_m:
             self.position = _goal(measured)

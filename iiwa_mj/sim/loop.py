@@ -47,6 +47,7 @@ from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
 from iiwa_mj.control.recovery import GoalPoses
 from iiwa_mj.control.solution import AnswerFault, Solution
 from iiwa_mj.control.time_scale import TimeScaler
+from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
 from iiwa_mj.sim.phases import STAMPS
@@ -185,6 +186,8 @@ class ClosedLoop:
         self.orientation_error_deg = 0.0
         """The tip frame's orientation error this tick [deg]; 0 for a position goal."""
         self._orientation_captured = False  # the pose captured: the tip in the sphere, the orientation in its cone
+        self.orientation_jumped = False
+        """Whether the goal orientation jumped (turned past the cone's radius) this tick: the capture restarts."""
         self._capture_m = config.fixture_radius
 
     # --- set-up -----------------------------------------------------------------------------------
@@ -197,6 +200,15 @@ class ClosedLoop:
         data.ctrl[arm.ctrl_adr] = holding_command(arm, data, self.q0)
         if arm.goal_mocap_id >= 0:  # where a source that follows the marker starts
             data.mocap_pos[arm.goal_mocap_id] = self.config.goal
+        if self.goal.orientation is None:
+            self.goal.orientation = self.orientation
+        elif self.orientation is None:
+            raise InvalidInputError(
+                "goal_quat",
+                "none, with a goal source that carries an orientation; accepted: a run given goal_quat or goal_axis",
+            )
+        else:
+            self.orientation = self.goal.orientation
         self.goal.start(self.model, data)
         if arm.goal_mocap_id >= 0:
             data.mocap_pos[arm.goal_mocap_id] = self.goal.position
@@ -327,8 +339,11 @@ class ClosedLoop:
             if k:
                 physics_step(mujoco.mj_step1)
                 meas = self.meas = measure()
-            if moving and goal_source.update(k, data.time):
-                self._goal_moved(k, meas)  # type: ignore[arg-type]
+            if moving:
+                self.orientation_jumped = False
+                if goal_source.update(k, data.time):
+                    self._goal_moved(k, meas)  # type: ignore[arg-type]
+                    orientation = self.orientation
             error = self.error = _distance(true_tip, goal)
             physics.check(error, k)
             if orientation is not None:
@@ -383,6 +398,15 @@ class ClosedLoop:
                 scaler.step(meas.jac_pos, source.nominal_velocity, source.nominal_acceleration)  # type: ignore[attr-defined]
             )
         controller.follow(source.position, source.velocity, source.acceleration)
+        turned = source.orientation
+        if turned is not None and turned is not controller.orientation:  # the goal orientation turned
+            self.orientation_jumped = controller.set_orientation(turned)
+            if self.orientation_jumped:
+                self._orientation_captured = False
+            self.orientation = turned
+            if self._poses is not None:
+                self._poses.orientation = turned
+            self.orientation_error_deg = turned.error_deg(meas.tip_matrix)  # type: ignore[arg-type]
         goal = controller.goal
         if self.arm.goal_mocap_id >= 0:
             self.data.mocap_pos[self.arm.goal_mocap_id] = goal
@@ -451,7 +475,9 @@ class ClosedLoop:
             pose = poses.search(goal, q_now)
         if pose is None:
             return False
-        controller.start_transfer(pose.q, hold_tip=keep_tip)
+        # A goal orientation's line runs to its end, the pose: handed over by the tip's distance it would leave
+        # the orientation unturned, and slowed by it, it crawled where the tip starts near the goal.
+        controller.start_transfer(pose.q, hold_tip=keep_tip or self.orientation is not None)
         rules.defer(int(math.ceil((pose.transfer_s + TRANSFER_RAMP_S) * self.config.rate_hz)) + 1)
         logger.debug("recovery: transfer of %.2f s to a goal pose", pose.transfer_s)
         return True

@@ -482,13 +482,22 @@ class SummaryAccumulator:
             self._captured = True
             self._after_capture = float(errors[inside[0] :].max())
 
-    def fold_orientation(self, errors_deg: np.ndarray, errors_m: np.ndarray) -> None:
+    def fold_orientation(self, errors_deg: np.ndarray, errors_m: np.ndarray, jumps: np.ndarray | None = None) -> None:
         """Adds a block of consecutive ticks' orientation errors [deg] and tip errors [m] (a goal orientation).
 
         The orientation is captured from the first tick both the tip is within the fixture's radius and the
         orientation within the cone (``CONE_RADIUS_DEG``): the pose fixture, sphere and cone, holds from there.
+        ``jumps``: the ticks at which the goal orientation jumped (bool, one a tick): the capture starts afresh.
         """
         if not len(errors_deg):
+            return
+        if jumps is not None and jumps.any():
+            start = 0
+            for i in np.flatnonzero(jumps).tolist():
+                self.fold_orientation(errors_deg[start:i], errors_m[start:i])
+                self._orientation_captured = False
+                start = i
+            self.fold_orientation(errors_deg[start:], errors_m[start:])
             return
         if self._orientation_captured:
             self._orientation_after_capture = max(self._orientation_after_capture, float(errors_deg.max()))
@@ -496,7 +505,8 @@ class SummaryAccumulator:
         inside = np.flatnonzero((errors_deg <= CONE_RADIUS_DEG) & (errors_m <= self._radius))
         if inside.size:
             self._orientation_captured = True
-            self._orientation_after_capture = float(errors_deg[inside[0] :].max())
+            # max: a capture after a jump keeps what the capture before it saw
+            self._orientation_after_capture = max(self._orientation_after_capture, float(errors_deg[inside[0] :].max()))
 
     def orientation_figures(
         self, goal: OrientationGoal, tolerance_deg: float, final_error_deg: float, final_error_m: float

@@ -110,6 +110,7 @@ class Recorder:
         if orientation:
             shapes[ORIENTATION_ROW] = ((size,), float)
         self.rows = {name: np.zeros(shape, dtype=dtype) for name, (shape, dtype) in shapes.items()}
+        self._turned = np.zeros(size if orientation else 0, dtype=bool)  # the goal orientation jumped (summary only)
         self._bind()
         self._i = 0  # next row of the block
         self._block_start = 0  # tick index of the block's first row
@@ -145,6 +146,7 @@ class Recorder:
         self._goal_moving[i] = not source.settled
         if self._orientation is not None:
             self._orientation[i] = loop.orientation_error_deg
+            self._turned[i] = loop.orientation_jumped
         i += 1
         if i == self._size:
             if self.every != 1:
@@ -187,6 +189,10 @@ class Recorder:
             grown = np.zeros((self._size, *old.shape[1:]), dtype=old.dtype)
             grown[: len(old)] = old
             self.rows[name] = grown
+        if len(self._turned):
+            turned = np.zeros(self._size, dtype=bool)
+            turned[: len(self._turned)] = self._turned
+            self._turned = turned
         self._bind()
 
     def finish(self, loop: object) -> None:
@@ -197,7 +203,7 @@ class Recorder:
         rows = self.rows
         self.summary.fold(*(rows[name][:m] for name in _SUMMARY_ROWS))
         if self._orientation is not None:
-            self.summary.fold_orientation(self._orientation[:m], rows["error"][:m])
+            self.summary.fold_orientation(self._orientation[:m], rows["error"][:m], self._turned[:m])
         if self.every > 1:
             first = (-self._block_start) % self.every
             for name in self._names:
@@ -214,7 +220,7 @@ class Recorder:
             rows = {name: self.rows[name][:m].copy() for name in self._names}
             self.summary.fold(*(rows[name] for name in _SUMMARY_ROWS))
             if ORIENTATION_ROW in rows:
-                self.summary.fold_orientation(rows[ORIENTATION_ROW], rows["error"])
+                self.summary.fold_orientation(rows[ORIENTATION_ROW], rows["error"], self._turned[:m])
             self._i = 0
             return RunRecord(**rows, **state)  # type: ignore[arg-type]
         self._flush(m)

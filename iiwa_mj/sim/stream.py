@@ -17,7 +17,12 @@ Two commands, one JSON object a line (UTF-8, at most ``MAX_LINE_BYTES``):
   the loop's clock, simulated time, which is the wall clock's when the loop
   is paced.
 
-Every line is checked (:func:`parse_command`): exactly one of the two keys,
+- ``{"quat": [w, x, y, z]}`` or ``{"axis": [ax, ay, az]}``: a run started
+  with a goal orientation (``--goal-quat`` or ``--goal-axis``) turns it there
+  at once, at rest (normalised; of the run's kind, or refused when applied).
+  A turn larger than the orientation cone's radius (1 deg) is a jump.
+
+Every line is checked (:func:`parse_command`): exactly one of the keys,
 three finite numbers, a goal within ``GOAL_REACH_FACTOR`` times the arm's reach
 of its shoulder (as ``RunConfig`` checks ``--goal``), a speed within a cap (the
 run's ``max_tip_speed``). A bad line becomes a :class:`CommandError` naming
@@ -48,6 +53,7 @@ import numpy as np
 
 from iiwa_mj.arm.limits import GOAL_REACH_FACTOR, ArmLimits
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.sim.goals import DEFAULT_FILTER_BANDWIDTH, MOCAP_SETTLE_S, GoalSource, MotionFilter
 from iiwa_mj.validation import finite_number
 
@@ -78,12 +84,16 @@ and 0.1 s at 500 Hz sums to a hair under 0.1."""
 _RAMPED = ("velocity", "stopping")
 """The modes in which the velocity lag moves the goal."""
 
-COMMAND_KEYS = ("goal", "velocity")
+COMMAND_KEYS = ("goal", "velocity", "quat", "axis")
 """The keys of a command; each line has exactly one."""
 
-ACCEPTED = 'accepted: one JSON object a line, {"goal": [x, y, z]} [m] or {"velocity": [vx, vy, vz]} [m/s]'
+ACCEPTED = (
+    'accepted: one JSON object a line, {"goal": [x, y, z]} [m] or {"velocity": [vx, vy, vz]} [m/s] '
+    '(or, with a goal orientation, {"quat": [w, x, y, z]} or {"axis": [ax, ay, az]})'
+)
 
 GOAL, VELOCITY, STOPPING, HOLD = "goal", "velocity", "stopping", "hold"
+QUAT, AXIS = "quat", "axis"
 """:attr:`StreamGoal.mode`: following goal commands; moved by a live velocity command; coming to rest after one
 went stale; at rest."""
 
@@ -93,8 +103,8 @@ class Command:
     """A checked command.
 
     Attributes:
-        kind: 'goal' or 'velocity'.
-        vector: The goal [m] or the velocity [m/s], (3,).
+        kind: 'goal', 'velocity', 'quat' or 'axis'.
+        vector: The goal [m] or the velocity [m/s], (3,); the quaternion (4,) or the axis (3,), normalised.
         line: Its line number on the stream, from 1.
     """
 
@@ -172,13 +182,13 @@ def _unique_keys(pairs: list[tuple[str, object]]) -> dict[str, object]:
     return seen
 
 
-def _vector(value: object, field: str, unit: str) -> np.ndarray | str:
-    """``value`` as 3 finite floats, or what is wrong with it."""
-    accepted = f"accepted: a list of 3 finite numbers [{unit}]"
+def _vector(value: object, field: str, unit: str, size: int = 3) -> np.ndarray | str:
+    """``value`` as ``size`` finite floats, or what is wrong with it."""
+    accepted = f"accepted: a list of {size} finite numbers" + (f" [{unit}]" if unit else "")
     if not isinstance(value, list):
-        return f"expected a list of 3 numbers, got {_json_kind(value)}; {accepted}"
-    if len(value) != 3:
-        return f"expected 3 numbers, got {len(value)}; {accepted}"
+        return f"expected a list of {size} numbers, got {_json_kind(value)}; {accepted}"
+    if len(value) != size:
+        return f"expected {size} numbers, got {len(value)}; {accepted}"
     for i, x in enumerate(value):
         if isinstance(x, bool) or not isinstance(x, int | float):
             return f"entry {i} is {_json_kind(x)}, not a number; {accepted}"
@@ -234,6 +244,13 @@ def parse_command(raw: bytes, line: int, limits: CommandLimits) -> Command | Com
         what = "no key" if not obj else f"both {list(COMMAND_KEYS)}"
         return refuse("command", f"{what}; accepted: exactly one of {list(COMMAND_KEYS)} a line")
     kind, value = next(iter(obj.items()))
+    if kind in (QUAT, AXIS):
+        turn = _vector(value, kind, "", 4 if kind == QUAT else 3)
+        if isinstance(turn, str):
+            return refuse(kind, turn)
+        if not float(np.linalg.norm(turn)) > 1e-9:
+            return refuse(kind, f"{turn.tolist()} is zero; accepted: a direction, not all zero (normalised here)")
+        return Command(kind, turn / np.linalg.norm(turn), line)
     vector = _vector(value, kind, "m" if kind == GOAL else "m/s")
     if isinstance(vector, str):
         return refuse(kind, vector)
@@ -361,6 +378,8 @@ class StreamGoal(GoalSource):
                 self.ended = True
             elif command.kind == GOAL:
                 moved = self._take_goal(command.vector, t) or moved
+            elif command.kind in (QUAT, AXIS):
+                moved = self._take_orientation(command) or moved
             else:
                 moved = self._take_velocity(command, t) or moved
         mode = self.mode
@@ -402,6 +421,29 @@ class StreamGoal(GoalSource):
         self.acceleration[:] = f.acceleration
         self._u = (0.0, 0.0, 0.0)
         self.mode, self._t_command = GOAL, t
+        return True
+
+    def _take_orientation(self, command: Command) -> bool:
+        """Turns the goal orientation at once (at rest: no filter), if the run's goal is of that kind."""
+        orientation = self.orientation
+        wanted = "pose" if command.kind == QUAT else "axis"
+        if orientation is None or orientation.kind != wanted:
+            if self._on_refused is not None:
+                have = "no goal orientation" if orientation is None else f"a {orientation.kind!r} goal"
+                flag = "--goal-quat" if wanted == "pose" else "--goal-axis"
+                self._on_refused(
+                    CommandError(
+                        command.line,
+                        command.kind,
+                        f"a run with {have} takes no {command.kind!r}; accepted: one started with {flag}",
+                    )
+                )
+            return False
+        self.commands += 1
+        if wanted == "pose":
+            self.orientation = OrientationGoal.pose(command.vector)
+        else:
+            self.orientation = OrientationGoal.tool_axis(command.vector)
         return True
 
     def _take_velocity(self, command: Command, t: float) -> bool:

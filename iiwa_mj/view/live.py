@@ -332,6 +332,8 @@ class _LiveView:
         base = 1
         if self._goal_frame is not None:
             matrix, axes = self._goal_frame
+            if loop.orientation is not None:  # the goal as it is now: Ctrl + left-drag turns the marker
+                matrix = loop.orientation.matrix
             scene.ngeom = base
             add_frame(scene, goal, matrix, GOAL_FRAME_LENGTH_M, GOAL_FRAME_RADIUS_M, axes)
             base = scene.ngeom
@@ -434,8 +436,10 @@ def _status(loop: ClosedLoop) -> str:
 
 def _overlay(loop: ClosedLoop, misses: int, dropped: int, held: int) -> list[tuple[Any, Any, str, str]]:
     """The overlay's texts: the figures top left, the controls bottom left."""
+    angle = () if loop.orientation is None else (("angle error", f"{loop.orientation_error_deg:.2f} deg"),)
     figures = (
         ("error", f"{1e3 * loop.error:.2f} mm"),
+        *angle,
         ("status", _status(loop)),
         ("deadline misses", f"{misses} ({dropped} slots dropped)"),
         ("held ticks", str(held)),
@@ -443,7 +447,8 @@ def _overlay(loop: ClosedLoop, misses: int, dropped: int, held: int) -> list[tup
     )
     labels, values = "\n".join(k for k, _ in figures), "\n".join(v for _, v in figures)
     top = (mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, labels, values)
-    hint = "Ctrl + right-drag: move the red goal    Tab: the panels    close the window to stop"
+    turn = "    Ctrl + left-drag: turn it" if loop.orientation is not None else ""
+    hint = f"Ctrl + right-drag: move the red goal{turn}    Tab: the panels    close the window to stop"
     bottom = (mujoco.mjtFontScale.mjFONTSCALE_100, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, hint, "")
     return [top, bottom]
 

@@ -270,6 +270,11 @@ BAD_LINES: list[tuple[bytes, str, str]] = [
     (b'{"goal": [' + b"9" * 400 + b", 0, 0]}", "goal", "too large for a float"),
     (b'{"goal": [[0.5], [0], [0.5]]}', "goal", "entry 0 is a list"),
     (b"[" * 2000 + b"]" * 2000, "json", "not a command"),
+    (b'{"quat": [1, 0, 0]}', "quat", "expected 4 numbers, got 3"),
+    (b'{"quat": [0, 0, 0, 0]}', "quat", "is zero"),
+    (b'{"axis": [0, 0, 0]}', "axis", "is zero"),
+    (b'{"axis": [0, "1", 0]}', "axis", "entry 1 is a string"),
+    (b'{"quat": [1, 0, 0, 0], "axis": [0, 0, 1]}', "command", "both"),
     (b'{"goal": [0.5, 0, 0.5]}' + b" " * MAX_LINE_BYTES, "line", f"over {MAX_LINE_BYTES} bytes"),
     (b'{"goal": [0.5, 0, \xff]}', "line", "not UTF-8"),
 ]
@@ -436,3 +441,19 @@ def test_velocity_commands_move_the_goal_exactly_as_far_as_they_ask() -> None:
     assert source.mode == "hold"
     np.testing.assert_allclose(source.position, expected, atol=1e-9)
     assert np.max(np.abs(np.diff(speeds, axis=0))) < 0.01  # no step in the speed: at most 10 mm/s a tick
+
+
+def test_a_goal_orientation_is_turned_over_the_stream_and_followed(server_factory: Any) -> None:
+    """{"quat": ...} turns a pose goal at once; the state lines carry the goal orientation and the angle to it.
+    An axis for a pose run is refused when applied, with an error line."""
+    server = server_factory("--no-realtime", "--goal", "0.5", "0", "0.4", "--goal-quat", "0", "1", "0", "0")
+    server.wait_for(lambda s: s["orientation_error_deg"] < 0.1 and s["error_m"] < 1e-4)
+    server.send(json.dumps({"quat": [0.0, 0.7071068, 0.7071068, 0.0]}))
+    server.send(json.dumps({"axis": [0.0, 0.0, 1.0]}))
+    turned = server.wait_for(lambda s: s["goal_orientation"]["quat"][2] > 0.5 and s["orientation_error_deg"] < 0.1)
+    assert turned["error_m"] < 1e-3
+    assert server.close() == 0
+    (error,) = [line for line in server.stderr_lines() if "field" in line]
+    assert error["field"] == "axis" and "takes no 'axis'" in error["error"] and "--goal-axis" in error["error"]
+    summary = server.summary()
+    assert summary["commands"] == 1 and summary["final_orientation_error_deg"] < 0.1

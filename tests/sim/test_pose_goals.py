@@ -9,8 +9,10 @@ import pytest
 
 from iiwa_mj import RunConfig, simulate
 from iiwa_mj.arm.model import ArmModel
-from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal, quat_to_matrix
 from iiwa_mj.control.solution import TIP_STEP_TOLERANCE_M, Secondary
+from iiwa_mj.errors import InvalidInputError
+from iiwa_mj.sim.goals import GoalSource, MocapGoal
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.record import ORIENTATION_KEYS, RunRecord
 
@@ -154,3 +156,74 @@ def test_the_orientation_reaches_the_controller(arm: ArmModel, field: str) -> No
     loop.run()
     assert loop.controller.orientation == config.orientation_goal()
     assert loop.controller.problem.stage2.has_orientation
+
+
+class _Turning(GoalSource):
+    """A fixed point whose goal orientation turns once, at tick ``at``."""
+
+    static = False
+
+    def __init__(self, position, later: OrientationGoal, at: int) -> None:
+        super().__init__(position)
+        self._later, self._at = later, at
+
+    def update(self, tick: int, t: float) -> bool:
+        if tick == self._at:
+            self.orientation = self._later
+            return True
+        return False
+
+
+def test_a_goal_orientation_that_turns_is_followed_and_its_capture_starts_afresh(arm: ArmModel) -> None:
+    config = RunConfig(goal=(0.5, 0.0, 0.4), goal_quat=DOWN_TURNED)
+    later = OrientationGoal.pose((0.0, 0.7071068, 0.7071068, 0.0))  # 90 deg about the vertical
+    result = simulate(config, arm, goal=_Turning(config.goal, later, 2100))  # just before it converges
+    s, rec = result.summary, result.record
+    assert s.status == "converged"
+    assert later.error_deg(_final_matrix(arm, rec.final_q)) <= 0.1
+    # The jump restarted the capture: the angle after it rose to 90 deg and that is not a cone left.
+    assert rec.orientation_error_deg[2100] > 80.0
+    assert s.max_orientation_error_after_capture_deg is not None and s.max_orientation_error_after_capture_deg <= 1.0
+
+
+def _final_matrix(arm: ArmModel, q: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    data = mujoco.MjData(arm.model)
+    data.qpos[arm.qpos_adr] = q
+    mujoco.mj_kinematics(arm.model, data)
+    return data.site_xmat[arm.tip_site_id].copy()
+
+
+def test_a_turned_marker_turns_the_goal(arm: ArmModel) -> None:
+    """The goal marker a viewer drags: turned (Ctrl + left-drag writes its mocap quaternion), it turns the goal."""
+    import mujoco
+
+    for kind, value in (("goal_quat", DOWN_TURNED), ("goal_axis", (0.0, 0.0, -1.0))):
+        config = RunConfig(goal=(0.5, 0.0, 0.4), record_every=0, **{kind: value})
+        source = MocapGoal(arm.model.body(arm.goal_body_id).name)
+        loop = ClosedLoop(config, config.arm_limits(arm), goal=source, ticks=1)
+        loop.run()
+        data = loop.data
+        mocap = source._mocap_id  # noqa: SLF001 - the test reads where the source looks
+        start = source.orientation
+        assert start is not None and start.error_deg(quat_to_matrix(data.mocap_quat[mocap])) < 1e-6
+        turned = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(turned, np.array([1.0, 0.0, 0.0]), 0.5)
+        data.mocap_quat[mocap] = turned
+        assert source.update(1, float(data.time) + 0.002) and not source.settled
+        assert source.orientation is not start and source.orientation.kind == start.kind
+        assert source.orientation.error_deg(quat_to_matrix(turned)) < 1e-6
+
+
+def test_a_turn_of_another_kind_is_refused(arm: ArmModel) -> None:
+    config = RunConfig(goal=(0.5, 0.0, 0.4), goal_quat=DOWN_TURNED, max_time_s=0.01)
+    loop = ClosedLoop(config, config.arm_limits(arm))
+    loop.run()
+    with pytest.raises(InvalidInputError, match="orientation: a 'axis' goal orientation for a run with 'pose'"):
+        loop.controller.set_orientation(OrientationGoal.tool_axis((0, 0, 1)))
+    plain = RunConfig(goal=(0.5, 0.0, 0.4), max_time_s=0.01)
+    source = GoalSource(plain.goal)
+    source.orientation = OrientationGoal.pose(DOWN_TURNED)
+    with pytest.raises(InvalidInputError, match="goal_quat: none, with a goal source that carries an orientation"):
+        ClosedLoop(plain, plain.arm_limits(arm), goal=source).run()

@@ -51,7 +51,7 @@ from iiwa_mj.control.blocks.stage2 import ALPHA_MIN_CURVATURE, POSTURE_BAND, POS
 from iiwa_mj.control.blocks.tip import TipStep
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
 from iiwa_mj.control.layout import INFINITY, SLACK_WEIGHT, CscPattern, Scaling
-from iiwa_mj.control.orientation import OrientationGoal, axis_error, rotation_log
+from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal, axis_error, rotation_log
 from iiwa_mj.control.weights import ObjectiveWeights
 
 ORIENTATION_WEIGHT = 1.0
@@ -333,6 +333,23 @@ class PoseStage:
         np.copysign(request, rho, out=request)  # c2 = -W z_post, z_post = -sign(rho) |z_post|
         request *= w
         self._c_z += request
+
+    def set_goal(self, orientation: OrientationGoal) -> bool:
+        """Turns the goal orientation (a goal that moves, or a new one): of the same kind, checked by the caller.
+
+        A turn of more than the cone's radius in one call is a jump: the cone starts afresh, as the sphere does.
+
+        Returns:
+            Whether it was a jump.
+        """
+        # The turn from the old goal to the new (for an axis, the old goal frame's z to the new axis).
+        jump = orientation.error_deg(self._goal_matrix) > CONE_RADIUS_DEG
+        self.orientation = orientation
+        self._goal_matrix = orientation.matrix
+        self._goal_axis = np.asarray(orientation.axis, dtype=float)
+        if jump:
+            self.reset_capture()
+        return jump
 
     def reset_capture(self) -> None:
         """Back to no cone (a new goal orientation)."""
