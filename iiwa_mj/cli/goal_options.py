@@ -56,29 +56,24 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
     add_path_shape_options(path)
 
 
+def add_orientation_kind(group: argparse._ArgumentGroup, quat_help: str, axis_help: str) -> None:
+    """Adds ``--goal-quat`` | ``--goal-axis`` to ``group``, at most one of them, with their help texts."""
+    kind = group.add_mutually_exclusive_group()
+    kind.add_argument("--goal-quat", type=float, nargs=4, default=None, metavar=("W", "X", "Y", "Z"), help=quat_help)
+    kind.add_argument("--goal-axis", type=float, nargs=3, default=None, metavar=("AX", "AY", "AZ"), help=axis_help)
+
+
 def add_orientation_options(parser: argparse.ArgumentParser) -> None:
     """Adds the goal's orientation: ``--goal-quat`` | ``--goal-axis`` (at most one) and ``--orientation-tolerance``;
     :func:`orientation_fields` reads them back."""
     group = parser.add_argument_group(
         "goal orientation (default none: a position goal, the tool's orientation free but for --r)"
     )
-    kind = group.add_mutually_exclusive_group()
-    kind.add_argument(
-        "--goal-quat",
-        type=float,
-        nargs=4,
-        default=None,
-        metavar=("W", "X", "Y", "Z"),
-        help="the full pose: the tip site frame's goal orientation in the world, a quaternion in MuJoCo's order "
+    add_orientation_kind(
+        group,
+        "the full pose: the tip site frame's goal orientation in the world, a quaternion in MuJoCo's order "
         "(w first), normalised here, not zero; 1 0 0 0 is the world's own axes",
-    )
-    kind.add_argument(
-        "--goal-axis",
-        type=float,
-        nargs=3,
-        default=None,
-        metavar=("AX", "AY", "AZ"),
-        help="the tool axis only (the tip frame's z) as a direction in the world, normalised here, not zero; the "
+        "the tool axis only (the tip frame's z) as a direction in the world, normalised here, not zero; the "
         "roll about it is free",
     )
     group.add_argument(

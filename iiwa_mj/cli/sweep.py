@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from iiwa_mj.arm.profile import load_profile
-from iiwa_mj.cli.goal_options import add_path_shape_options
+from iiwa_mj.cli.goal_options import add_orientation_kind, add_path_shape_options
 from iiwa_mj.cli.options import Subparsers
 from iiwa_mj.control.orientation import DEFAULT_ORIENTATION_TOLERANCE_DEG, MAX_ORIENTATION_TOLERANCE_DEG
 from iiwa_mj.errors import InvalidInputError
@@ -123,23 +123,11 @@ def _add_goal_options(parser: argparse.ArgumentParser) -> None:
     orientation = parser.add_argument_group(
         "goal orientation (at most one, the same for every goal; default none, or a goals CSV's own columns)"
     )
-    kind = orientation.add_mutually_exclusive_group()
-    kind.add_argument(
-        "--goal-quat",
-        type=float,
-        nargs=4,
-        default=None,
-        metavar=("W", "X", "Y", "Z"),
-        help="the full pose: the tip site frame's goal orientation in the world, a quaternion (w first), as "
+    add_orientation_kind(
+        orientation,
+        "the full pose: the tip site frame's goal orientation in the world, a quaternion (w first), as "
         "`iiwa-mj run --goal-quat`",
-    )
-    kind.add_argument(
-        "--goal-axis",
-        type=float,
-        nargs=3,
-        default=None,
-        metavar=("AX", "AY", "AZ"),
-        help="the tool axis only, a direction in the world (the roll free), as `iiwa-mj run --goal-axis`",
+        "the tool axis only, a direction in the world (the roll free), as `iiwa-mj run --goal-axis`",
     )
 
 

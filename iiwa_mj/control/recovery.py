@@ -152,18 +152,7 @@ class GoalPoses:
             if error <= POSE_TOLERANCE_M:
                 break
             mujoco.mj_jacSite(self._model, data, self._jacp, None, arm.tip_site_id)
-            jac = self._jacp[:, arm.dof_adr].copy()
-            # Joints on a bound of the shrunk box that the step pushes outward are frozen (projected step).
-            for _pass in range(2):
-                step = jac.T @ np.linalg.solve(jac @ jac.T + POSE_DAMPING * np.eye(3), e)
-                blocked = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
-                if not blocked.any():
-                    break
-                jac[:, blocked] = 0.0
-            biggest = float(np.max(np.abs(step)))
-            if biggest > POSE_MAX_STEP_RAD:
-                step *= POSE_MAX_STEP_RAD / biggest
-            q = np.clip(q + step, lower, upper)
+            q = _projected_step(self._jacp[:, arm.dof_adr].copy(), e, q, lower, upper)
         return q, error
 
     def _descend_pose(self, q: np.ndarray, goal: np.ndarray, orientation: OrientationGoal) -> tuple[np.ndarray, float]:
@@ -187,17 +176,7 @@ class GoalPoses:
             if not orientation.full:  # the turn about the tool axis is free
                 a = data.site_xmat[arm.tip_site_id].reshape(3, 3)[:, 2]
                 jr = jr - np.outer(a, a @ jr)
-            jac = np.vstack([self._jacp[:, arm.dof_adr], scale * jr])
-            for _pass in range(2):
-                step = jac.T @ np.linalg.solve(jac @ jac.T + POSE_DAMPING * np.eye(6), e)
-                blocked = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
-                if not blocked.any():
-                    break
-                jac[:, blocked] = 0.0
-            biggest = float(np.max(np.abs(step)))
-            if biggest > POSE_MAX_STEP_RAD:
-                step *= POSE_MAX_STEP_RAD / biggest
-            q = np.clip(q + step, lower, upper)
+            q = _projected_step(np.vstack([self._jacp[:, arm.dof_adr], scale * jr]), e, q, lower, upper)
         return q, error
 
     def _clear_of_the_floor(self, q: np.ndarray) -> bool:
@@ -316,3 +295,21 @@ class GoalPoses:
                 best = GoalPose(q, error, transfer_s, len(seeds))
         logger.debug("goal pose search: %s", "none found" if best is None else f"{best.transfer_s:.2f} s away")
         return best
+
+
+def _projected_step(jac: np.ndarray, e: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """One damped least-squares step of the error ``e`` through ``jac`` (overwritten) from ``q``, in the box.
+
+    Joints on a bound that the step pushes outward are frozen (a projected step); the step is shortened to
+    ``POSE_MAX_STEP_RAD`` in its largest joint.
+    """
+    for _pass in range(2):
+        step = jac.T @ np.linalg.solve(jac @ jac.T + POSE_DAMPING * np.eye(len(e)), e)
+        blocked = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
+        if not blocked.any():
+            break
+        jac[:, blocked] = 0.0
+    biggest = float(np.max(np.abs(step)))
+    if biggest > POSE_MAX_STEP_RAD:
+        step *= POSE_MAX_STEP_RAD / biggest
+    return np.clip(q + step, lower, upper)

@@ -269,6 +269,12 @@ class RunConfig:
         if self.goal_axis is not None:
             self._set("goal_axis", check_axis(self.goal_axis, "goal_axis"))
         self._set("orientation_tolerance_deg", check_tolerance_deg(self.orientation_tolerance_deg))
+        if (self.goal_quat is not None or self.goal_axis is not None) and self.r != 0:
+            raise InvalidInputError(
+                "r",
+                f"{self.r!r} with a goal orientation; accepted: 0 (the orientation's stage 2 takes the axis "
+                "term's place: --goal-axis holds the tool axis where you want it)",
+            )
 
     def orientation_goal(self) -> OrientationGoal | None:
         """The goal orientation (:class:`~iiwa_mj.control.orientation.OrientationGoal`), or None for a position goal."""

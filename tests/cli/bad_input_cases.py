@@ -173,6 +173,13 @@ CASES: tuple[BadInput, ...] = (
         "unrecognized arguments: 0.5",
     ),
     BadInput(
+        "axis weight with a goal orientation",
+        _config(goal_axis=(0.0, 0.0, 1.0), r=1.0),
+        "r",
+        [*RUN, "--goal-axis", "0", "0", "1", "--r", "1"],
+        "--r",
+    ),
+    BadInput(
         "goal axis zero",
         _config(goal_axis=(0.0, 0.0, 0.0)),
         "goal_axis",

@@ -47,7 +47,7 @@ import numpy as np
 
 from iiwa_mj.control.blocks.distance import DistanceSlots
 from iiwa_mj.control.blocks.faces import FixtureFaces
-from iiwa_mj.control.blocks.stage2 import ALPHA_MIN_CURVATURE, POSTURE_BAND, POSTURE_FADE_M, TIP_STEP_MIN_SHARE
+from iiwa_mj.control.blocks.stage2 import POSTURE_BAND, POSTURE_FADE_M, TIP_STEP_MIN_SHARE, tip_ray
 from iiwa_mj.control.blocks.tip import TipStep
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
 from iiwa_mj.control.layout import INFINITY, SLACK_WEIGHT, CscPattern, Scaling
@@ -371,16 +371,13 @@ class PoseStage:
             ``y1`` in units of ``f`` and alpha's lower bound, as floats (for the solver's check).
         """
         n = self._n
-        y0, y1_, y2 = self._tip.G.dot(z1, out=self._step).tolist()
+        y0, y1_, y2, curvature, linear, alpha_min = tip_ray(
+            self._tip, z1, self._step, self._faces, TIP_STEP_MIN_SHARE
+        )  # as the axis stage's: the position term on the ray, half the step at least while the faces are off
         self._A_z_head[:] = self._free_A_z
         self._A_alpha[:] = (-y0, -y1_, -y2)
-        # alpha's cost: the position term on the ray alpha y1, 1/2 ||alpha y1 + c_y||^2 (as the axis stage's).
-        cx, cy, cz = self._tip.c_y.tolist()
-        yy = y0 * y0 + y1_ * y1_ + y2 * y2
-        self.P.data[-2] = yy if yy > ALPHA_MIN_CURVATURE else ALPHA_MIN_CURVATURE
-        self.c[n] = y0 * cx + y1_ * cy + y2 * cz
-        faces = self._faces
-        alpha_min = TIP_STEP_MIN_SHARE if faces is None or not faces.on else 1.0
+        self.P.data[-2] = curvature
+        self.c[n] = linear
         self.lower[n + 3] = alpha_min
         distance = self._distance
         count, before = distance.count, self._dist_written

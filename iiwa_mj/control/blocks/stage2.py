@@ -39,6 +39,26 @@ POSTURE_WEIGHT = 1.0
 _max = np.maximum.reduce
 
 
+def tip_ray(
+    tip: TipStep, z1: np.ndarray, out: np.ndarray, faces: FixtureFaces | None, min_share: float
+) -> tuple[float, float, float, float, float, float]:
+    """Stage 1's tip step ``y1`` for its answer ``z1`` (into ``out``) and alpha's terms on the ray ``alpha y1``.
+
+    alpha's cost is the position term on the ray, ``1/2 ||alpha y1 + c_y||^2``: its curvature ``|y1|^2``
+    (floored at ``ALPHA_MIN_CURVATURE``) and linear term ``y1 . c_y``. The tip step may be shortened (never
+    turned) to ``min_share`` only with the faces off; while they act it is kept whole.
+
+    Returns:
+        ``y1`` (units of ``f``), the curvature, the linear term and alpha's lower bound, as floats.
+    """
+    y0, y1_, y2 = tip.G.dot(z1, out=out).tolist()
+    cx, cy, cz = tip.c_y.tolist()
+    yy = y0 * y0 + y1_ * y1_ + y2 * y2
+    curvature = yy if yy > ALPHA_MIN_CURVATURE else ALPHA_MIN_CURVATURE
+    alpha_min = min_share if faces is None or not faces.on else 1.0
+    return y0, y1_, y2, curvature, y0 * cx + y1_ * cy + y2 * cz, alpha_min
+
+
 def _p2_pattern(n: int, axis: bool) -> tuple[np.ndarray, np.ndarray]:
     """``P2``'s ``z`` block, column by column: the upper triangle with the axis term, else the diagonal."""
     if not axis:
@@ -242,16 +262,11 @@ class SecondaryStage:
             ``y1`` in units of ``f`` and alpha's lower bound, as floats (for the solver's check).
         """
         n = self._n
-        y0, y1_, y2 = self._tip.G.dot(z1, out=self._step).tolist()
+        y0, y1_, y2, curvature, linear, alpha_min = tip_ray(self._tip, z1, self._step, self._faces, self._min_share)
         self._A_z[:] = self._free_A_z_flat
         self._A_alpha[:] = (-y0, -y1_, -y2)
-        # alpha's cost: Part B's position term on the ray alpha y1, 1/2 ||alpha y1 + c_y||^2.
-        cx, cy, cz = self._tip.c_y.tolist()
-        yy = y0 * y0 + y1_ * y1_ + y2 * y2
-        self.P.data[-1] = yy if yy > ALPHA_MIN_CURVATURE else ALPHA_MIN_CURVATURE
-        self.c[n] = y0 * cx + y1_ * cy + y2 * cz
-        # The tip step may be shortened (never turned) only with the axis term and with the faces off.
-        alpha_min = self._min_share if self._faces is None or not self._faces.on else 1.0
+        self.P.data[-1] = curvature
+        self.c[n] = linear
         self.lower[n + 3] = alpha_min
         return y0, y1_, y2, alpha_min
 
