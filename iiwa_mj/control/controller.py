@@ -25,6 +25,7 @@ from iiwa_mj.arm.sensor import Measurement
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M, SphereFixture
 from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.control.problem import IncrementProblem
+from iiwa_mj.control.recovery import POSE_ORIENTATION_SCALE_M
 from iiwa_mj.control.solution import AnswerFault, Solution, TickStatus
 from iiwa_mj.control.solver import IncrementSolver
 from iiwa_mj.control.weights import ObjectiveWeights
@@ -285,16 +286,19 @@ class Controller:
         if self._transfer is not None:
             tip, goal = meas.tip.tolist(), self.goal.tolist()
             error = math.dist(tip, goal)
+            turn = 0.0  # a goal orientation's transfer judges the pose: its angle counts too, in metres
+            if self.orientation is not None and not self._hold_tip:
+                turn = POSE_ORIENTATION_SCALE_M * math.radians(self.orientation.error_deg(meas.tip_matrix))
             if self._hold_tip:
                 solution = self._transfer_step(TRANSFER_SLOW_M)  # the tip stays: full speed, to the end
                 if solution is not None:
                     stamps = self.stamps
                     stamps[3] = stamps[4] = stamps[5] = _clock()
                     return solution
-            elif error > TRANSFER_HANDOVER_M:
+            elif error > TRANSFER_HANDOVER_M or turn > TRANSFER_HANDOVER_M:
                 # Where the tip is headed: the servos' lag carries it tau Jp qdot further.
                 ahead = (meas.jac_pos @ meas.qdot) * self.problem.servo_lag_s + meas.tip
-                solution = self._transfer_step(math.dist(ahead.tolist(), goal))
+                solution = self._transfer_step(max(math.dist(ahead.tolist(), goal), turn))
                 if solution is not None:
                     stamps = self.stamps  # no build, no QP: those phases take no time this tick
                     stamps[3] = stamps[4] = stamps[5] = _clock()
@@ -320,7 +324,11 @@ class Controller:
 
         ``hold_tip``: the line keeps the tip at the goal (a goal orientation's
         recovery, checked by its caller): it runs to its end at full speed,
-        not handed over or slowed near the goal.
+        not handed over or slowed near the goal. Otherwise, with a goal
+        orientation, the transfer is handed over and slowed by the pose: the
+        tip's distance or the orientation's angle (``POSE_ORIENTATION_SCALE_M`` a
+        radian), the larger, so that a tip near the goal with the tool still to
+        turn does not crawl, nor hand over with it unturned.
 
         Raises:
             InvalidInputError: If ``q_target`` is not n finite numbers inside the

@@ -475,9 +475,7 @@ class ClosedLoop:
             pose = poses.search(goal, q_now)
         if pose is None:
             return False
-        # A goal orientation's line runs to its end, the pose: handed over by the tip's distance it would leave
-        # the orientation unturned, and slowed by it, it crawled where the tip starts near the goal.
-        controller.start_transfer(pose.q, hold_tip=keep_tip or self.orientation is not None)
+        controller.start_transfer(pose.q, hold_tip=keep_tip)
         rules.defer(int(math.ceil((pose.transfer_s + TRANSFER_RAMP_S) * self.config.rate_hz)) + 1)
         logger.debug("recovery: transfer of %.2f s to a goal pose", pose.transfer_s)
         return True

@@ -189,7 +189,8 @@ class RunSummary:
         max_error_after_capture_m: Largest distance after the tip first came
             within 3 mm of the goal [m] (a goal that jumps further than that in
             one tick starts the capture afresh; one that moves on keeps it);
-            None if it never did.
+            None if it never did. For a goal with an orientation, after the
+            pose was first captured (``max_orientation_error_after_capture_deg``).
         tilt_deg: Angle between the tool axis at the end and at the start [deg].
         max_tilt_deg: Largest such angle over the run [deg].
         min_limit_margin_rad: Smallest distance of any commanded joint angle
@@ -364,6 +365,7 @@ class SummaryAccumulator:
         self._best_error = math.inf
         self._orientation_captured = False
         self._orientation_after_capture = -math.inf
+        self._pose_after_capture_m = -math.inf  # the tip's largest error after the pose was captured
 
     def fold(
         self,
@@ -501,12 +503,14 @@ class SummaryAccumulator:
             return
         if self._orientation_captured:
             self._orientation_after_capture = max(self._orientation_after_capture, float(errors_deg.max()))
+            self._pose_after_capture_m = max(self._pose_after_capture_m, float(errors_m.max()))
             return
         inside = np.flatnonzero((errors_deg <= CONE_RADIUS_DEG) & (errors_m <= self._radius))
         if inside.size:
             self._orientation_captured = True
             # max: a capture after a jump keeps what the capture before it saw
             self._orientation_after_capture = max(self._orientation_after_capture, float(errors_deg[inside[0] :].max()))
+            self._pose_after_capture_m = max(self._pose_after_capture_m, float(errors_m[inside[0] :].max()))
 
     def orientation_figures(
         self, goal: OrientationGoal, tolerance_deg: float, final_error_deg: float, final_error_m: float
@@ -519,6 +523,9 @@ class SummaryAccumulator:
             "max_orientation_error_after_capture_deg": (
                 self._orientation_after_capture if self._orientation_captured else None
             ),
+            # A goal with an orientation is captured as a pose, sphere and cone: a tip that passed through the
+            # sphere on a transfer with the tool still to turn was not held there (no fixture acts on a transfer).
+            "max_error_after_capture_m": self._pose_after_capture_m if self._orientation_captured else None,
         }
 
     def _fold_axes(self, axes: np.ndarray) -> None:
@@ -560,13 +567,15 @@ class SummaryAccumulator:
         first = self._first_axis if self._first_axis is not None else np.asarray(final_tool_axis)
         final_cosine = float(np.clip(np.asarray(final_tool_axis) @ first, -1.0, 1.0))
         ticks = self.ticks
+        orientation = dict(orientation or {})
+        after_capture = orientation.pop("max_error_after_capture_m", self._after_capture if self._captured else None)
         return RunSummary(
             status=status,
             converged=status == "converged",
             ticks=ticks,
             sim_time_s=float(final_t),
             final_error_m=float(final_error_m),
-            max_error_after_capture_m=self._after_capture if self._captured else None,
+            max_error_after_capture_m=after_capture,
             tilt_deg=float(np.degrees(np.arccos(final_cosine))),
             max_tilt_deg=float(np.degrees(np.arccos(np.clip(self._min_cosine, -1.0, 1.0)))),
             min_limit_margin_rad=self._margin if ticks else math.inf,
@@ -585,7 +594,7 @@ class SummaryAccumulator:
             **(collisions or {}),  # type: ignore[arg-type]
             **self._tracking_figures(time_scale),  # type: ignore[arg-type]
             realtime=realtime,
-            **(orientation or {}),  # type: ignore[arg-type]
+            **orientation,  # type: ignore[arg-type]
         )
 
     def _tracking_figures(self, time_scale: dict[str, object] | None) -> dict[str, object]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import mujoco
 import numpy as np
 import pytest
@@ -178,3 +180,16 @@ def test_bad_pose_peer_input_names_the_field(arm: ArmModel, kwargs: dict[str, ob
     with pytest.raises(InvalidInputError) as info:
         MinkPosePeer(arm, **args)  # type: ignore[arg-type]
     assert info.value.field == field
+
+
+def test_bench_pose_prints_our_pose_tick_and_saves_the_json(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``iiwa-mj bench --pose axis``: our tick toward a goal pose, phase by phase, without a peer unless asked."""
+    from iiwa_mj.cli.main import main
+
+    out = tmp_path / "pose.json"
+    assert main(["bench", "--pose", "axis", "--pose-goals", "1", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "pose-goal tick (axis, iiwa14, 500 Hz, 1 goals" in printed and "ours" in printed
+    saved = json.loads(out.read_text())
+    assert saved["kind"] == "axis" and saved["ticks"] > 0 and saved["peers"] == {}
+    assert saved["tick_us"]["p50"] > 0.0
