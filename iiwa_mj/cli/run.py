@@ -19,7 +19,7 @@ from iiwa_mj.cli.options import (
     controller_overrides,
 )
 from iiwa_mj.cli.output import fmt_mm, json_ready
-from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
+from iiwa_mj.control.orientation import OrientationGoal
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.out_dir import check_out_dir
 from iiwa_mj.sim.config import Push, RunConfig
@@ -182,7 +182,10 @@ def _print_summary(summary: RunSummary, orientation: OrientationGoal | None, tol
         ("ticks", str(summary.ticks)),
         ("simulated time", f"{summary.sim_time_s:.3f} s"),
         ("final error", f"{fmt_mm(summary.final_error_m)} mm"),
-        ("worst error after 3 mm", f"{fmt_mm(summary.max_error_after_capture_m, 3)} mm"),
+        (
+            "worst error after 3 mm" if orientation is None else "worst error after capture",
+            f"{fmt_mm(summary.max_error_after_capture_m, 3)} mm",
+        ),
         *orientation_rows(summary.to_dict(), orientation, tolerance_deg),
         ("tool-axis tilt", f"{summary.tilt_deg:.2f} deg (max {summary.max_tilt_deg:.2f})"),
         ("min joint-limit margin", f"{summary.min_limit_margin_rad:.4f} rad"),
@@ -219,9 +222,11 @@ def _print_summary(summary: RunSummary, orientation: OrientationGoal | None, tol
 
 ORIENTATION_ROWS = (
     ("final_orientation_error_deg", "final angle error"),
-    ("max_orientation_error_after_capture_deg", f"worst angle after {CONE_RADIUS_DEG:g} deg"),
+    ("max_orientation_error_after_capture_deg", "worst angle after capture"),
 )
-"""The summary's orientation figures [deg] and their rows' names: a row each where the summary has the key."""
+"""The summary's orientation figures [deg] and their rows' names: a row each where the summary has the key. For
+a goal with an orientation both "after capture" rows count from the pose's capture: the tip within the sphere and
+the orientation within the cone."""
 
 
 def orientation_rows(

@@ -100,12 +100,13 @@ def test_the_table_shows_the_pose_goal_and_the_summarys_orientation_figures(
     assert main(args) == 0
     rows = _table(capsys.readouterr().out)
     names = list(rows)
-    assert names[5:8] == ["orientation goal", "final angle error", "worst angle after 1 deg"]
-    assert names[:5] + names[8:] == POSITION_ROWS
+    assert names[5:8] == ["orientation goal", "final angle error", "worst angle after capture"]
+    expected = [("worst error after capture" if name == "worst error after 3 mm" else name) for name in POSITION_ROWS]
+    assert names[:5] + names[8:] == expected  # the tip's after-capture row counts from the pose's capture
     assert rows["orientation goal"] == "pose, quaternion (w x y z) 0 1 0 0; tolerance 0.1 deg"
     assert rows["final angle error"] == f"{summary['final_orientation_error_deg']:.4f} deg"
     worst = summary["max_orientation_error_after_capture_deg"]
-    assert rows["worst angle after 1 deg"] == ("- deg" if worst is None else f"{worst:.4f} deg")
+    assert rows["worst angle after capture"] == ("- deg" if worst is None else f"{worst:.4f} deg")
 
 
 def test_orientation_rows_show_an_axis_goal_and_only_the_figures_the_summary_has() -> None:
@@ -115,7 +116,7 @@ def test_orientation_rows_show_an_axis_goal_and_only_the_figures_the_summary_has
     rows = orientation_rows(
         {"final_orientation_error_deg": 0.012345, "max_orientation_error_after_capture_deg": None}, goal, 0.1
     )
-    assert rows[1:] == [("final angle error", "0.0123 deg"), ("worst angle after 1 deg", "- deg")]
+    assert rows[1:] == [("final angle error", "0.0123 deg"), ("worst angle after capture", "- deg")]
     assert orientation_rows({"final_orientation_error_deg": 1.0}, None, 0.1) == []
 
 
