@@ -452,7 +452,9 @@ class ClosedLoop:
         toward a goal beyond the reach sphere, but for a goal orientation's
         transfer that keeps the tip (``keep_tip``): a pose whose straight
         joint line keeps the tip within ``KEEP_TIP_M`` of the goal (the iiwa's
-        last joint turned the other way round, its axis through the tip).
+        last joint turned the other way round, its axis through the tip), or,
+        where there is none and the pose was never captured, any pose for the
+        whole goal, the fixture back on its approach rows as after a jump.
         Returns whether a transfer started; the stop rules are then put off
         until it is over.
         """
@@ -473,9 +475,18 @@ class ClosedLoop:
             pose = poses.search(goal, q_now, accept=lambda q: poses.line_keeps(q_now, q, goal, tip_m, cone))
         else:
             pose = poses.search(goal, q_now)
+        hold_tip = keep_tip
+        if pose is None and keep_tip and not self._orientation_captured:
+            # No line keeps the tip, and the pose was never captured (the tool never within its cone with the
+            # tip in the sphere): the tip goes round again, a transfer to a pose for the whole goal, as after
+            # a jump. Once the pose has been captured, nothing leaves it.
+            pose = poses.search(goal, q_now)
+            if pose is not None:
+                controller.problem.reset_capture()
+                hold_tip = False
         if pose is None:
             return False
-        controller.start_transfer(pose.q, hold_tip=keep_tip)
+        controller.start_transfer(pose.q, hold_tip=hold_tip)
         rules.defer(int(math.ceil((pose.transfer_s + TRANSFER_RAMP_S) * self.config.rate_hz)) + 1)
         logger.debug("recovery: transfer of %.2f s to a goal pose", pose.transfer_s)
         return True

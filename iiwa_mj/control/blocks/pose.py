@@ -309,13 +309,16 @@ class PoseStage:
         target = e * (gain * inv_f * ws)
         np.dot(target, Go, out=self._c_z)
         self._c_z *= -1.0
-        self._fill_limits(q_cmd, min(1.0, max(tip_error_m / POSTURE_FADE_M, norm / LIMIT_FADE_RAD)))
+        if not self.captured:  # once the pose is captured the arm comes to rest there: no self-motion
+            self._fill_limits(q_cmd, min(1.0, max(tip_error_m / POSTURE_FADE_M, norm / LIMIT_FADE_RAD)))
 
     def _fill_limits(self, q_cmd: np.ndarray, fade: float) -> None:
         """The joints' limit term: a joint past ``POSTURE_BAND`` of its half range is asked back at
         ``LIMIT_GAIN_PER_S``, its weight growing from 0 at the band to ``LIMIT_WEIGHT`` at the limit, its request
         fading near the goal (the posture term of :mod:`~iiwa_mj.control.blocks.stage2`, always on here): what
-        the redundancy left after the pose is spent on. Added to this tick's ``P2`` diagonal and ``c2``."""
+        the redundancy left after the pose is spent on, until the pose is captured (then a joint's slow way
+        back, 0.02 rad/s with the request faded, kept the arm from ever coming to rest). Added to this tick's
+        ``P2`` diagonal and ``c2``."""
         rho, x = self._rho, self._x_post
         np.subtract(q_cmd, self._mid, out=rho)
         np.multiply(rho, self._inv_half, out=rho)
