@@ -210,7 +210,9 @@ def test_the_live_viewer_draws_the_goal_frame_after_the_marker_and_before_the_tr
     for orientation, axes in ((POSE, [0, 1, 2]), (AXIS, [2]), (None, [])):
         live = _LiveView(None, sync_hz=60.0, select_goal=False, script=None, orientation=orientation)  # type: ignore[arg-type]
         scene = mujoco.MjvScene(arm.model, maxgeom=50)
-        loop = SimpleNamespace(controller=SimpleNamespace(goal=goal), true_tip=np.array([0.4, 0.0, 0.6]))
+        loop = SimpleNamespace(
+            controller=SimpleNamespace(goal=goal), true_tip=np.array([0.4, 0.0, 0.6]), orientation=orientation
+        )
         for _ in range(3):  # the first frame only notes where the tip is: two segments
             loop.true_tip = loop.true_tip + 0.01
             live._draw(scene, loop)  # type: ignore[arg-type]
@@ -259,3 +261,15 @@ def test_write_media_hands_the_orientation_to_its_renderer(
     write_media(tmp_path / "pose", short_record, arm, options=options, orientation=POSE)
     write_media(tmp_path / "position", short_record, arm, options=options)
     assert [made.orientation for made in spy.made] == [POSE, None]
+
+
+def test_the_live_viewer_draws_the_goal_frame_as_the_goal_turns(arm: ArmModel) -> None:
+    """A goal orientation that turned (the loop's, after Ctrl + left-drag) is drawn, not the one the run began with."""
+    goal = np.array([0.5, 0.1, 0.4])
+    live = _LiveView(None, sync_hz=60.0, select_goal=False, script=None, orientation=POSE)  # type: ignore[arg-type]
+    turned = OrientationGoal.pose((0.0, 0.7071068, 0.7071068, 0.0))
+    scene = mujoco.MjvScene(arm.model, maxgeom=50)
+    tip = np.array([0.4, 0.0, 0.6])
+    loop = SimpleNamespace(controller=SimpleNamespace(goal=goal), true_tip=tip, orientation=turned)
+    live._draw(scene, loop)  # type: ignore[arg-type]
+    _assert_frame(_frame_axes(scene, GOAL_FRAME_RADIUS_M), goal, turned.matrix, GOAL_FRAME_LENGTH_M)
