@@ -4,7 +4,7 @@ The position stays first (stage 1, with the 3 mm fixture); the orientation
 comes second, in strict priority below it (docs/pose-goals.md). Over
 ``x2 = (z, alpha, sigma / f)``:
 
-    min  1/2 |Go z - w_o / f|^2 + 1/2 z' D^2 z + 1/2 |alpha y1 + c_y|^2 + W/2 (sigma / f)^2
+    min  1/2 |Go z - w_o / f|^2 + 1/2 z' D^2 z + 1/2 |alpha y1 + c_y|^2 + limit term + W/2 (sigma / f)^2
     s.t. the joint box,   Jp S z / f - alpha y1 = 0,   alpha_min <= alpha <= 1,
          the cone (once captured):  u_k . (e' - M S z) / f - sigma / f <= b_k / f,
          the distance rows:         (C S / f) z >= min(l / f, (C S / f) z1)
@@ -24,15 +24,16 @@ orientation fixture, is the position fixture's inscribed polytope scaled to
 ``CONE_RADIUS_DEG``; it acts from the first tick the orientation is headed
 inside it with the tip inside the sphere (a cone captured while the tip was
 still far left OSQP at its iteration limit tick after tick, the long tip
-steps and the cone's slack together), its slack ``sigma`` giving only where the joint limits leave no
-other way. The distance rows are the tick's own, relaxed to where stage 1's
+steps and the cone's slack together), its slack ``sigma`` giving only where
+the joint limits leave no other way. The distance rows are the tick's own, relaxed to where stage 1's
 answer lies when stage 1 needed its slack: stage 2 never goes nearer a pair
 than stage 1 did.
 
 What redundancy the pose leaves (one degree of freedom on a 7-joint arm) is
-spent keeping the joints off their limits: the posture term of the axis
-stage, always on here (:meth:`PoseStage._fill_limits`), without which the
-last joint ran onto its limit with the goal's roll still to turn.
+spent keeping the joints off their limits until the pose is captured: the
+posture term of the axis stage, always on here at a hundredth of its weight
+(:meth:`PoseStage._fill_limits`), without which the last joint ran onto its
+limit with the goal's roll still to turn.
 
 Unlike the position-only stage 2 (:mod:`iiwa_mj.control.blocks.stage2`),
 this stage also runs after a tick whose stage 1 needed the full QP
@@ -56,7 +57,7 @@ from iiwa_mj.control.weights import ObjectiveWeights
 
 ORIENTATION_WEIGHT = 1.0
 """Weight [m^2/rad^2] of the orientation term: an error of 1 rad costs as much as 1 m of tip error. It trades
-only against the damping in stage 2 (the tip step is fixed there)."""
+against the damping, the limit term and the shortening of the tip step (alpha's cost)."""
 
 MAX_TOOL_RATE_RAD_S = 1.5
 """Cap on the tool's turning rate a step asks for [rad/s] (86 deg/s): ``g e`` is shortened to this times ``dt``,
