@@ -148,6 +148,7 @@ class Controller:
         self._transfer: np.ndarray | None = None
         self._transfer_tick = 0
         self._hold_tip = False
+        self._certified = False
         self._ramp_ticks = max(1.0, TRANSFER_RAMP_S / dt)
         self._step_max = self.problem.scale
         self.transfer_ticks = 0
@@ -319,7 +320,7 @@ class Controller:
         """Whether a transfer is under way (module docstring)."""
         return self._transfer is not None
 
-    def start_transfer(self, q_target: np.ndarray, hold_tip: bool = False) -> None:
+    def start_transfer(self, q_target: np.ndarray, hold_tip: bool = False, certified: bool = False) -> None:
         """Moves the command to ``q_target`` [rad] along a straight line in joint space, then hands back to the QP.
 
         ``hold_tip``: the line keeps the tip at the goal (a goal orientation's
@@ -330,6 +331,10 @@ class Controller:
         radian), the larger, so that a tip near the goal with the tool still to
         turn does not crawl, nor hand over with it unturned.
 
+        ``certified``: the line is certified clear of every watched pair
+        (:mod:`iiwa_mj.control.collision.line`): it is followed where a
+        distance row acts; otherwise the QP takes over there.
+
         Raises:
             InvalidInputError: If ``q_target`` is not n finite numbers inside the
                 joint limits (field 'q_target').
@@ -339,6 +344,7 @@ class Controller:
         self._transfer = q_target.copy()
         self._transfer_tick = 0
         self._hold_tip = bool(hold_tip)
+        self._certified = bool(certified)
 
     def _end_transfer(self) -> None:
         self._transfer = None
@@ -349,7 +355,7 @@ class Controller:
 
         Near a pair the collision rows keep apart the QP, and its rows, take over: the line ignores them.
         """
-        if self.problem.distance_count:
+        if self.problem.distance_count and not self._certified:
             return None
         target = self._transfer
         assert target is not None

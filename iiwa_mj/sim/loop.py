@@ -41,6 +41,7 @@ import numpy as np
 from iiwa_mj.arm.model import ArmModel, contiguous_slice
 from iiwa_mj.arm.sensor import Measurement, Sensor
 from iiwa_mj.control.collision.guard import DISTANCE_SLOTS, CollisionGuard
+from iiwa_mj.control.collision.line import LineCertifier
 from iiwa_mj.control.collision.separation import run_pairs
 from iiwa_mj.control.controller import TRANSFER_RAMP_S, Controller
 from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
@@ -61,6 +62,10 @@ logger = logging.getLogger(__name__)
 KEEP_CONE_SHARE = 0.5
 """A recovery once the orientation has been inside its cone takes only a pose whose straight joint line keeps it
 within this share of the cone's radius (the rest for the servos' lag)."""
+
+LINE_MARGIN_M = 5e-3
+"""A goal orientation's transfer line is certified clear by the safety distance plus this [m] (issue 23's
+probe's margin): then it is followed to its end where a distance row acts."""
 
 KEEP_TIP_M = 1e-3
 """A goal orientation's recovery after the tip was captured takes only a pose whose straight joint line keeps
@@ -171,6 +176,7 @@ class ClosedLoop:
         """The run's collision rows (:mod:`iiwa_mj.control.collision`), once it runs with collisions on."""
         self.end: LoopEnd | None = None
         self._poses: GoalPoses | None = None
+        self._certifier: LineCertifier | None = None
         self._rng = np.random.default_rng(config.seed)
         self._push_wrench = np.zeros(6)
         if config.push is not None:
@@ -444,6 +450,15 @@ class ClosedLoop:
         if self._recover(goal):
             rules.recoveries += 1
 
+    def _line_certifier(self) -> LineCertifier | None:
+        """The certifier of a goal orientation's transfer lines, with collisions on (made once); else None."""
+        if self.orientation is None or self.guard is None:
+            return None
+        if self._certifier is None:
+            pairs, _ = run_pairs(self.arm, self.config.safety_distance_m)
+            self._certifier = LineCertifier(self.arm, pairs)
+        return self._certifier
+
     def _recover(self, goal: np.ndarray, keep_tip: bool = False) -> bool:
         """Starts a transfer to a goal pose after a window without progress (:mod:`iiwa_mj.control.recovery`).
 
@@ -471,9 +486,24 @@ class ClosedLoop:
         # What has been captured stays captured along the line: the tip (keep_tip), the orientation in its cone.
         cone = math.radians(CONE_RADIUS_DEG) * KEEP_CONE_SHARE if self._orientation_captured else None
         tip_m = KEEP_TIP_M if keep_tip else None
-        if tip_m is not None or cone is not None:
-            pose = poses.search(goal, q_now, accept=lambda q: poses.line_keeps(q_now, q, goal, tip_m, cone))
+        certifier = self._line_certifier()
+        clearance = self.config.safety_distance_m + LINE_MARGIN_M
+        certified = False
+        if certifier is not None:  # a goal orientation's: a line certified clear, followed where rows act
+            pose = poses.search(
+                goal,
+                q_now,
+                accept=lambda q: (
+                    ((tip_m is None and cone is None) or poses.line_keeps(q_now, q, goal, tip_m, cone))
+                    and certifier.certify(q_now, q, clearance)
+                ),
+            )
+            certified = pose is not None
         else:
+            pose = None
+        if pose is None and (tip_m is not None or cone is not None):
+            pose = poses.search(goal, q_now, accept=lambda q: poses.line_keeps(q_now, q, goal, tip_m, cone))
+        elif pose is None:
             pose = poses.search(goal, q_now)
         hold_tip = keep_tip
         if pose is None and keep_tip and not self._orientation_captured:
@@ -486,7 +516,7 @@ class ClosedLoop:
                 hold_tip = False
         if pose is None:
             return False
-        controller.start_transfer(pose.q, hold_tip=hold_tip)
+        controller.start_transfer(pose.q, hold_tip=hold_tip, certified=certified)
         rules.defer(int(math.ceil((pose.transfer_s + TRANSFER_RAMP_S) * self.config.rate_hz)) + 1)
         logger.debug("recovery: transfer of %.2f s to a goal pose", pose.transfer_s)
         return True
