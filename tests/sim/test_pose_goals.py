@@ -227,3 +227,23 @@ def test_a_turn_of_another_kind_is_refused(arm: ArmModel) -> None:
     source.orientation = OrientationGoal.pose(DOWN_TURNED)
     with pytest.raises(InvalidInputError, match="goal_quat: none, with a goal source that carries an orientation"):
         ClosedLoop(plain, plain.arm_limits(arm), goal=source).run()
+
+
+def test_a_certified_transfer_is_followed_where_distance_rows_act() -> None:
+    """On the Panda-like arm the start's transfer passes near the arm's own links: cut where a distance row acts,
+    it left the tool 59 deg off ('blocked'); certified clear by d_s + 5 mm, it is followed to the pose."""
+    from iiwa_mj.arm.profile import load_profile
+    from tests.arms import ARMS_DIR
+
+    spec = load_profile(ARMS_DIR / "panda_like.toml")
+    config = RunConfig(
+        goal=(-0.10316997378810326, 0.29441202192473737, 1.165681049374932),
+        goal_quat=(0.5622926863536727, 0.03298984826254893, -0.6123538987797511, -0.5547623882654825),
+        arm=spec,
+        record_every=0,
+    )
+    s = simulate(config).summary
+    assert s.status == "converged" and s.recoveries >= 1
+    assert s.distance_active_ticks > 0  # rows acted while the line was followed
+    nearest = min(d for d in (s.min_distance_floor_m, s.min_distance_self_m) if d is not None)
+    assert nearest >= config.safety_distance_m - 1e-4
