@@ -316,6 +316,15 @@ class Controller:
         return self.apply(solver.check())
 
     @property
+    def certified_transfer(self) -> bool:
+        """Whether a transfer on a certified line is under way (followed where distance rows act)."""
+        return self._transfer is not None and self._certified
+
+    def drop_certificate(self) -> None:
+        """The transfer's line no longer counts as certified: the QP takes over at the next acting row."""
+        self._certified = False
+
+    @property
     def transferring(self) -> bool:
         """Whether a transfer is under way (module docstring)."""
         return self._transfer is not None

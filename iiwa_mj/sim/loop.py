@@ -65,7 +65,9 @@ within this share of the cone's radius (the rest for the servos' lag)."""
 
 LINE_MARGIN_M = 5e-3
 """A goal orientation's transfer line is certified clear by the safety distance plus this [m] (issue 23's
-probe's margin): then it is followed to its end where a distance row acts."""
+probe's margin): then it is followed to its end where a distance row acts, until a measured pair comes nearer
+than that (the arm sags below its commanded line under gravity: measured, 19 mm below the certificate near the
+floor), where the rows take over."""
 
 KEEP_TIP_M = 1e-3
 """A goal orientation's recovery after the tip was captured takes only a pose whose straight joint line keeps
@@ -177,6 +179,7 @@ class ClosedLoop:
         self.end: LoopEnd | None = None
         self._poses: GoalPoses | None = None
         self._certifier: LineCertifier | None = None
+        self._line_clearance_m = config.safety_distance_m + LINE_MARGIN_M
         self._rng = np.random.default_rng(config.seed)
         self._push_wrench = np.zeros(6)
         if config.push is not None:
@@ -371,6 +374,9 @@ class ClosedLoop:
                     goal, rules.recovery_keeps_tip
                 ):
                     rules.recoveries += 1
+            if guard is not None and controller.certified_transfer and guard.nearest_now_m < self._line_clearance_m:
+                # The arm left its certificate (the servos sag below the commanded line): the rows take over.
+                controller.drop_certificate()
             solution = step(meas)  # type: ignore[arg-type]
             if ctrl_adr is not None:
                 data.ctrl[ctrl_adr] = q_cmd
@@ -487,7 +493,7 @@ class ClosedLoop:
         cone = math.radians(CONE_RADIUS_DEG) * KEEP_CONE_SHARE if self._orientation_captured else None
         tip_m = KEEP_TIP_M if keep_tip else None
         certifier = self._line_certifier()
-        clearance = self.config.safety_distance_m + LINE_MARGIN_M
+        clearance = self._line_clearance_m
         certified = False
         if certifier is not None:  # a goal orientation's: a line certified clear, followed where rows act
             pose = poses.search(
