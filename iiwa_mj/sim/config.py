@@ -269,12 +269,17 @@ class RunConfig:
         if self.goal_axis is not None:
             self._set("goal_axis", check_axis(self.goal_axis, "goal_axis"))
         self._set("orientation_tolerance_deg", check_tolerance_deg(self.orientation_tolerance_deg))
-        if (self.goal_quat is not None or self.goal_axis is not None) and self.r != 0:
+        if self.has_orientation and self.r != 0:
             raise InvalidInputError(
                 "r",
                 f"{self.r!r} with a goal orientation; accepted: 0 (the orientation's stage 2 takes the axis "
                 "term's place: --goal-axis holds the tool axis where you want it)",
             )
+
+    @property
+    def has_orientation(self) -> bool:
+        """Whether the goal carries an orientation (``goal_quat`` or ``goal_axis``)."""
+        return self.goal_quat is not None or self.goal_axis is not None
 
     def orientation_goal(self) -> OrientationGoal | None:
         """The goal orientation (:class:`~iiwa_mj.control.orientation.OrientationGoal`), or None for a position goal."""
@@ -521,7 +526,7 @@ class RunConfig:
         out["arm"] = self.arm.to_dict()
         out["obstacles"] = [o.to_dict() for o in self.obstacles]
         out["trajectory"] = None if self.trajectory is None else self.trajectory.to_dict()
-        if self.goal_quat is None and self.goal_axis is None:  # a position goal's config reads as it always has
+        if not self.has_orientation:  # a position goal's config reads as it always has
             for key in ORIENTATION_FIELDS:
                 del out[key]
         return out

@@ -340,6 +340,7 @@ class ClosedLoop:
         q_cmd = controller.q_cmd
         observers, stop, moving, substeps = self.observers, self.stop, not goal_source.static, self.substeps
         pacer, end_status, orientation = self.pacer, "time_limit", self.orientation
+        measure_orientation = controller.problem.stage2.measure if orientation is not None else None  # type: ignore[union-attr]
         k = 0
         while k < self.max_ticks:  # a slowed trajectory's end moves the limit on (_goal_moved)
             if pacer is not None and not pacer.wait(k):
@@ -356,7 +357,8 @@ class ClosedLoop:
             error = self.error = _distance(true_tip, goal)
             physics.check(error, k)
             if orientation is not None:
-                self.orientation_error_deg = orientation.error_deg(meas.tip_matrix)  # type: ignore[union-attr]
+                # Through the pose stage: its build this tick takes the error from there, not afresh.
+                self.orientation_error_deg = measure_orientation(meas.tip_matrix)  # type: ignore[union-attr,misc]
                 if self.orientation_error_deg <= CONE_RADIUS_DEG and error <= self._capture_m:
                     self._orientation_captured = True  # the pose captured: sphere and cone
             if stop:

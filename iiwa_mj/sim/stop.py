@@ -209,7 +209,7 @@ class StopRules:
     ) -> None:
         self._arm, self._goal, self._guard = arm, goal, guard
         self._tolerance = config.tolerance_m
-        oriented = config.goal_quat is not None or config.goal_axis is not None
+        oriented = config.has_orientation
         self._orientation_tol_deg = config.orientation_tolerance_deg if oriented else math.inf
         self.orientation_stall: StallWatch | None = None
         """The orientation's stall rule (a goal orientation): the run's watch on the angle [rad], or None."""

@@ -146,6 +146,7 @@ class PoseStage:
         """Whether the cone holds the orientation (from the first tick it is headed inside the cone)."""
         self.error = np.zeros(3)
         """This tick's orientation error [rad], a world rotation vector (:mod:`iiwa_mj.control.orientation`)."""
+        self._error_fresh = False  # measure() ran since the last fill: its error is this tick's
         self._tip_radius = CAPTURE_RADIUS_M if faces is None else faces.radius
         self._init_P(n, damping_diag)
         self._init_A(n, k, slots)
@@ -157,6 +158,7 @@ class PoseStage:
         order = np.lexsort((rows, cols))
         rows, cols = rows[order], cols[order]
         self._triu_flat = rows * n + cols
+        self._diag = np.flatnonzero(rows == cols)  # where the z diagonal sits in P2's data
         counts = np.bincount(cols, minlength=n).tolist() + [1, 1]
         self.P = CscPattern(
             np.concatenate([rows, [n, n + 1]]).astype(np.int32),
@@ -229,9 +231,6 @@ class PoseStage:
         self._x_post = np.zeros(n)
         self._w_post = np.zeros(n)
         self._request = np.zeros(n)
-        rows, cols = np.triu_indices(n)
-        order = np.lexsort((rows, cols))
-        self._diag = np.flatnonzero(rows[order] == cols[order])  # where the z diagonal sits in P2's data
 
     def _init_scratch(self, n: int, k: int) -> None:
         self._M = np.zeros((3, n))
@@ -261,18 +260,17 @@ class PoseStage:
             q_cmd: The command now [rad], (n,) (for the limit term).
             tip_error_m: The tip's distance to the goal [m]: the cone captures only a tip inside the sphere.
         """
-        R = tip_matrix.reshape(3, 3)
+        if not self._error_fresh:
+            self.measure(tip_matrix)
+        self._error_fresh = False
+        e = self.error
         M = self._M
         if self._full:
-            e = rotation_log(self._goal_matrix @ R.T)
             M[:] = jac_rot
         else:
             a = self._a
-            a[:] = R[:, 2]
-            e = axis_error(a, self._goal_axis)
             # (I - a a') Jr: the turn about the axis itself is free.
             np.subtract(jac_rot, np.outer(a, a @ jac_rot), out=M)
-        self.error[:] = e
         # The rotation asked for this tick: g e, at most the tool rate cap.
         ex, ey, ez = e.tolist()
         norm = _sqrt(ex * ex + ey * ey + ez * ez)
@@ -404,7 +402,16 @@ class PoseStage:
         view.setflags(write=False)
         return view
 
-    @property
-    def error_rad(self) -> float:
-        """This tick's orientation error's angle [rad]."""
-        return float(np.linalg.norm(self.error))
+    def measure(self, tip_matrix: np.ndarray) -> float:
+        """This tick's orientation error of the tip frame ``tip_matrix`` (row-major (9,) or (3, 3)) into
+        :attr:`error`, and its angle [deg]: the loop's stop rules read the angle, and the tick's
+        :meth:`fill_orientation` takes the error from here rather than work it out again."""
+        R = tip_matrix.reshape(3, 3)
+        if self._full:
+            self.error[:] = rotation_log(self._goal_matrix @ R.T)
+        else:
+            a = self._a
+            a[:] = R[:, 2]
+            self.error[:] = axis_error(a, self._goal_axis)
+        self._error_fresh = True
+        return math.degrees(float(np.linalg.norm(self.error)))
