@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from iiwa_mj.control.solution import AnswerFault
 from iiwa_mj.errors import InvalidInputError
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.goals import GoalSource, TrajectoryGoal
-from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.loop import ClosedLoop, Observer
 from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.record import RunRecord, RunSummary
 from iiwa_mj.sim.recorder import Recorder
@@ -101,6 +102,7 @@ def simulate(
     *,
     goal: GoalSource | None = None,
     solver_fault: AnswerFault | None = None,
+    observers: Sequence[Observer] = (),
 ) -> RunResult:
     """Runs the closed loop until the tip is at the goal and at rest, it stalls, or the time limit.
 
@@ -132,6 +134,8 @@ def simulate(
         goal: A goal source read every tick; a fixed ``config.goal`` if None.
         solver_fault: For fault-injection tests: a replacement of OSQP's raw
             answer each tick (:data:`iiwa_mj.control.solution.AnswerFault`).
+        observers: Told of every tick after the run's recorder (:class:`~iiwa_mj.sim.loop.Observer`: an audit, a
+            study's own figures).
 
     Returns:
         The run's config, record and summary.
@@ -175,7 +179,7 @@ def simulate(
         radius_m=config.fixture_radius,
         orientation=loop.orientation is not None,
     )
-    loop.observers = (recorder,)
+    loop.observers = (recorder, *observers)
     end = loop.run()
     meas = loop.meas
     assert meas is not None and loop.q_cmd0 is not None  # set by run()
