@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -41,6 +42,21 @@ in proportion ..."""
 
 TRANSFER_MIN_SHARE = 0.02
 """... down to this share of its speed, so that the servos' lag carries the tip no more than a few mm."""
+
+GUARD_WAIT_S = TRANSFER_RAMP_S
+"""How long [s] a guarded transfer lets the QP take the ticks where a row asks a pair headed inside ``d_s`` to
+open and no share of the step does (the arm still moving in as the line starts, the QP having brought it near
+``d_s``): the QP opens the pair, pulling the command back, and the transfer goes on from there; the lag dies out
+in about three servo lags. Rows that still ask it after the wait hand the transfer to the QP."""
+
+CRAWL_SHARE = 0.01
+"""A guarded transfer whose rows have kept its step below this share of full speed for ``GUARD_WAIT_S`` hands
+over to the QP: the arm has come off its certified line toward a pair (measured: it crawled toward d_s for
+the rest of a run), and the stop rules, resumed, judge what the QP makes of it."""
+
+CORNER_MIN_SHARE = 0.1
+"""The least share of full speed a path's transfer passes a corner at (a turn of 90 degrees or more): the
+servos' lag (0.1 s on the iiwa) cuts a corner by about ``tau v``, and the certificate's margin is 5 mm."""
 
 TRANSFER_HANDOVER_M = CAPTURE_RADIUS_M
 """A transfer whose tip comes this close to the goal [m] (the 3 mm sphere) hands over to the QP at
@@ -146,10 +162,21 @@ class Controller:
         self.build(first)
         self.solver = IncrementSolver(self.problem, solver_settings, solver_fault, secondary_fault)
         self._transfer: np.ndarray | None = None
+        self._waypoints: list[np.ndarray] = []  # a path's corners still ahead of the segment under way, in order
+        self._corner_speeds: list[float] = [0.0]  # the speed share at each segment's end (the last: 0)
         self._transfer_tick = 0
         self._hold_tip = False
         self._certified = False
+        self._guarded = False
+        self._departing = False
+        self.guarded_holds = 0
+        """Ticks at which a guarded transfer's rows asked more than a shorter step gives (a pair headed inside
+        d_s): the QP took the tick (``GUARD_WAIT_S`` of them in a row at most, then the rest of the transfer)."""
         self._ramp_ticks = max(1.0, TRANSFER_RAMP_S / dt)
+        self._hold_ticks = int(round(GUARD_WAIT_S / dt))
+        self._held = 0
+        self._crawl = 0
+        self._qp_tick = False
         self._step_max = self.problem.scale
         self.transfer_ticks = 0
         """Ticks commanded by a transfer so far."""
@@ -290,8 +317,12 @@ class Controller:
             turn = 0.0  # a goal orientation's transfer judges the pose: its angle counts too, in metres
             if self.orientation is not None and not self._hold_tip:
                 turn = POSE_ORIENTATION_SCALE_M * math.radians(self.orientation.error_deg(meas.tip_matrix))
-            if self._hold_tip:
-                solution = self._transfer_step(TRANSFER_SLOW_M)  # the tip stays: full speed, to the end
+            if self._departing and error > TRANSFER_SLOW_M:
+                self._departing = False  # the tip has left the goal: handed over and slowed as any transfer
+            if self._hold_tip or self._waypoints or self._departing:
+                # The tip stays, or a corner of a path comes first, or the tip has yet to leave the goal: full
+                # speed, to the segment's end.
+                solution = self._transfer_step(TRANSFER_SLOW_M)
                 if solution is not None:
                     stamps = self.stamps
                     stamps[3] = stamps[4] = stamps[5] = _clock()
@@ -304,7 +335,11 @@ class Controller:
                     stamps = self.stamps  # no build, no QP: those phases take no time this tick
                     stamps[3] = stamps[4] = stamps[5] = _clock()
                     return solution
-            self._end_transfer()  # inside the fixture's sphere, or at a distance row: the QP takes over now
+            if self._qp_tick:  # a guarded transfer's row asks the pair to open: this tick the QP's, then on
+                self._qp_tick = False
+                self.problem.forget_box()  # the command moved without builds
+            else:
+                self._end_transfer()  # inside the fixture's sphere, or at a distance row: the QP takes over now
         stamps = self.stamps
         stamps[3] = _clock()
         self.build(meas)
@@ -329,12 +364,22 @@ class Controller:
         """Whether a transfer is under way (module docstring)."""
         return self._transfer is not None
 
-    def start_transfer(self, q_target: np.ndarray, hold_tip: bool = False, certified: bool = False) -> None:
+    def start_transfer(
+        self,
+        q_target: np.ndarray,
+        hold_tip: bool = False,
+        certified: bool = False,
+        *,
+        waypoints: Sequence[np.ndarray] = (),
+        guarded: bool = False,
+        depart: bool = False,
+    ) -> None:
         """Moves the command to ``q_target`` [rad] along a straight line in joint space, then hands back to the QP.
 
         ``hold_tip``: the line keeps the tip at the goal (a goal orientation's
-        recovery, checked by its caller): it runs to its end at full speed,
-        not handed over or slowed near the goal. Otherwise, with a goal
+        recovery, checked by its caller), or starts there (the last
+        millimetre's, :mod:`iiwa_mj.sim.loop`): it runs to its end at full
+        speed, not handed over or slowed near the goal. Otherwise, with a goal
         orientation, the transfer is handed over and slowed by the pose: the
         tip's distance or the orientation's angle (``POSE_ORIENTATION_SCALE_M`` a
         radian), the larger, so that a tip near the goal with the tool still to
@@ -344,19 +389,73 @@ class Controller:
         (:mod:`iiwa_mj.control.collision.line`): it is followed where a
         distance row acts; otherwise the QP takes over there.
 
+        ``waypoints``: a path's corners before ``q_target`` (a plan,
+        :mod:`iiwa_mj.control.planner`): the command runs the straight line to
+        each in turn, through each corner at a share of full speed that falls
+        with the turn there (``max(CORNER_MIN_SHARE, cos(turn))``, the turn
+        measured between the segments in steps of each joint; braked for on
+        the same ramp as a stop), so that no tick's increment leaves the path:
+        a tick that reaches a corner goes on along the next segment with what
+        is left of its step. The last segment is slowed and handed over near
+        the goal as a single line is.
+
+        ``guarded``: on a certified path the distance rows stay on (the
+        global/local split): where a row acts, the step along the line is
+        shortened to the largest share of itself that every acting row allows
+        (:meth:`~iiwa_mj.control.blocks.distance.DistanceSlots.share`), and
+        the speed ramps up again from there; the path is never left. Only a
+        row that no share allows (a pair headed inside ``d_s``) gives the QP
+        the tick (it opens the pair), and the transfer goes on from where that
+        leaves the command; ``GUARD_WAIT_S`` of such ticks in a row hand the
+        rest of the transfer to the QP.
+
+        ``depart``: the transfer starts with the tip at the goal (the last
+        millimetre's, :mod:`iiwa_mj.sim.loop`): it is not handed over or
+        slowed near the goal until the tip has first gone ``TRANSFER_SLOW_M``
+        from it; a transfer that never does runs to its end at full speed.
+
         Raises:
-            InvalidInputError: If ``q_target`` is not n finite numbers inside the
-                joint limits (field 'q_target').
+            InvalidInputError: If ``q_target`` or a waypoint is not n finite numbers inside the
+                joint limits (field 'q_target', 'waypoints').
         """
-        q_target = finite_vector(q_target, "q_target", len(self._q_cmd), "rad")
+        n = len(self._q_cmd)
+        q_target = finite_vector(q_target, "q_target", n, "rad")
         within_limits(q_target, self._q_lower, self._q_upper, "q_target")
-        self._transfer = q_target.copy()
+        corners = [finite_vector(w, "waypoints", n, "rad") for w in waypoints]
+        for corner in corners:
+            within_limits(corner, self._q_lower, self._q_upper, "waypoints")
+        corners.append(q_target.copy())
+        self._corner_speeds = self._corner_speed_limits(corners)
+        self._transfer = corners.pop(0)
+        self._waypoints = corners
         self._transfer_tick = 0
         self._hold_tip = bool(hold_tip)
         self._certified = bool(certified)
+        self._guarded = bool(guarded) and self._certified
+        self._departing = bool(depart)
+        self._held = 0
+        self._crawl = 0
+        self._qp_tick = False
+
+    def _corner_speed_limits(self, corners: list[np.ndarray]) -> list[float]:
+        """The speed share (of full speed) a path may pass each of ``corners`` at: 0 at its end; at a corner,
+        ``max(CORNER_MIN_SHARE, cos(turn))``, lowered where the segment after it is too short to brake in
+        (``v_i <= sqrt(v_{i+1}^2 + 2 L_{i+1} / ramp)``, ``L`` in ticks at full speed)."""
+        points = [self._q_cmd.copy(), *corners]
+        steps = [(b - a) / self._step_max for a, b in zip(points[:-1], points[1:], strict=True)]
+        lengths = [float(np.max(np.abs(d))) for d in steps]
+        speeds = [0.0] * len(corners)
+        for i in range(len(corners) - 2, -1, -1):
+            a, b = steps[i], steps[i + 1]
+            norms = float(np.linalg.norm(a) * np.linalg.norm(b))
+            cosine = float(a @ b) / norms if norms > 0.0 else 1.0
+            turn = max(CORNER_MIN_SHARE, min(1.0, cosine))
+            speeds[i] = min(turn, math.sqrt(speeds[i + 1] ** 2 + 2.0 * lengths[i + 1] / self._ramp_ticks))
+        return speeds
 
     def _end_transfer(self) -> None:
         self._transfer = None
+        self._waypoints = []
         self.problem.forget_box()  # the command moved without builds
 
     def _transfer_step(self, error_m: float) -> Solution | None:
@@ -364,21 +463,61 @@ class Controller:
 
         Near a pair the collision rows keep apart the QP, and its rows, take over: the line ignores them.
         """
-        if self.problem.distance_count and not self._certified:
+        acting = self.problem.distance_count
+        if acting and not self._certified:
             return None
         target = self._transfer
         assert target is not None
         q_cmd = self._q_cmd
         dq = target - q_cmd
-        ratio = float(np.max(np.abs(dq) / self._step_max))  # ticks left at full speed
+        ratio = float(np.max(np.abs(dq) / self._step_max))  # ticks left to the corner at full speed
         self._transfer_tick += 1
         ramp = self._ramp_ticks
-        speed = min(1.0, self._transfer_tick / ramp, math.sqrt(2.0 * ratio / ramp))
-        speed *= max(TRANSFER_MIN_SHARE, min(1.0, error_m / TRANSFER_SLOW_M))
-        if ratio > speed:
+        through = self._corner_speeds[-len(self._waypoints) - 1]  # the speed share at the segment's end
+        speed = min(1.0, self._transfer_tick / ramp, math.sqrt(through * through + 2.0 * ratio / ramp))
+        slow = max(TRANSFER_MIN_SHARE, min(1.0, error_m / TRANSFER_SLOW_M))
+        # A guarded transfer ends where the servos hold the arm on the goal pose: its ramp down and the slowing
+        # near the goal are for one stop, the slower of the two; any other's line may pass the goal: both.
+        speed = min(speed, slow) if self._guarded else speed * slow
+        arrives = ratio <= speed
+        binding = acting and self._guarded
+        crawling = False
+        if not arrives:
             dq *= speed / ratio  # every joint arrives together; the fastest moves speed steps
-        else:
-            self._end_transfer()  # there: the next tick builds the QP afresh
+        elif self._waypoints and not binding:  # through the corner: the rest of the step along the next segment
+            left = speed - ratio
+            corner = self._waypoints[0]
+            beyond = corner - target
+            span = float(np.max(np.abs(beyond) / self._step_max))
+            if span > left:
+                dq += beyond * (left / span)
+                self._transfer = self._waypoints.pop(0)
+                self._transfer_tick = min(self._transfer_tick, through * ramp)
+                arrives = False
+        if binding:
+            share = self.problem.distance.share(dq * self.problem.scaling.inv_scale)
+            if share < 0.0:  # a pair headed inside d_s that no share of the step opens: the QP's tick, then on
+                self.guarded_holds += 1
+                self._held += 1
+                self._transfer_tick = 0
+                self._qp_tick = self._held <= self._hold_ticks  # past the wait: the QP takes the rest over
+                return None
+            if share < 1.0:
+                dq *= share
+                arrives = False
+                crawling = share * speed < CRAWL_SHARE
+                # The ramp goes on from the speed the rows allowed, not from where it was.
+                self._transfer_tick = min(self._transfer_tick, max(0.0, share * min(speed, ratio)) * ramp)
+        self._held = 0
+        self._crawl = self._crawl + 1 if crawling else 0
+        if self._crawl > self._hold_ticks:  # held on its line by the rows: the QP's from here
+            return None
+        if arrives:
+            if self._waypoints:  # at a corner: on along the next segment
+                self._transfer = self._waypoints.pop(0)
+                self._transfer_tick = min(self._transfer_tick, through * ramp)
+            else:
+                self._end_transfer()  # there: the next tick builds the QP afresh
         q_cmd += dq
         _clip(q_cmd, self._q_lower, self._q_upper, out=q_cmd)
         self.transfer_ticks += 1

@@ -102,6 +102,31 @@ class DistanceSlots:
                     break
         return worst
 
+    def share(self, z: np.ndarray) -> float:
+        """The largest ``t`` in [0, 1] for which the step ``t z`` (scaled, (n,)) keeps every row set this tick.
+
+        A row ``v t >= b`` (``v = c . z``) with ``b <= 0`` (a pair outside ``d_s``) bounds ``t`` from above
+        where the step closes the pair, ``t <= b / v``; one with ``b > 0`` (a pair inside ``d_s``, to be opened)
+        needs ``t >= b / v`` from a step that opens it. Returns -1 where no ``t`` in [0, 1] keeps them all (a
+        pair inside that the step does not open, or opens too little); 1 with no rows set.
+        """
+        count = self.count
+        if count == 0:
+            return 1.0
+        low, high = 0.0, 1.0
+        values = self._rows_views[count].dot(z, out=self._value_views[count]).tolist()
+        for bound, value in zip(self._bound, values, strict=False):  # the first count bounds
+            if value >= bound and bound <= 0.0:
+                continue  # kept by every t in [0, 1]
+            if value == 0.0 or value != value:
+                return -1.0  # b > 0 and the step does not open the pair, or not a number
+            t = bound / value
+            if value > 0.0:
+                low = max(low, t)
+            else:
+                high = min(high, t)
+        return high if low <= high else -1.0
+
     def sync(self) -> None:
         """Writes the rows set since the last sync into ``A`` and ``l`` (for the full QP)."""
         if not self._stale:
