@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from iiwa_mj.control.solution import Solution
-from iiwa_mj.sim.record import RunRecord, SummaryAccumulator
+from iiwa_mj.sim.record import RunRecord
+from iiwa_mj.sim.summary import SummaryAccumulator
 
 if TYPE_CHECKING:
     from iiwa_mj.sim.loop import ClosedLoop
@@ -115,10 +116,12 @@ class Recorder:
         self._i = 0  # next row of the block
         self._block_start = 0  # tick index of the block's first row
         self._kept: dict[str, list[np.ndarray]] = {name: [] for name in self._names}
+        self._restarts: list[int] = []  # the loop's capture restarts (ticks), once it starts
         self.summary = SummaryAccumulator(step_max, q_lower, q_upper, track_from_s, radius_m)
 
-    def start(self, loop: object) -> None:
-        """Nothing to do before the first tick (the loop's observer protocol)."""
+    def start(self, loop: ClosedLoop) -> None:
+        """Keeps the loop's list of capture restarts (the loop's observer protocol): read at each fold."""
+        self._restarts = loop.capture_restarts
 
     def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
         """Writes tick ``k``'s row: the measurement it read and what it commanded."""
@@ -201,7 +204,7 @@ class Recorder:
     def _flush(self, m: int) -> None:
         """Folds the block's first ``m`` rows into the summary and keeps the policy's rows of them."""
         rows = self.rows
-        self.summary.fold(*(rows[name][:m] for name in _SUMMARY_ROWS))
+        self.summary.fold(*(rows[name][:m] for name in _SUMMARY_ROWS), restarts=self._block_restarts(m))
         if self._orientation is not None:
             self.summary.fold_orientation(self._orientation[:m], rows["error"][:m], self._turned[:m])
         if self.every > 1:
@@ -209,6 +212,11 @@ class Recorder:
             for name in self._names:
                 self._kept[name].append(rows[name][first : m : self.every].copy())
         self._block_start += m
+
+    def _block_restarts(self, m: int) -> list[int]:
+        """The capture restarts among the block's first ``m`` rows, as row indices of the block."""
+        start = self._block_start
+        return [k - start for k in self._restarts if start <= k < start + m]
 
     def record(self, **state: object) -> RunRecord | None:
         """The rows kept, with the state after the last tick (``RunRecord``'s other fields); None when none are.
@@ -218,7 +226,7 @@ class Recorder:
         m = self._i
         if self.every == 1:
             rows = {name: self.rows[name][:m].copy() for name in self._names}
-            self.summary.fold(*(rows[name] for name in _SUMMARY_ROWS))
+            self.summary.fold(*(rows[name] for name in _SUMMARY_ROWS), restarts=self._block_restarts(m))
             if ORIENTATION_ROW in rows:
                 self.summary.fold_orientation(rows[ORIENTATION_ROW], rows["error"], self._turned[:m])
             self._i = 0
