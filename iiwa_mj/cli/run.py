@@ -211,6 +211,11 @@ def _print_summary(summary: RunSummary, orientation: OrientationGoal | None, tol
         rows.append(
             ("distance rows", f"acted {summary.distance_active_ticks} ticks, gave way {summary.distance_relaxed_ticks}")
         )
+        if summary.start_clearance_m is not None:
+            rows.append(
+                ("start clearance", f"{fmt_mm(summary.start_clearance_m, 1)} mm (the nearest pair at the start)")
+            )
+    rows.append(("recoveries", _recoveries_text(summary)))
     if summary.best_error_m < summary.final_error_m:
         rows.insert(4, ("best error", f"{fmt_mm(summary.best_error_m)} mm"))
     rows.extend(_tracking_rows(summary))
@@ -218,6 +223,20 @@ def _print_summary(summary: RunSummary, orientation: OrientationGoal | None, tol
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
+
+
+def _recoveries_text(summary: RunSummary) -> str:
+    """The recoveries, and a position goal's checked transfers and plans where it made any."""
+    text = str(summary.recoveries)
+    if summary.lines or summary.plans:
+        text += f" ({summary.lines} on a certified line, {summary.plans} planned"
+        if summary.plans:
+            text += (
+                f": {1e3 * summary.plan_time_total_s:.1f} ms planning, longest {1e3 * summary.plan_time_max_s:.1f} ms,"
+                f" paths {summary.path_length_rad:.2f} rad"
+            )
+        text += ")"
+    return text
 
 
 ORIENTATION_ROWS = (

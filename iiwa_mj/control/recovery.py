@@ -65,6 +65,10 @@ ROLLOUT_MAX_STEP_RAD = 0.05
 LINE_CHECK_RAD = 0.01
 """Largest joint step [rad] between the points at which :meth:`GoalPoses.line_keeps_tip` checks the tip."""
 
+RELIEF_DAMPING_M2 = 1e-6
+"""Damping [m^2] of :meth:`GoalPoses.reaches_nearby`'s steps: light, to close in on a singularity (the
+search's 1e-3 stops a millimetre short where the smallest singular value is 0.01 m/rad)."""
+
 RANDOM_SEEDS = 8
 """Random seed poses tried after the structured ones."""
 
@@ -279,10 +283,20 @@ class GoalPoses:
         inside ``POSE_RANGE_SHARE`` of its range, leave the arm clear of the
         floor, and pass ``accept`` if given.
         """
+        found = self.candidates(goal, q_now, accept)
+        best = found[0] if found else None
+        logger.debug("goal pose search: %s", "none found" if best is None else f"{best.transfer_s:.2f} s away")
+        return best
+
+    def candidates(
+        self, goal: np.ndarray, q_now: np.ndarray, accept: Callable[[np.ndarray], bool] | None = None
+    ) -> list[GoalPose]:
+        """Every pose :meth:`search` would take, one a seed that found one, soonest reached first (a stable
+        sort: of two as soon, the earlier seed's first)."""
         self.searches += 1
         goal = np.asarray(goal, dtype=float)
         q_now = np.asarray(q_now, dtype=float)
-        best: GoalPose | None = None
+        found: list[GoalPose] = []
         seeds = self.seeds(q_now)
         for q0 in seeds:
             q, error = self._descend(q0, goal)
@@ -291,20 +305,43 @@ class GoalPoses:
             if accept is not None and not accept(q):
                 continue
             transfer_s = float(np.max(np.abs(q - q_now) / self._arm.qdot_max))
-            if best is None or transfer_s < best.transfer_s:
-                best = GoalPose(q, error, transfer_s, len(seeds))
-        logger.debug("goal pose search: %s", "none found" if best is None else f"{best.transfer_s:.2f} s away")
-        return best
+            found.append(GoalPose(q, error, transfer_s, len(seeds)))
+        found.sort(key=lambda pose: pose.transfer_s)
+        return found
+
+    def reaches_nearby(self, target: np.ndarray, q_now: np.ndarray, tolerance_m: float) -> bool:
+        """Whether the tip reaches ``target`` [m] from ``q_now`` [rad] inside the joint limits themselves (not
+        ``POSE_RANGE_SHARE`` of them): projected least squares, lightly damped (``RELIEF_DAMPING_M2``) so as to
+        close in on a singularity, to within ``tolerance_m`` [m]. False: the pose's own branch does not reach
+        it (a goal just outside what the arm reaches with a joint on its limit, the others singular)."""
+        arm, data = self._arm, self._data
+        lower, upper = arm.q_lower, arm.q_upper
+        q = np.clip(np.asarray(q_now, dtype=float), lower, upper)
+        target = np.asarray(target, dtype=float)
+        for _ in range(POSE_ITERATIONS):
+            e = target - self.tip(q)
+            if float(np.linalg.norm(e)) <= tolerance_m:
+                return True
+            mujoco.mj_jacSite(self._model, data, self._jacp, None, arm.tip_site_id)
+            q = _projected_step(self._jacp[:, arm.dof_adr].copy(), e, q, lower, upper, RELIEF_DAMPING_M2)
+        return bool(np.linalg.norm(target - self.tip(q)) <= tolerance_m)
 
 
-def _projected_step(jac: np.ndarray, e: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def _projected_step(
+    jac: np.ndarray,
+    e: np.ndarray,
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    damping: float = POSE_DAMPING,
+) -> np.ndarray:
     """One damped least-squares step of the error ``e`` through ``jac`` (overwritten) from ``q``, in the box.
 
     Joints on a bound that the step pushes outward are frozen (a projected step); the step is shortened to
     ``POSE_MAX_STEP_RAD`` in its largest joint.
     """
     for _pass in range(2):
-        step = jac.T @ np.linalg.solve(jac @ jac.T + POSE_DAMPING * np.eye(len(e)), e)
+        step = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(len(e)), e)
         blocked = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
         if not blocked.any():
             break

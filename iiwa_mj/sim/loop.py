@@ -42,6 +42,7 @@ from iiwa_mj.arm.model import ArmModel, contiguous_slice
 from iiwa_mj.arm.sensor import Measurement, Sensor
 from iiwa_mj.control.collision.guard import DISTANCE_SLOTS, CollisionGuard
 from iiwa_mj.control.collision.line import LineCertifier
+from iiwa_mj.control.collision.pairs import CollisionPair
 from iiwa_mj.control.collision.separation import run_pairs
 from iiwa_mj.control.controller import TRANSFER_RAMP_S, Controller
 from iiwa_mj.control.orientation import CONE_RADIUS_DEG, OrientationGoal
@@ -55,6 +56,7 @@ from iiwa_mj.sim.phases import STAMPS
 from iiwa_mj.sim.physics import PhysicsWatch, capture_mujoco_warnings, holding_command, physics_rate_for
 from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.stop import StopRules, distance_beyond_reach, joints_on_limits
+from iiwa_mj.sim.transfers import LINE_MARGIN_M, NO_PATH, CheckedRecovery
 from iiwa_mj.validation import within_limits
 
 logger = logging.getLogger(__name__)
@@ -63,15 +65,13 @@ KEEP_CONE_SHARE = 0.5
 """A recovery once the orientation has been inside its cone takes only a pose whose straight joint line keeps it
 within this share of the cone's radius (the rest for the servos' lag)."""
 
-LINE_MARGIN_M = 5e-3
-"""A goal orientation's transfer line is certified clear by the safety distance plus this [m] (issue 23's
-probe's margin): then it is followed to its end where a distance row acts, until a measured pair comes nearer
-than that (the arm sags below its commanded line under gravity: measured, 19 mm below the certificate near the
-floor), where the rows take over."""
 
 KEEP_TIP_M = 1e-3
 """A goal orientation's recovery after the tip was captured takes only a pose whose straight joint line keeps
 the tip within this distance of the goal [m]: a third of the fixture's radius, the rest for the servos' lag."""
+
+START_DISTMAX_M = 1.0
+"""How far the start's pairs are measured [m] (``start_clearance_m``; a start with none nearer reads this)."""
 
 STOPPED = "stopped"
 """How a run ends that was halted from outside (its pacer's ``halt``: a closed viewer, EOF, SIGINT)."""
@@ -98,7 +98,8 @@ class LoopEnd:
 
     Attributes:
         status: 'converged', 'unreachable', 'joint_limits', 'local_minimum'
-            (:mod:`iiwa_mj.sim.stop`), 'time_limit', or 'stopped' (halted from outside).
+            (:mod:`iiwa_mj.sim.stop`), 'no_path' (:mod:`iiwa_mj.sim.transfers`), 'time_limit', or 'stopped'
+            (halted from outside).
         ticks: Control ticks run.
         recoveries: Recoveries started (transfers to a goal pose).
         limited_joints: The joints commanded on a limit at the end.
@@ -198,6 +199,15 @@ class ClosedLoop:
         self.orientation_jumped = False
         """Whether the goal orientation jumped (turned past the cone's radius) this tick: the capture restarts."""
         self._capture_m = config.fixture_radius
+        self.checked: CheckedRecovery | None = None
+        """A position goal's checked recovery with collisions on (:mod:`iiwa_mj.sim.transfers`), once it runs."""
+        self.start_clearance_m: float | None = None
+        """The nearest pair at the start [m] (``d_i`` where none is nearer); None with collisions off."""
+        self.capture_restarts: list[int] = []
+        """Ticks at which a last-millimetre recovery sent the fixture back to its approach rows: the capture
+        figures start afresh there (:class:`~iiwa_mj.sim.recorder.Recorder`)."""
+        self._no_path = False  # a checked recovery found poses but no path: the run ends NO_PATH
+        self._awaiting_transfer = False  # a checked transfer runs: the stop rules resume when it ends
 
     # --- set-up -----------------------------------------------------------------------------------
 
@@ -256,14 +266,34 @@ class ClosedLoop:
                 separated=separated,
             )
             self.guard.update(data, meas.qdot)
+            self._check_the_start(pairs)
         goal = controller.goal  # the controller's copy: moved in place with the source
         self.rules = StopRules(
             arm, config, goal, _distance(self.true_tip, goal), self.guard, math.radians(self.orientation_error_deg)
         )
+        if self.checked is not None or (self.orientation is None and not config.collisions):
+            self.rules.last_millimetre = self._relieve
         self.rules.following = not self.goal.settled
         if isinstance(self.goal, TrajectoryGoal):
             self.scaler = TimeScaler(arm.qdot_max, self.dt, arm.servo_lag_s, config.max_tip_speed)
         controller.stamps = self.stamps  # the controller stamps its build and solve there
+
+    def _check_the_start(self, pairs: tuple[CollisionPair, ...]) -> None:
+        """The start's clearance (a warning inside ``d_s``) and, for a position goal, the checked recovery."""
+        config, model, data = self.config, self.model, self.data
+        self.start_clearance_m = min(
+            (mujoco.mj_geomDistance(model, data, p.geom1, p.geom2, START_DISTMAX_M, None) for p in pairs),
+            default=START_DISTMAX_M,
+        )
+        if self.start_clearance_m < config.safety_distance_m:
+            logger.warning(
+                "the start is inside the safety distance: its nearest pair is %.2f mm apart (d_s %.1f mm); the "
+                "collision rows move it out first and never let it closer",
+                1e3 * self.start_clearance_m,
+                1e3 * config.safety_distance_m,
+            )
+        if self.orientation is None:
+            self.checked = CheckedRecovery(self.arm, pairs, config.safety_distance_m, config.seed)
 
     # --- a tick's parts ---------------------------------------------------------------------------
 
@@ -376,8 +406,19 @@ class ClosedLoop:
                     goal, rules.recovery_keeps_tip
                 ):
                     rules.recoveries += 1
-            if guard is not None and controller.certified_transfer and guard.nearest_now_m < self._line_clearance_m:
-                # The arm left its certificate (the servos sag below the commanded line): the rows take over.
+                if self._no_path:
+                    return NO_PATH, k
+                if self._awaiting_transfer and not controller.transferring:
+                    self._awaiting_transfer = False
+                    rules.resume(k)
+            if (
+                orientation is not None
+                and guard is not None
+                and controller.certified_transfer
+                and guard.nearest_now_m < self._line_clearance_m
+            ):
+                # A goal orientation's transfer left its certificate (the servos sag below the commanded line):
+                # the rows take over. A position goal's guarded transfer keeps its rows on all along.
                 controller.drop_certificate()
             solution = step(meas)  # type: ignore[arg-type]
             if ctrl_adr is not None:
@@ -487,6 +528,8 @@ class ClosedLoop:
             return False
         if controller.problem.captured and not keep_tip:
             return False
+        if self.checked is not None:
+            return self._recover_checked(goal)
         if self._poses is None:
             self._poses = GoalPoses(self.arm, orientation=self.orientation)
         poses = self._poses
@@ -527,6 +570,83 @@ class ClosedLoop:
         controller.start_transfer(pose.q, hold_tip=hold_tip, certified=certified)
         rules.defer(int(math.ceil((pose.transfer_s + TRANSFER_RAMP_S) * self.config.rate_hz)) + 1)
         logger.debug("recovery: transfer of %.2f s to a goal pose", pose.transfer_s)
+        return True
+
+    def _recover_checked(self, goal: np.ndarray) -> bool:
+        """:meth:`_recover` of a position goal with collisions on: a checked pose, reached on a certified line
+        or a plan, followed to its end with the rows on (:mod:`iiwa_mj.sim.transfers`)."""
+        controller, rules, checked = self.controller, self.rules, self.checked
+        assert controller is not None and rules is not None and checked is not None
+        if self._poses is None:
+            self._poses = GoalPoses(self.arm)
+        route = checked.route(self._poses, goal, self._angles())
+        if route is None:
+            self._no_path = checked.failed_plan is not None
+            return False
+        controller.start_transfer(route.target, certified=True, guarded=True, waypoints=route.waypoints)
+        self._await_transfer()
+        logger.debug("recovery: a checked transfer of %.2f s (%d corners)", route.transfer_s, len(route.waypoints))
+        return True
+
+    def _await_transfer(self) -> None:
+        """Puts the stop rules off while a checked transfer runs: past any end it may have (the rows may slow it
+        to a crawl), then, from the tick it ends, :meth:`StopRules.resume` (:meth:`_ticks`)."""
+        assert self.rules is not None
+        self.rules.defer(self.max_ticks)
+        self._awaiting_transfer = True
+
+    def _angles(self) -> np.ndarray:
+        """The arm's measured angles inside its limits [rad]: where a checked route starts."""
+        meas = self.meas
+        assert meas is not None
+        return np.clip(meas.q, self.arm.q_lower, self.arm.q_upper)
+
+    def _relieve(self, tick: int, structural: bool) -> bool:
+        """The last millimetre's recovery (a position goal): the tip stalled within the fixture short of the
+        tolerance. Measured: a joint on its limit with the others singular for the tip (the iiwa's base on its
+        limit, its wrist straight), where no increment helps and no motion holding the tip bends the wrist
+        (a roll-out climbing the free joints' manipulability stayed at 4e-3 m/rad). So the tip goes round
+        again: the fixture back on its approach rows, a transfer to a goal pose (checked, with collisions on),
+        the capture figures afresh from here (:attr:`capture_restarts`). ``structural``: only where that is the
+        stall: a joint on a limit, and no pose near the command, inside the limits, takes the tip the rest of
+        the way (:meth:`~iiwa_mj.control.recovery.GoalPoses.reaches_nearby`); the recovery's watch asks at each
+        of its checks within the fixture, while the run could still get there.
+
+        Returns whether a transfer started (the stop rules then wait for it); where a plan found no path, the
+        run ends ``no_path``.
+        """
+        controller, rules = self.controller, self.rules
+        assert controller is not None and rules is not None
+        goal = controller.goal
+        if distance_beyond_reach(self.arm, goal) > 0.0 or controller.transferring:
+            return False
+        if self._poses is None:
+            self._poses = GoalPoses(self.arm)
+        q_now = np.array(controller.q_cmd)
+        if structural:
+            if not joints_on_limits(self.arm, q_now):
+                return False
+            # Where the commanded tip must go for the true tip to reach the goal (the servos' sag between them).
+            target = self._poses.tip(q_now) + (goal - self.true_tip)
+            if self._poses.reaches_nearby(target, q_now, self.config.tolerance_m):
+                return False
+        if self.checked is not None:
+            route = self.checked.route(self._poses, goal, self._angles())
+            if route is None:
+                self._no_path = self.checked.failed_plan is not None
+                return False
+            target, corners, transfer_s, certified = route.target, route.waypoints, route.transfer_s, True
+        else:
+            pose = self._poses.search(goal, q_now)
+            if pose is None:
+                return False
+            target, corners, transfer_s, certified = pose.q, (), pose.transfer_s, False
+        controller.problem.reset_capture()
+        self.capture_restarts.append(tick)
+        # It starts at the goal: not handed over before the tip has left it.
+        controller.start_transfer(target, certified=certified, guarded=certified, waypoints=corners, depart=True)
+        self._await_transfer()
+        logger.debug("last millimetre: a transfer of %.2f s to another goal pose", transfer_s)
         return True
 
 

@@ -35,6 +35,8 @@ def _collision_figures(loop: ClosedLoop) -> dict[str, object] | None:
         "distance_active_ticks": guard.active_ticks,
         "distance_relaxed_ticks": guard.relaxed_ticks,
         "separated_pairs": len(guard.separated),
+        "start_clearance_m": loop.start_clearance_m,
+        **(loop.checked.figures() if loop.checked is not None else {}),
     }
 
 

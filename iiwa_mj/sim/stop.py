@@ -56,6 +56,9 @@ LOCAL_MINIMUM = "local_minimum"
 FOLLOW_M = 0.05
 """A tip within this distance of a moving goal [m] is following it: no recovery is tried."""
 
+MAX_RELIEFS = 2
+"""Last-millimetre recoveries a run may make (:attr:`StopRules.last_millimetre`)."""
+
 ON_LIMIT_RAD = 1e-3
 """A commanded joint this close to a limit [rad] is on it (for the ``joint_limits`` status)."""
 
@@ -251,7 +254,15 @@ class StopRules:
         """Whether the recovery :meth:`recovery_due` asked for must keep the tip where it is: an orientation's,
         once the tip has been within the fixture's radius (it must not leave the sphere)."""
         self.recoveries = 0
-        """Recoveries started so far (the loop counts them)."""
+        """Recoveries started so far (the loop counts them; the last millimetre's are counted here)."""
+        self.last_millimetre: Callable[[int, bool], bool] | None = None
+        """Set by the loop for a position goal: called with the tick when the stall rule would end a run whose
+        tip has been within the fixture's radius (``CAPTURE_RADIUS_M``) but is short of the tolerance, and
+        (with ``True``: only where the stall is the arm's structure, a joint on a limit and the others singular
+        for the tip) when the recovery's watch sees no progress there; it returns whether it started a
+        recovery, and the run then goes on (at most ``MAX_RELIEFS`` tries)."""
+        self.reliefs = 0
+        """Last-millimetre recoveries tried so far."""
         self.best_error_m = math.inf
         """The smallest true tip error up to the last :meth:`end` [m]."""
         self.following = False
@@ -280,6 +291,15 @@ class StopRules:
             self.recovery.restart(tick, error_m)
             if self.orientation_recovery is not None:
                 self.orientation_recovery.restart(tick, math.inf)
+
+    def resume(self, tick: int) -> None:
+        """Starts every watch afresh from ``tick``, a transfer just over: each next checked a window on, that
+        window counting as one with progress (as :meth:`defer` leaves them, but from when the transfer ended,
+        which a guarded transfer slowed by the rows, or handed over early, does not know ahead)."""
+        for watch in (self.stall, self.recovery, self.orientation_stall, self.orientation_recovery):
+            if watch is not None:
+                watch.next_check = tick + watch.window_ticks
+                watch.defer(0)
 
     def defer(self, ticks: int) -> None:
         """Puts both watches off by ``ticks`` (a recovery's transfer)."""
@@ -339,6 +359,8 @@ class StopRules:
                     and (orientation_stalled or orientation_done)
                     and not (error_m <= self._tolerance and orientation_done)  # both there: at rest soon
                 )
+            if stalled and self._relieved(tick):
+                return None
             if stalled:
                 blocked = self._guard is not None and self._guard.blocked
                 status = stall_status(self._arm, self._goal, q_cmd, blocked=blocked)
@@ -351,6 +373,16 @@ class StopRules:
                     status = UNREACHABLE  # no pose takes the goal's position and orientation at once
                 return status
         return None
+
+    def _relieved(self, tick: int, structural: bool = False) -> bool:
+        """Whether a stall at ``tick`` started a last-millimetre recovery (:attr:`last_millimetre`)."""
+        if self.last_millimetre is None or self.best_error_m > CAPTURE_RADIUS_M or self.reliefs >= MAX_RELIEFS:
+            return False
+        if not self.last_millimetre(tick, structural):
+            return False
+        self.reliefs += 1
+        self.recoveries += 1
+        return True
 
     def recovery_due(self, tick: int, error_m: float, transferring: bool, orientation_deg: float = 0.0) -> bool:
         """Whether to try a recovery now: a window without progress, one left, and the tip never within 3 mm.
@@ -370,8 +402,13 @@ class StopRules:
             if tick >= watch.next_check:
                 watch.restart(tick, error_m)  # following: a window counts from when the tip falls behind
             return False
-        if tick == watch.next_check and not transferring and watch.stalled(error_m):
-            return self.recoveries < MAX_RECOVERIES and self.best_error_m > CAPTURE_RADIUS_M
+        if tick == watch.next_check and not transferring:
+            stalled = watch.stalled(error_m)
+            if self.best_error_m <= CAPTURE_RADIUS_M:  # within the fixture: only a structural stall's remedy
+                if error_m > self._tolerance:
+                    self._relieved(tick, structural=True)
+                return False
+            return stalled and self.recoveries < MAX_RECOVERIES
         return False
 
     def _orientation_recovery_due(self, tick: int, error_m: float, transferring: bool, orientation_deg: float) -> bool:

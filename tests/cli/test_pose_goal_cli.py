@@ -32,8 +32,11 @@ POSITION_ROWS = [
     "mean OSQP iterations",
     "nearest pairs",
     "distance rows",
+    "start clearance",
+    "recoveries",
 ]
-"""The rows of a position run's table (the built-in arm, collision rows on), in their order."""
+"""The rows of a position run's table (the built-in arm, collision rows on), in their order (the last two
+since issue 23: the start's nearest pair, and the recoveries with their certified lines and plans)."""
 
 
 def _table(out: str) -> dict[str, str]:

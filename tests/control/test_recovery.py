@@ -107,14 +107,24 @@ def test_a_start_the_base_limit_holds_back_converges_after_a_recovery(arm: ArmMo
     assert np.count_nonzero(result.record.iterations == 0) > 100  # the transfer's ticks solve no QP
 
 
-def test_no_recovery_once_the_fixture_has_captured_the_tip(arm: ArmModel) -> None:
-    """A run that stalls inside the 3 mm sphere with the base on its limit ends 'joint_limits', naming joint 1,
-    without a recovery (the tip may not leave the sphere), the tip never leaving it."""
+@pytest.mark.parametrize("collisions", [True, False])
+def test_a_stall_inside_the_sphere_on_the_base_limit_goes_round_again(arm: ArmModel, collisions: bool) -> None:
+    """A run whose tip stalls inside the 3 mm sphere with the base on its limit and the other joints singular
+    for the tip (which ended 'joint_limits' 0.9 mm away before issue 23) goes round again: one recovery, the
+    tip out of the sphere and back, converged, and the capture figure counted afresh from the re-capture."""
     goal, q0 = CAPTURED_ON_THE_BASE_LIMIT
-    s = simulate(RunConfig(goal=goal, q0=q0, r=0.0, record_every=0), arm).summary
-    assert s.status == "joint_limits" and s.recoveries == 0
-    assert s.limited_joints == (arm.joint_names[0],)
-    assert s.best_error_m < 3e-3 and s.max_error_after_capture_m <= 3e-3
+    result = simulate(RunConfig(goal=goal, q0=q0, r=0.0, collisions=collisions), arm)
+    s, record = result.summary, result.record
+    assert s.status == "converged" and s.recoveries == 1
+    assert s.final_error_m <= 1e-4
+    inside = np.flatnonzero(record.error <= 3e-3)
+    first_in = int(inside[0])
+    left = first_in + int(np.flatnonzero(record.error[first_in:] > 3e-3)[0])  # it went round again
+    assert record.error[left:].max() > 0.05
+    back = left + int(np.flatnonzero(record.error[left:] <= 3e-3)[0])
+    assert s.max_error_after_capture_m == pytest.approx(float(record.error[back:].max()))
+    assert s.max_error_after_capture_m <= 3e-3
+    assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + 1e-9
 
 
 def test_transfer_slows_near_the_goal_and_hands_over_inside_the_sphere(arm: ArmModel) -> None:

@@ -289,7 +289,7 @@ def test_a_sweep_where_every_run_raised_still_plots_and_says_so(
     for name, figure in sweep_figures(results):
         assert "every run raised (4 error rows), e.g. InvalidInputError" in _texts(figure), name
     table = summary_table(results)
-    assert "| 0 | 2 | 0.0 % (0/2) | – | – | – | – | 0 | 0 | 0 | 0 | 0 | 0 | 2 |" in table
+    assert "| 0 | 2 | 0.0 % (0/2) | – | – | – | – | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 2 |" in table  # no_path too
 
 
 def test_goals_off_a_grid_are_scattered_and_a_grid_is_drawn_in_cells(tmp_path: Path, tiny_sweep: Path) -> None:

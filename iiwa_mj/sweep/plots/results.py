@@ -28,6 +28,7 @@ OUTCOMES: tuple[str, ...] = (
     "blocked",
     "joint_limits",
     "local_minimum",
+    "no_path",
     "unreachable",
     "error",
 )

@@ -24,6 +24,7 @@ OUTCOME_COLORS: dict[str, str] = {
     "blocked": "#4575b4",
     "joint_limits": "#d73027",
     "local_minimum": "#fc8d59",
+    "no_path": "#91bfdb",
     "unreachable": "#7b3294",
     "stopped": "#969696",
     "error": "#252525",

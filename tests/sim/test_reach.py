@@ -1,0 +1,129 @@
+"""Issue 23: checked recoveries (clear poses, certified lines followed where rows act, plans), the last
+millimetre, and a start inside the safety distance, each run audited apart from the rows."""
+
+from __future__ import annotations
+
+import logging
+
+import mujoco
+import numpy as np
+import pytest
+
+from iiwa_mj.arm.model import ArmModel
+from iiwa_mj.control.collision.pairs import default_pairs, obstacle_pairs
+from iiwa_mj.control.solution import Solution
+from iiwa_mj.sim.config import RunConfig
+from iiwa_mj.sim.loop import ClosedLoop
+from iiwa_mj.sim.simulate import simulate
+
+D_S = 0.01
+"""The default safety distance [m]."""
+
+# Issue 23's two examples. The first parked the arm 10 mm above the floor with joints on their limits, where
+# the rows act, and its transfers ended on their first tick: time_limit 813 mm away. The second stalled
+# 0.73 mm away with the base on its limit and the wrist straight: joint_limits.
+BLOCKED_LINE = (
+    (0.863873, -0.527010, 0.145816),
+    (2.616628, 1.244000, -2.626057, 0.602892, -1.455968, -0.203726, -1.847099),
+)
+LAST_MILLIMETRE = (
+    (0.930959, 0.244168, 0.576062),
+    (1.572441, -1.231381, 1.418368, -0.746876, -0.905927, -1.006353, -0.841274),
+)
+SETTLE_M = 5e-5
+"""How much deeper than its start a start inside d_s may go while the servos take their first steps [m]."""
+
+INSIDE_D_S = (1.7096, 1.5929, -2.5168, 0.9238, -1.8132, 0.5706, 0.4539)
+"""A start whose link nearest the floor is 4.7 mm above it (a seeded draw)."""
+
+
+class PairAudit:
+    """Every floor, self and obstacle pair of the arm measured at every tick with ``mj_geomDistance``, apart
+    from the rows (no pair proven apart is left out); and the ticks a transfer commanded while a row acted."""
+
+    def __init__(self, arm: ArmModel) -> None:
+        self.pairs = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms)
+        self.nearest = np.full(0, np.inf)
+        self.transfer_ticks_with_rows = 0
+        self.first: float | None = None
+
+    def start(self, loop: ClosedLoop) -> None:
+        self.nearest = np.full(len(self.pairs), np.inf)
+
+    def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
+        d = np.array([mujoco.mj_geomDistance(loop.model, loop.data, p.geom1, p.geom2, 0.2, None) for p in self.pairs])
+        if self.first is None:
+            self.first = float(d.min())
+        np.minimum(self.nearest, d, out=self.nearest)
+        if solution.osqp_status == "joint transfer" and loop.controller.problem.distance_count:  # type: ignore[union-attr]
+            self.transfer_ticks_with_rows += 1
+
+    def finish(self, loop: ClosedLoop) -> None:
+        pass
+
+
+def _run(arm: ArmModel, goal: tuple[float, ...], q0: tuple[float, ...], **fields: object) -> tuple[object, PairAudit]:
+    audit = PairAudit(arm)
+    result = simulate(RunConfig(goal=goal, q0=q0, record_every=0, **fields), arm, observers=[audit])  # type: ignore[arg-type]
+    return result.summary, audit
+
+
+def test_the_blocked_line_converges_on_a_certified_line_followed_where_the_rows_act(arm: ArmModel) -> None:
+    """Issue 23's first example converges through a checked recovery on a straight line, which the controller
+    followed on ticks where distance rows acted (before, the transfer ended at the first such tick), with no
+    pair ever nearer than d_s - 0.5 mm and no limit broken."""
+    goal, q0 = BLOCKED_LINE
+    s, audit = _run(arm, goal, q0)
+    assert s.status == "converged"  # type: ignore[attr-defined]
+    assert s.lines >= 1 and s.plans == 0 and s.recoveries == s.lines  # type: ignore[attr-defined]
+    assert audit.transfer_ticks_with_rows > 0
+    assert float(audit.nearest.min()) >= D_S - 5e-4
+    assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + 1e-9  # type: ignore[attr-defined]
+
+
+def test_the_last_millimetre_converges(arm: ArmModel) -> None:
+    """Issue 23's second example goes round again from its stall 0.73 mm away and converges, inside the 10 s,
+    clear by d_s - 0.5 mm, with the capture figure within the fixture from the re-capture."""
+    goal, q0 = LAST_MILLIMETRE
+    s, audit = _run(arm, goal, q0)
+    assert s.status == "converged" and s.recoveries == 1  # type: ignore[attr-defined]
+    assert s.max_error_after_capture_m <= 3e-3  # type: ignore[attr-defined]
+    assert float(audit.nearest.min()) >= D_S - 5e-4
+
+
+def test_a_start_inside_the_safety_distance_is_reported_gets_out_and_never_goes_deeper(
+    arm: ArmModel, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A start 4.7 mm above the floor: the summary's start_clearance_m says so, one warning line names it,
+    the arm gets out to d_s, and no pair is ever nearer than at the start, less SETTLE_M: the servos' first
+    steps (measured: 0.010 mm deeper over the first 4 ticks, the links' coupling, then out)."""
+    goal = (0.5, 0.0, 0.6)
+    with caplog.at_level(logging.WARNING, logger="iiwa_mj"):
+        s, audit = _run(arm, goal, INSIDE_D_S)
+    assert audit.first is not None
+    assert s.start_clearance_m == pytest.approx(audit.first, abs=1e-6)  # type: ignore[attr-defined]
+    assert s.start_clearance_m < D_S  # type: ignore[attr-defined]
+    warnings = [r for r in caplog.records if r.levelno == logging.WARNING and "inside the safety distance" in r.message]
+    assert len(warnings) == 1
+    assert float(audit.nearest.min()) >= audit.first - SETTLE_M
+    assert s.status == "converged"  # type: ignore[attr-defined]
+    # The rows' own minimum agrees with the audit's.
+    assert min(s.min_distance_floor_m, s.min_distance_self_m) == pytest.approx(float(audit.nearest.min()), abs=1e-6)  # type: ignore[attr-defined]
+
+
+def test_a_start_clear_of_everything_has_its_clearance_in_the_summary_and_no_warning(
+    arm: ArmModel, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The default start: start_clearance_m, the nearest watched pair, is at least d_s and no nearer than an
+    audit of every pair finds (which counts the pairs proven apart too), and nothing is warned of."""
+    audit = PairAudit(arm)
+    with caplog.at_level(logging.WARNING, logger="iiwa_mj"):
+        s = simulate(RunConfig(goal=(0.5, 0.2, 0.5), record_every=0), arm, observers=[audit]).summary
+    assert s.start_clearance_m is not None and s.start_clearance_m >= D_S
+    assert audit.first is not None and s.start_clearance_m >= audit.first
+    assert not [r for r in caplog.records if "inside the safety distance" in r.message]
+    assert s.lines == 0 and s.plans == 0 and s.plan_time_total_s == 0.0 and s.path_length_rad == 0.0
+    assert (
+        simulate(RunConfig(goal=(0.5, 0.2, 0.5), record_every=0, collisions=False), arm).summary.start_clearance_m
+        is None
+    )
