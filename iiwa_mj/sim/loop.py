@@ -56,7 +56,7 @@ from iiwa_mj.sim.phases import STAMPS
 from iiwa_mj.sim.physics import PhysicsWatch, capture_mujoco_warnings, holding_command, physics_rate_for
 from iiwa_mj.sim.realtime import Pacer
 from iiwa_mj.sim.stop import StopRules, distance_beyond_reach, joints_on_limits
-from iiwa_mj.sim.transfers import LINE_MARGIN_M, NO_PATH, CheckedRecovery
+from iiwa_mj.sim.transfers import LINE_MARGIN_M, NO_PATH, CheckedRecovery, Route
 from iiwa_mj.validation import within_limits
 
 logger = logging.getLogger(__name__)
@@ -575,18 +575,27 @@ class ClosedLoop:
     def _recover_checked(self, goal: np.ndarray) -> bool:
         """:meth:`_recover` of a position goal with collisions on: a checked pose, reached on a certified line
         or a plan, followed to its end with the rows on (:mod:`iiwa_mj.sim.transfers`)."""
-        controller, rules, checked = self.controller, self.rules, self.checked
-        assert controller is not None and rules is not None and checked is not None
-        if self._poses is None:
-            self._poses = GoalPoses(self.arm)
-        route = checked.route(self._poses, goal, self._angles())
+        controller = self.controller
+        assert controller is not None
+        route = self._checked_route(goal)
         if route is None:
-            self._no_path = checked.failed_plan is not None
             return False
         controller.start_transfer(route.target, certified=True, guarded=True, waypoints=route.waypoints)
         self._await_transfer()
         logger.debug("recovery: a checked transfer of %.2f s (%d corners)", route.transfer_s, len(route.waypoints))
         return True
+
+    def _checked_route(self, goal: np.ndarray) -> Route | None:
+        """The checked recovery's route from where the arm is (:meth:`CheckedRecovery.route`); None where there
+        is none, and then, if a plan found no path, the run is to end ``no_path``."""
+        checked = self.checked
+        assert checked is not None
+        if self._poses is None:
+            self._poses = GoalPoses(self.arm)
+        route = checked.route(self._poses, goal, self._angles())
+        if route is None:
+            self._no_path = checked.failed_plan is not None
+        return route
 
     def _await_transfer(self) -> None:
         """Puts the stop rules off while a checked transfer runs: past any end it may have (the rows may slow it
@@ -631,9 +640,8 @@ class ClosedLoop:
             if self._poses.reaches_nearby(target, q_now, self.config.tolerance_m):
                 return False
         if self.checked is not None:
-            route = self.checked.route(self._poses, goal, self._angles())
+            route = self._checked_route(goal)
             if route is None:
-                self._no_path = self.checked.failed_plan is not None
                 return False
             target, corners, transfer_s, certified = route.target, route.waypoints, route.transfer_s, True
         else:

@@ -19,8 +19,8 @@ rule, and in six of seven the line was clear all the way. So here:
   Poses are tried soonest first.
 - **Plans.** Where no pose's line certifies, RRT-Connect
   (:mod:`iiwa_mj.control.planner`, OMPL) looks for a path to the poses
-  found, on the same certificate, in ``PLAN_BUDGET_S``. None found: the run
-  ends ``no_path``.
+  found in ``PLAN_BUDGET_S``: first one with ``PLAN_ROOM_M`` more room, then
+  one on the certificate's clearance. None found: the run ends ``no_path``.
 
 The route is found for the arm as it is (its measured angles, at rest at a
 stall) and commanded as the servo commands that hold each of its corners
@@ -63,6 +63,12 @@ probe's margin: its nearest pair on any path was 13 mm away with d_s 10 mm)."""
 
 PLAN_BUDGET_S = 1.0
 """Wall time [s] a plan may take (the probe's plans: 0.5 to 40 ms)."""
+
+PLAN_ROOM_M = 0.02
+"""A plan first keeps this much more room [m] than the certificate's clearance (35 mm from every pair with d_s
+10 mm; none nearer than it starts): the rows stay on while the path is followed, and near a pair their damper
+lets the arm close in at a crawl (a path 15 mm from an obstacle took 8.3 s to follow where it asked 5.6 s).
+Where no such path is found, the plan is made again at the certificate's clearance."""
 
 PLAN_GOALS = 4
 """Goal poses, soonest reached first, a plan may end at."""
@@ -132,14 +138,13 @@ class CheckedRecovery:
             if certifier.certify(q_now, pose.q, from_here):
                 self.lines += 1
                 return Route(self._holding(pose.q), (self._holding(q_now),), pose.transfer_s + TRANSFER_RAMP_S)
-        plan = self.planner.plan(
-            q_now,
-            [pose.q for pose in found[:PLAN_GOALS]],
-            from_here,
-            PLAN_BUDGET_S,
-            seed=self._seed + len(self.plan_times_s),
-        )
-        self.plan_times_s.append(plan.plan_time_s)
+        goals = [pose.q for pose in found[:PLAN_GOALS]]
+        for room in (PLAN_ROOM_M, 0.0):  # a path with room first, the certificate's clearance failing that
+            thresholds = certifier.thresholds(q_now, clearance + room) if room else from_here
+            plan = self.planner.plan(q_now, goals, thresholds, PLAN_BUDGET_S, seed=self._seed + len(self.plan_times_s))
+            self.plan_times_s.append(plan.plan_time_s)
+            if plan.solved:
+                break
         if not plan.solved or plan.path is None:
             self.failed_plan = plan
             logger.info("checked recovery: no path (%s) after %.1f ms", plan.reason, 1e3 * plan.plan_time_s)

@@ -12,6 +12,7 @@ import pytest
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.collision.pairs import default_pairs, obstacle_pairs
 from iiwa_mj.control.solution import Solution
+from iiwa_mj.sim import transfers
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.simulate import simulate
@@ -127,3 +128,51 @@ def test_a_start_clear_of_everything_has_its_clearance_in_the_summary_and_no_war
         simulate(RunConfig(goal=(0.5, 0.2, 0.5), record_every=0, collisions=False), arm).summary.start_clearance_m
         is None
     )
+
+
+# Two pairs of the obstacle study (scripts/studies/reach_study.py --obstacles, seed 777: pairs 2 and 465): an
+# obstacle across the straight way, which the QP stalls at and no pose's straight line clears.
+BEHIND_A_SPHERE = (
+    (-0.22135223625022976, -0.07353812369673264, 0.6947882574586658),
+    (-0.7940643653962509, -0.23483829022458488, -0.06339640853338088, 1.4416762137876058, -1.2960523266899604,
+     1.7626497002978407, 1.9181316823256158),
+    {"kind": "sphere", "center": [-0.3440889998509584, 0.0643592830808927, 0.7412328817163536],
+     "size": [0.08738213497842473]},
+)  # fmt: skip
+BEHIND_A_BOX = (
+    (0.1750166765889867, 0.0813653505292273, 1.2273365458869432),
+    (-0.3094868418044559, -0.9547187159644609, -1.5588621296846865, -0.46791139933021525, 0.5796430942308125,
+     0.39631727518042614, 2.559841038994177),
+    {"kind": "box", "center": [-0.3113916092896951, -0.009714160490735799, 1.083560546146866],
+     "size": [0.07628882146391538, 0.07513959594008557, 0.09326214782986819]},
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("case", [BEHIND_A_SPHERE, BEHIND_A_BOX], ids=["sphere", "box"])
+def test_a_goal_behind_an_obstacle_is_reached_round_it_through_the_planner(case: tuple) -> None:
+    """The QP stalls at the obstacle; the recovery's plan (no straight line certifies) goes round it: the run
+    converges, its plan's time and path length in the summary, no pair ever nearer than d_s - 0.5 mm."""
+    goal, q0, obstacle = case
+    config = RunConfig(goal=goal, q0=q0, obstacles=(obstacle,), record_every=0)
+    arm = config.load_arm()
+    s, audit = _run(arm, goal, q0, obstacles=(obstacle,))
+    assert s.status == "converged"  # type: ignore[attr-defined]
+    assert s.plans >= 1 and s.lines == 0 and s.recoveries == 1  # type: ignore[attr-defined]
+    assert 0.0 < s.plan_time_max_s <= s.plan_time_total_s  # type: ignore[attr-defined]
+    assert s.path_length_rad > 0.0  # type: ignore[attr-defined]
+    assert float(audit.nearest.min()) >= D_S - 5e-4
+    assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + 1e-9  # type: ignore[attr-defined]
+
+
+def test_a_plan_that_finds_no_path_ends_the_run_no_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With no time to plan (the budget cut to 1 us), the stall behind the sphere finds goal poses but no
+    path: the run ends 'no_path' at the recovery, its two plans (with room, then on the certificate) in the
+    summary."""
+    monkeypatch.setattr(transfers, "PLAN_BUDGET_S", 1e-6)
+    goal, q0, obstacle = BEHIND_A_SPHERE
+    config = RunConfig(goal=goal, q0=q0, obstacles=(obstacle,), record_every=0)
+    s = simulate(config, config.load_arm()).summary
+    assert s.status == "no_path" and not s.converged
+    assert s.plans == 2 and s.lines == 0 and s.recoveries == 0
+    assert s.plan_time_total_s >= s.plan_time_max_s > 0.0 and s.path_length_rad == 0.0
+    assert s.sim_time_s < 5.0  # ended at the recovery, not at the time limit
