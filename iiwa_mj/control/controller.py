@@ -177,6 +177,7 @@ class Controller:
         self._held = 0
         self._crawl = 0
         self._qp_tick = False
+        self._settling = -1  # ticks a guarded transfer's command has rested at its end; -1: not there yet
         self._step_max = self.problem.scale
         self.transfer_ticks = 0
         """Ticks commanded by a transfer so far."""
@@ -409,6 +410,12 @@ class Controller:
         leaves the command; ``GUARD_WAIT_S`` of such ticks in a row hand the
         rest of the transfer to the QP.
 
+        A guarded transfer whose command has reached its end waits there
+        (``GUARD_WAIT_S`` at most) until the measured tip is within
+        ``TRANSFER_HANDOVER_M`` of the goal: the arm a servo lag behind, moving
+        still, the QP taking over at once drove it through the sphere and 6 mm
+        out (measured).
+
         ``depart``: the transfer starts with the tip at the goal (the last
         millimetre's, :mod:`iiwa_mj.sim.loop`): it is not handed over or
         slowed near the goal until the tip has first gone ``TRANSFER_SLOW_M``
@@ -436,6 +443,7 @@ class Controller:
         self._held = 0
         self._crawl = 0
         self._qp_tick = False
+        self._settling = -1
 
     def _corner_speed_limits(self, corners: list[np.ndarray]) -> list[float]:
         """The speed share (of full speed) a path may pass each of ``corners`` at: 0 at its end; at a corner,
@@ -466,6 +474,12 @@ class Controller:
         acting = self.problem.distance_count
         if acting and not self._certified:
             return None
+        if self._settling >= 0:  # a guarded transfer's command at its end: the arm catches up, then the QP
+            self._settling += 1
+            if self._settling > self._hold_ticks:
+                return None
+            self.transfer_ticks += 1
+            return Solution(TickStatus.SOLVED, np.zeros(len(self._q_cmd)), "joint transfer", 0, 0.0)
         target = self._transfer
         assert target is not None
         q_cmd = self._q_cmd
@@ -516,6 +530,8 @@ class Controller:
             if self._waypoints:  # at a corner: on along the next segment
                 self._transfer = self._waypoints.pop(0)
                 self._transfer_tick = min(self._transfer_tick, through * ramp)
+            elif self._guarded:
+                self._settling = 0  # there: the arm, a servo lag behind, catches up first
             else:
                 self._end_transfer()  # there: the next tick builds the QP afresh
         q_cmd += dq

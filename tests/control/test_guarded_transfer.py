@@ -168,3 +168,26 @@ def test_a_path_is_followed_corner_by_corner_to_its_end(arm: ArmModel) -> None:
     straight = segments.index(2)  # the straight corner: through it near full speed
     assert min(speeds[straight - 3 : straight + 3]) > 0.9
     assert controller.step(meas).osqp_status == "solved"
+
+
+def test_a_guarded_transfer_at_its_end_waits_for_the_arm_then_hands_over(arm: ArmModel) -> None:
+    """Its command at the end, a guarded transfer holds it there while the measured tip is more than the
+    handover distance from the goal (the arm a servo lag behind), GUARD_WAIT_S at most; an unguarded one
+    hands over at once."""
+    q0, meas = _at_mid_range(arm)
+    target = q0 + 0.05
+    goal = meas.tip + np.array([0.0, 0.0, 0.5])  # the measured tip never gets there: the wait runs out
+    wait = int(round(GUARD_WAIT_S / DT))
+    for guarded, waits in ((True, wait), (False, 0)):
+        controller = Controller(arm, DT, ObjectiveWeights(), goal, q0, meas, distance_rows=8)
+        controller.start_transfer(target, certified=True, guarded=guarded)
+        ticks = 0
+        while not np.array_equal(controller.q_cmd, target):
+            controller.step(meas)
+            ticks += 1
+        held = 0
+        while (solution := controller.step(meas)).osqp_status == "joint transfer":
+            assert not solution.dq.any()
+            np.testing.assert_array_equal(controller.q_cmd, target)
+            held += 1
+        assert held == waits and not controller.transferring  # then the QP's tick
