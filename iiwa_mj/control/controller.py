@@ -50,9 +50,10 @@ open and no share of the step does (the arm still moving in as the line starts, 
 in about three servo lags. Rows that still ask it after the wait hand the transfer to the QP."""
 
 CRAWL_SHARE = 0.01
-"""A guarded transfer whose rows have kept its step below this share of full speed for ``GUARD_WAIT_S`` hands
-over to the QP: the arm has come off its certified line toward a pair (measured: it crawled toward d_s for
-the rest of a run), and the stop rules, resumed, judge what the QP makes of it."""
+"""A guarded transfer whose steps have stayed below this share of full speed for ``GUARD_WAIT_S`` of ticks
+(the rows holding them back, or the ramp restarting after ticks given to the QP) hands over to the QP: the arm
+has come off its certified line toward a pair (measured: it crawled toward d_s for the rest of a run), and the
+stop rules, resumed, judge what the QP makes of it."""
 
 CORNER_MIN_SHARE = 0.1
 """The least share of full speed a path's transfer passes a corner at (a turn of 90 degrees or more): the
@@ -404,7 +405,7 @@ class Controller:
         global/local split): where a row acts, the step along the line is
         shortened to the largest share of itself that every acting row allows
         (:meth:`~iiwa_mj.control.blocks.distance.DistanceSlots.share`), and
-        the speed ramps up again from there; the path is never left. Only a
+        the speed ramps up again from there. A
         row that no share allows (a pair headed inside ``d_s``) gives the QP
         the tick (it opens the pair), and the transfer goes on from where that
         leaves the command; ``GUARD_WAIT_S`` of such ticks in a row hand the
@@ -495,7 +496,7 @@ class Controller:
         speed = min(speed, slow) if self._guarded else speed * slow
         arrives = ratio <= speed
         binding = acting and self._guarded
-        crawling = False
+        moved = speed  # the share of full speed this tick's step takes
         if not arrives:
             dq *= speed / ratio  # every joint arrives together; the fastest moves speed steps
         elif self._waypoints and not binding:  # through the corner: the rest of the step along the next segment
@@ -519,13 +520,17 @@ class Controller:
             if share < 1.0:
                 dq *= share
                 arrives = False
-                crawling = share * speed < CRAWL_SHARE
+                moved = share * speed
                 # The ramp goes on from the speed the rows allowed, not from where it was.
                 self._transfer_tick = min(self._transfer_tick, max(0.0, share * min(speed, ratio)) * ramp)
-        self._held = 0
-        self._crawl = self._crawl + 1 if crawling else 0
-        if self._crawl > self._hold_ticks:  # held on its line by the rows: the QP's from here
-            return None
+        # Ticks given to the QP and ticks that crawl count on until a tick moves at a real share of full speed
+        # (a held tick restarts the ramp, so that its next steps crawl): neither can go on without end.
+        if self._guarded and moved < CRAWL_SHARE:
+            self._crawl += 1
+            if self._crawl > self._hold_ticks:  # held on its line by the rows: the QP's from here
+                return None
+        elif self._guarded:
+            self._held = self._crawl = 0
         if arrives:
             if self._waypoints:  # at a corner: on along the next segment
                 self._transfer = self._waypoints.pop(0)

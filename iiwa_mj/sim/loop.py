@@ -70,6 +70,10 @@ KEEP_TIP_M = 1e-3
 """A goal orientation's recovery after the tip was captured takes only a pose whose straight joint line keeps
 the tip within this distance of the goal [m]: a third of the fixture's radius, the rest for the servos' lag."""
 
+MAX_RELIEF_ROUTES = 4
+"""Route searches (a pose search and up to two plans) the last millimetre's recovery may make in a run, found or
+not: a joint kept on its limit inside the sphere would ask one at every check of the recovery's watch."""
+
 START_DISTMAX_M = 1.0
 """How far the start's pairs are measured [m] (``start_clearance_m``; a start with none nearer reads this)."""
 
@@ -208,6 +212,7 @@ class ClosedLoop:
         figures start afresh there (:class:`~iiwa_mj.sim.recorder.Recorder`)."""
         self._no_path = False  # a checked recovery found poses but no path: the run ends NO_PATH
         self._awaiting_transfer = False  # a checked transfer runs: the stop rules resume when it ends
+        self._relief_routes = 0  # the last millimetre's route searches so far
 
     # --- set-up -----------------------------------------------------------------------------------
 
@@ -585,15 +590,16 @@ class ClosedLoop:
         logger.debug("recovery: a checked transfer of %.2f s (%d corners)", route.transfer_s, len(route.waypoints))
         return True
 
-    def _checked_route(self, goal: np.ndarray) -> Route | None:
+    def _checked_route(self, goal: np.ndarray, may_end: bool = True) -> Route | None:
         """The checked recovery's route from where the arm is (:meth:`CheckedRecovery.route`); None where there
-        is none, and then, if a plan found no path, the run is to end ``no_path``."""
+        is none, and then, if a plan found no path and ``may_end``, the run is to end ``no_path`` (a last
+        millimetre's route may not: the stall rule then names the run's end)."""
         checked = self.checked
         assert checked is not None
         if self._poses is None:
             self._poses = GoalPoses(self.arm)
         route = checked.route(self._poses, goal, self._angles())
-        if route is None:
+        if route is None and may_end:
             self._no_path = checked.failed_plan is not None
         return route
 
@@ -639,8 +645,11 @@ class ClosedLoop:
             target = self._poses.tip(q_now) + (goal - self.true_tip)
             if self._poses.reaches_nearby(target, q_now, self.config.tolerance_m):
                 return False
+        if self._relief_routes >= MAX_RELIEF_ROUTES:
+            return False
+        self._relief_routes += 1
         if self.checked is not None:
-            route = self._checked_route(goal)
+            route = self._checked_route(goal, may_end=False)
             if route is None:
                 return False
             target, corners, transfer_s, certified = route.target, route.waypoints, route.transfer_s, True

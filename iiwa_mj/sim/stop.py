@@ -405,7 +405,7 @@ class StopRules:
         if tick == watch.next_check and not transferring:
             stalled = watch.stalled(error_m)
             if self.best_error_m <= CAPTURE_RADIUS_M:  # within the fixture: only a structural stall's remedy
-                if error_m > self._tolerance:
+                if stalled and error_m > self._tolerance:
                     self._relieved(tick, structural=True)
                 return False
             return stalled and self.recoveries < MAX_RECOVERIES

@@ -11,7 +11,7 @@ rule, and in six of seven the line was clear all the way. So here:
 - **Checked poses.** A goal pose is taken only if every watched pair (floor,
   self, obstacles, the tool among the arm's geoms) is at least
   ``d_s + LINE_MARGIN_M`` apart there.
-- **Certified lines.** The line from the command to a pose is certified
+- **Certified lines.** The line from where the arm is to a pose is certified
   (:class:`~iiwa_mj.control.collision.line.LineCertifier`, exact on the
   whole line) at the same clearance, but for a pair already nearer at the
   start (the arm parked at ``d_s``, or a start inside it), which may go no

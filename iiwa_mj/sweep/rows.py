@@ -56,14 +56,19 @@ ORIENTATION_SUMMARY_KEYS: tuple[str, ...] = ("final_orientation_error_deg", "max
 """The summary's orientation figures [deg]: columns of a sweep with orientations, after the summary's (the
 summary's ``orientation_goal`` is the inputs' :data:`ORIENTATION_COLUMNS` already)."""
 
+WALL_CLOCK_KEYS: tuple[str, ...] = ("plan_time_total_s", "plan_time_max_s")
+"""The summary's plan times: wall time, not in a sweep's rows (the plans' count and path length are)."""
+
 SUMMARY_COLUMNS: tuple[str, ...] = tuple(
     "fixture_polytope" if f.name == "fixture" else f.name
     for f in dataclasses.fields(RunSummary)
-    if f.name not in ("goal", "r", "rate_hz", "realtime") and f.name not in (*TRACKING_KEYS, *ORIENTATION_KEYS)
+    if f.name not in ("goal", "r", "rate_hz", "realtime", *WALL_CLOCK_KEYS)
+    and f.name not in (*TRACKING_KEYS, *ORIENTATION_KEYS)
 )
 """The summary of a row: every key of ``iiwa-mj run --json`` (goal, r and rate are inputs already; the
 summary's ``fixture``, the polytope's description, is ``fixture_polytope``: ``fixture`` is the input) but the
-tracking and orientation keys, which only sweeps of moving or oriented goals have."""
+tracking and orientation keys, which only sweeps of moving or oriented goals have, and the wall-clock ones
+(:data:`WALL_CLOCK_KEYS`): a row is the same whatever the engine and the machine."""
 
 TRAJECTORY_COLUMNS: tuple[str, ...] = ("trajectory", "trajectory_id", "path_speed", "track_from_s")
 """A trajectory's run's columns after the inputs: the waypoint file's name or the path's, the trajectory's

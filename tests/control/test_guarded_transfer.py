@@ -101,7 +101,8 @@ def test_a_guarded_transfer_is_followed_where_a_row_acts_at_the_share_it_allows(
 def test_a_row_no_share_allows_gives_the_qp_the_tick_and_the_transfer_goes_on(arm: ArmModel) -> None:
     """A row that must open a pair (headed inside d_s) which the line's step does not open: the QP takes the
     tick (it may pull the command back), the transfer kept; with the row gone the transfer goes on from where
-    the QP left the command; a row that asks it for longer than GUARD_WAIT_S hands the transfer to the QP."""
+    the QP left the command; a row that asks it for more than GUARD_WAIT_S of ticks, not counting afresh after
+    a tick that only crawls, hands the transfer to the QP."""
     q0, meas = _at_mid_range(arm)
     target = q0 + 0.5
     goal = meas.tip + np.array([0.0, 0.0, 0.5])
@@ -122,11 +123,12 @@ def test_a_row_no_share_allows_gives_the_qp_the_tick_and_the_transfer_goes_on(ar
     step = controller.q_cmd - before
     to_end = target - before
     np.testing.assert_allclose(step / np.linalg.norm(step), to_end / np.linalg.norm(to_end), atol=1e-12)
-    for _ in range(wait + 1):
+    for _ in range(wait + 1 - 3):
         controller.problem.set_distance_rows(c[None, :], [1e-4])
         controller.step(meas)
+    # The tick between only crawled (its ramp restarted by the holds): the held ticks count on across it.
     assert not controller.transferring
-    assert controller.guarded_holds == 3 + wait + 1
+    assert controller.guarded_holds == wait + 1
 
 
 def _on_path(q: np.ndarray, points: list[np.ndarray]) -> int:

@@ -37,11 +37,11 @@ FIXED_HEADER = (
     "final_error_m,max_error_after_capture_m,tilt_deg,max_tilt_deg,min_limit_margin_rad,max_speed_ratio,holds,"
     "holds_by_reason,fixture_polytope,fixture_slack_ticks,mean_iterations,best_error_m,limited_joints,recoveries,"
     "min_distance_floor_m,min_distance_self_m,min_distance_obstacle_m,distance_active_ticks,"
-    "distance_relaxed_ticks,separated_pairs,start_clearance_m,lines,plans,plan_time_total_s,plan_time_max_s,"
-    "path_length_rad,error_kind,error"
+    "distance_relaxed_ticks,separated_pairs,start_clearance_m,lines,plans,path_length_rad,error_kind,error"
 )
 """results.csv's header of a sweep of fixed goals with the built-in iiwa: as it was before trajectories, with
-issue 23's six recovery columns before the error columns (every earlier column where it was)."""
+issue 23's four recovery columns before the error columns (every earlier column where it was; the plans' wall
+times are not a row's)."""
 
 
 def _write(folder: Path, name: str, text: str) -> Path:
