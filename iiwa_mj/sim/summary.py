@@ -311,7 +311,12 @@ class SummaryAccumulator:
 
 
 def summarize(
-    record: RunRecord, status: str, r: float, rate_hz: float, fixture: SphereFixture | None = None
+    record: RunRecord,
+    status: str,
+    r: float,
+    rate_hz: float,
+    fixture: SphereFixture | None = None,
+    restarts: Sequence[int] = (),
 ) -> RunSummary:
     """Computes a run's summary from its record (every tick of it).
 
@@ -321,6 +326,8 @@ def summarize(
         r: Axis weight used.
         rate_hz: Control rate used [Hz].
         fixture: The fixture used, if any.
+        restarts: The ticks at which a last-millimetre recovery restarted the capture (the loop's
+            ``capture_restarts``; the record does not keep them).
 
     Returns:
         The summary.
@@ -343,6 +350,7 @@ def summarize(
         record.goal_pos,
         record.goal_vel,
         record.goal_moving,
+        restarts=restarts,
     )
     return acc.summary(
         status, record.final_t, record.final_error, record.final_tool_axis, record.goal, r, rate_hz, fixture
