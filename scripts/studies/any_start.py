@@ -21,8 +21,12 @@ look: ``iiwa-mj sweep --out DIR --goals-reachable 20 --starts-random 20
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
 import csv
+import multiprocessing
 import sys
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -30,10 +34,37 @@ import numpy as np
 from iiwa_mj.control.fixture import CAPTURE_RADIUS_M
 from iiwa_mj.sweep.journal import RESULTS_FILE
 
-STATUSES = ("converged", "blocked", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
+STATUSES = (
+    "converged",
+    "blocked",
+    "joint_limits",
+    "local_minimum",
+    "no_path",
+    "unreachable",
+    "time_limit",
+    "stuck",
+    "error",
+)
 LIMIT_TOLERANCE_RAD = 1e-9
 """A margin to a joint limit below minus this [rad], or a speed ratio above 1 plus it, is a violation."""
 FIXTURE_RADIUS_M = CAPTURE_RADIUS_M
+
+
+def run_in_pool(
+    fn: Callable[..., dict[str, object]], jobs: Sequence[tuple[object, ...]], workers: int
+) -> list[dict[str, object]]:
+    """``fn(*job)`` for every job in a pool of ``workers`` processes (forkserver), a progress line on stderr;
+    the results in the jobs' order (the pose-goal and reach studies' pool)."""
+    rows: list[dict[str, object] | None] = [None] * len(jobs)
+    start = time.perf_counter()
+    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("forkserver")) as pool:
+        futures = {pool.submit(fn, *job): k for k, job in enumerate(jobs)}
+        for done, future in enumerate(cf.as_completed(futures), 1):
+            rows[futures[future]] = future.result()
+            wall = time.perf_counter() - start
+            print(f"\r{done}/{len(jobs)} runs, {wall:.0f} s", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    return [row for row in rows if row is not None]
 
 
 def read_rows(folder: Path) -> list[dict[str, str]]:

@@ -26,11 +26,9 @@ that failures can be listed, and the first failures are printed.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import dataclasses
 import functools
 import json
-import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -38,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 # Run as a script, this folder is on sys.path: the any-start study's statuses and violation rule.
-from any_start import LIMIT_TOLERANCE_RAD, STATUSES
+from any_start import LIMIT_TOLERANCE_RAD, STATUSES, run_in_pool
 
 from iiwa_mj.arm.loader import load_arm
 from iiwa_mj.arm.model import ArmModel
@@ -150,16 +148,7 @@ def one(run: StudyRun, mink: bool) -> dict[str, object]:
 
 def run_all(runs: list[StudyRun], mink: bool, workers: int) -> list[dict[str, object]]:
     """Every run in a pool of ``workers`` processes, a progress line on stderr; rows in the runs' order."""
-    rows: list[dict[str, object] | None] = [None] * len(runs)
-    start = time.perf_counter()
-    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("forkserver")) as pool:
-        futures = {pool.submit(one, run, mink): k for k, run in enumerate(runs)}
-        for done, future in enumerate(cf.as_completed(futures), 1):
-            rows[futures[future]] = future.result()
-            wall = time.perf_counter() - start
-            print(f"\r{done}/{len(runs)} runs, {wall:.0f} s", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
-    return [row for row in rows if row is not None]
+    return run_in_pool(one, [(run, mink) for run in runs], workers)
 
 
 def _values(rows: list[dict[str, object]], key: str) -> np.ndarray:

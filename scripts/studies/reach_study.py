@@ -48,12 +48,10 @@ goal. ``--out`` writes every run to ``DIR/reach_study.json``.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import dataclasses
 import functools
 import json
 import math
-import multiprocessing
 import sys
 import time
 from collections.abc import Iterator
@@ -72,11 +70,8 @@ from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.simulate import simulate
 
-STATUSES = ("converged", "blocked", "joint_limits", "local_minimum", "unreachable", "time_limit", "stuck", "error")
-"""The statuses the table lists first (any other status a run ends with follows)."""
-
-LIMIT_TOLERANCE_RAD = 1e-9
-"""A margin to a joint limit below minus this [rad], or a speed ratio above 1 plus it, is a violation."""
+# Run as a script, this folder is on sys.path: the any-start study's statuses, violation rule and pool.
+from any_start import LIMIT_TOLERANCE_RAD, STATUSES, run_in_pool  # isort: skip
 
 GOAL_MIN_Z_M = 0.1
 """Lowest goal tip height kept [m]."""
@@ -285,22 +280,9 @@ def one(pair: ReachPair, r: float) -> dict[str, object]:
     return row
 
 
-def _one(job: tuple[ReachPair, float]) -> dict[str, object]:
-    return one(*job)
-
-
 def run_all(jobs: list[tuple[ReachPair, float]], workers: int) -> list[dict[str, object]]:
     """Every run in a pool of ``workers`` processes, a progress line on stderr; rows in the jobs' order."""
-    rows: list[dict[str, object] | None] = [None] * len(jobs)
-    start = time.perf_counter()
-    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("forkserver")) as pool:
-        futures = {pool.submit(_one, job): k for k, job in enumerate(jobs)}
-        for done, future in enumerate(cf.as_completed(futures), 1):
-            rows[futures[future]] = future.result()
-            wall = time.perf_counter() - start
-            print(f"\r{done}/{len(jobs)} runs, {wall:.0f} s", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
-    return [row for row in rows if row is not None]
+    return run_in_pool(one, jobs, workers)
 
 
 def _values(rows: list[dict[str, object]], key: str) -> np.ndarray:
