@@ -262,7 +262,7 @@ class StopRules:
         for the tip) when the recovery's watch sees no progress there; it returns whether it started a
         recovery, and the run then goes on (at most ``MAX_RELIEFS`` tries)."""
         self.reliefs = 0
-        """Last-millimetre recoveries tried so far."""
+        """Last-millimetre recoveries started so far."""
         self.best_error_m = math.inf
         """The smallest true tip error up to the last :meth:`end` [m]."""
         self.following = False
