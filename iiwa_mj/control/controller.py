@@ -468,9 +468,10 @@ class Controller:
         self.problem.forget_box()  # the command moved without builds
 
     def _transfer_step(self, error_m: float) -> Solution | None:
-        """The transfer's next command; None (nothing commanded) once a distance row acts.
+        """The transfer's next command; None where the QP is to take the tick (nothing commanded here).
 
-        Near a pair the collision rows keep apart the QP, and its rows, take over: the line ignores them.
+        An unguarded transfer hands over at the first acting distance row (the line ignores them); a guarded
+        one follows its line on the rows' terms (:meth:`start_transfer`).
         """
         acting = self.problem.distance_count
         if acting and not self._certified:
