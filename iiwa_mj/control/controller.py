@@ -179,6 +179,8 @@ class Controller:
         self._crawl = 0
         self._qp_tick = False
         self._settling = -1  # ticks a guarded transfer's command has rested at its end; -1: not there yet
+        self._no_step = np.zeros(len(self._q_cmd))  # what a settling tick commands (read-only)
+        self._no_step.setflags(write=False)
         self._step_max = self.problem.scale
         self.transfer_ticks = 0
         """Ticks commanded by a transfer so far."""
@@ -481,7 +483,7 @@ class Controller:
             if self._settling > self._hold_ticks:
                 return None
             self.transfer_ticks += 1
-            return Solution(TickStatus.SOLVED, np.zeros(len(self._q_cmd)), "joint transfer", 0, 0.0)
+            return Solution(TickStatus.SOLVED, self._no_step, "joint transfer", 0, 0.0)
         target = self._transfer
         assert target is not None
         q_cmd = self._q_cmd

@@ -161,11 +161,13 @@ class JointPlanner:
         thresholds: float | np.ndarray,
         budget_s: float = PLAN_BUDGET_S,
         seed: int = 0,
+        lines_first: bool = True,
     ) -> PlanResult:
         """A path from ``q_start`` to one of ``goals`` on which no pair comes nearer than its threshold.
 
-        The straight line to each goal clear of the thresholds is tried first, in the given order; failing
-        those, RRT-Connect searches towards all of them at once for what is left of ``budget_s``.
+        The straight line to each goal clear of the thresholds is tried first, in the given order (unless
+        ``lines_first`` is False: a caller that has tried them already); failing those, RRT-Connect searches
+        towards all of them at once for what is left of ``budget_s``.
 
         Args:
             q_start: Where the arm is [rad], (n,), within its joint limits.
@@ -196,7 +198,7 @@ class JointPlanner:
         clear = [(i, g) for i, g in inside if certifier.clear(g, thresholds)]
         if not clear:
             return _unsolved(began, "no goal clear")
-        for index, goal in clear:
+        for index, goal in clear if lines_first else ():
             if certifier.certify(q_start, goal, thresholds):
                 return _solved(began, (q_start, goal), 0, index)
         left_s = budget_s - (time.perf_counter() - began)

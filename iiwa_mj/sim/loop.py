@@ -407,12 +407,11 @@ class ClosedLoop:
                 )
                 if end is not None:
                     return end, k
-                if rules.recovery_due(k, error, controller.transferring, self.orientation_error_deg) and self._recover(
-                    goal, rules.recovery_keeps_tip
-                ):
-                    rules.recoveries += 1
-                if self._no_path:
-                    return NO_PATH, k
+                if rules.recovery_due(k, error, controller.transferring, self.orientation_error_deg):
+                    if self._recover(goal, rules.recovery_keeps_tip):
+                        rules.recoveries += 1
+                    elif self._no_path:  # goal poses, but no path to any (only a recovery's plan says so)
+                        return NO_PATH, k
                 if self._awaiting_transfer and not controller.transferring:
                     self._awaiting_transfer = False
                     rules.resume(k)
@@ -587,7 +586,7 @@ class ClosedLoop:
             return False
         controller.start_transfer(route.target, certified=True, guarded=True, waypoints=route.waypoints)
         self._await_transfer()
-        logger.debug("recovery: a checked transfer of %.2f s (%d corners)", route.transfer_s, len(route.waypoints))
+        logger.debug("recovery: a checked transfer, %s", "a line" if route.plan is None else "a plan")
         return True
 
     def _checked_route(self, goal: np.ndarray, may_end: bool = True) -> Route | None:
@@ -652,18 +651,18 @@ class ClosedLoop:
             route = self._checked_route(goal, may_end=False)
             if route is None:
                 return False
-            target, corners, transfer_s, certified = route.target, route.waypoints, route.transfer_s, True
+            target, corners, certified = route.target, route.waypoints, True
         else:
             pose = self._poses.search(goal, q_now)
             if pose is None:
                 return False
-            target, corners, transfer_s, certified = pose.q, (), pose.transfer_s, False
+            target, corners, certified = pose.q, (), False
         controller.problem.reset_capture()
         self.capture_restarts.append(tick)
         # It starts at the goal: not handed over before the tip has left it.
         controller.start_transfer(target, certified=certified, guarded=certified, waypoints=corners, depart=True)
         self._await_transfer()
-        logger.debug("last millimetre: a transfer of %.2f s to another goal pose", transfer_s)
+        logger.debug("last millimetre: a transfer to another goal pose (%d corners)", len(corners))
         return True
 
 

@@ -50,7 +50,6 @@ import numpy as np
 from iiwa_mj.arm.model import ArmModel
 from iiwa_mj.control.collision.line import LineCertifier
 from iiwa_mj.control.collision.pairs import CollisionPair
-from iiwa_mj.control.controller import TRANSFER_RAMP_S
 from iiwa_mj.control.planner import JointPlanner, PlanResult
 from iiwa_mj.control.recovery import GoalPoses
 from iiwa_mj.sim.physics import holding_command
@@ -84,14 +83,11 @@ class Route:
     Attributes:
         target: The command that holds the goal pose it ends at [rad], (n,).
         waypoints: The commands that hold the arm's pose at the start, then a plan's corners, before it.
-        transfer_s: Time the controller's transfer takes along it at the speed limits, each segment from
-            rest to rest [s].
         plan: The plan that found it, or None for a line.
     """
 
     target: np.ndarray
     waypoints: tuple[np.ndarray, ...]
-    transfer_s: float
     plan: PlanResult | None = None
 
 
@@ -137,11 +133,14 @@ class CheckedRecovery:
         for pose in found:
             if certifier.certify(q_now, pose.q, from_here):
                 self.lines += 1
-                return Route(self._holding(pose.q), (self._holding(q_now),), pose.transfer_s + TRANSFER_RAMP_S)
+                return Route(self._holding(pose.q), (self._holding(q_now),))
         goals = [pose.q for pose in found[:PLAN_GOALS]]
         for room in (PLAN_ROOM_M, 0.0):  # a path with room first, the certificate's clearance failing that
             thresholds = certifier.thresholds(q_now, clearance + room) if room else from_here
-            plan = self.planner.plan(q_now, goals, thresholds, PLAN_BUDGET_S, seed=self._seed + len(self.plan_times_s))
+            # Every pose's straight line failed above (with room it would fail too): the planner searches at once.
+            plan = self.planner.plan(
+                q_now, goals, thresholds, PLAN_BUDGET_S, seed=self._seed + len(self.plan_times_s), lines_first=False
+            )
             self.plan_times_s.append(plan.plan_time_s)
             if plan.solved:
                 break
@@ -151,13 +150,9 @@ class CheckedRecovery:
             return None
         self.path_length_rad += plan.length_rad
         path = plan.path
-        qdot_max = self._arm.qdot_max
-        transfer_s = sum(
-            float(np.max(np.abs(b - a) / qdot_max)) + TRANSFER_RAMP_S for a, b in zip(path[:-1], path[1:], strict=True)
-        )
         logger.debug("checked recovery: a plan of %d segments in %.1f ms", len(path) - 1, 1e3 * plan.plan_time_s)
         corners = tuple(self._holding(q) for q in path[:-1])  # from where the arm is: the command unwound first
-        return Route(self._holding(path[-1]), corners, transfer_s + TRANSFER_RAMP_S, plan)
+        return Route(self._holding(path[-1]), corners, plan)
 
     def _holding(self, q: np.ndarray) -> np.ndarray:
         return holding_command(self._arm, self._data, q)
