@@ -66,8 +66,8 @@ from iiwa_mj.bench.pose_goals import GOAL_CLEARANCE_M, clear_configurations, tip
 from iiwa_mj.control.collision.guard import DEFAULT_SAFETY_M
 from iiwa_mj.control.collision.pairs import PAIR_KINDS, arm_geoms, default_pairs, obstacle_pairs, pair_distances
 from iiwa_mj.errors import IiwaMjError
+from iiwa_mj.sim.audit import AUDIT_DISTMAX_M, ClearanceAudit
 from iiwa_mj.sim.config import RunConfig
-from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.simulate import simulate
 
 # Run as a script, this folder is on sys.path: the any-start study's statuses, violation rule and pool.
@@ -81,9 +81,6 @@ OBSTACLE_SIZE_M = (0.05, 0.12)
 
 OBSTACLE_TRIES = 20
 """Obstacles drawn for a pair before the pair is dropped."""
-
-AUDIT_DISTMAX_M = 0.05
-"""The audit's farthest distance measured [m]: a pair farther apart reads this."""
 
 AUDIT_MARGIN_M = 0.5e-3
 """A run whose audited nearest pair is below ``d_s`` less this [m] counts as breaking the safety distance."""
@@ -205,52 +202,6 @@ def draw(pairs: int, seed: int, obstacles: bool) -> list[ReachPair]:
         start_q, end_q = tuple(float(v) for v in q0), tuple(float(v) for v in goal_q)
         out.append(ReachPair(len(out), start_q, end_q, (x, y, z), obstacle))
     return out
-
-
-class ClearanceAudit:
-    """Every floor, self and obstacle pair measured on the measured state each tick, apart from the rows.
-
-    Keeps the nearest distance per kind (:data:`~iiwa_mj.control.collision.pairs.PAIR_KINDS`) and over all
-    [m], with the tick and the pair's label. A kind with no pair nearer than :data:`AUDIT_DISTMAX_M` reads it.
-    """
-
-    def __init__(self, distmax_m: float = AUDIT_DISTMAX_M) -> None:
-        self.distmax_m = distmax_m
-        self.minima: dict[str, float] = {}
-        self.ticks: dict[str, int] = {}
-        self.labels: dict[str, str] = {}
-        self.ticks_audited = 0
-        self._pairs: list[tuple[int, int, str, str]] = []
-
-    def start(self, loop: ClosedLoop) -> None:
-        arm = loop.arm
-        pairs = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms)
-        self._pairs = [(p.geom1, p.geom2, p.kind, p.label(arm.model)) for p in pairs]
-        kinds = dict.fromkeys(p.kind for p in pairs)
-        self.minima = {kind: self.distmax_m for kind in (*kinds, "all")}
-        self.ticks = dict.fromkeys(self.minima, -1)
-        self.labels = dict.fromkeys(self.minima, "")
-
-    def tick(self, loop: ClosedLoop, k: int, solution: object) -> None:
-        model, data, distmax, minima = loop.model, loop.data, self.distmax_m, self.minima
-        for geom1, geom2, kind, label in self._pairs:
-            d = mujoco.mj_geomDistance(model, data, geom1, geom2, distmax, None)
-            if d < minima[kind]:
-                minima[kind], self.ticks[kind], self.labels[kind] = d, k, label
-                if d < minima["all"]:
-                    minima["all"], self.ticks["all"], self.labels["all"] = d, k, label
-        self.ticks_audited += 1
-
-    def finish(self, loop: ClosedLoop) -> None:
-        pass
-
-    def to_dict(self) -> dict[str, object]:
-        """The audit's figures: ``{kind: {"min_m", "tick", "pair"}}`` with ``all`` among the kinds, and ``ticks``."""
-        out: dict[str, object] = {
-            kind: {"min_m": m, "tick": self.ticks[kind], "pair": self.labels[kind]} for kind, m in self.minima.items()
-        }
-        out["ticks"] = self.ticks_audited
-        return out
 
 
 def one(pair: ReachPair, r: float) -> dict[str, object]:

@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import logging
 
-import mujoco
-import numpy as np
 import pytest
 
 from iiwa_mj.arm.model import ArmModel
-from iiwa_mj.control.collision.pairs import default_pairs, obstacle_pairs
 from iiwa_mj.control.solution import Solution
 from iiwa_mj.sim import transfers
+from iiwa_mj.sim.audit import ClearanceAudit
 from iiwa_mj.sim.config import RunConfig
 from iiwa_mj.sim.loop import ClosedLoop
 from iiwa_mj.sim.simulate import simulate
@@ -38,33 +36,27 @@ INSIDE_D_S = (1.7096, 1.5929, -2.5168, 0.9238, -1.8132, 0.5706, 0.4539)
 """A start whose link nearest the floor is 4.7 mm above it (a seeded draw)."""
 
 
-class PairAudit:
-    """Every floor, self and obstacle pair of the arm measured at every tick with ``mj_geomDistance``, apart
-    from the rows (no pair proven apart is left out); and the ticks a transfer commanded while a row acted."""
+class PairAudit(ClearanceAudit):
+    """The clearance audit (every pair, every tick, apart from the rows), measured to 0.2 m, and the ticks at
+    which a transfer commanded while a distance row acted."""
 
-    def __init__(self, arm: ArmModel) -> None:
-        self.pairs = default_pairs(arm) + obstacle_pairs(arm, arm.obstacle_geoms)
-        self.nearest = np.full(0, np.inf)
+    def __init__(self) -> None:
+        super().__init__(distmax_m=0.2)
         self.transfer_ticks_with_rows = 0
-        self.first: float | None = None
 
-    def start(self, loop: ClosedLoop) -> None:
-        self.nearest = np.full(len(self.pairs), np.inf)
+    @property
+    def nearest_m(self) -> float:
+        """The nearest pair over the run [m]."""
+        return self.minima["all"]
 
     def tick(self, loop: ClosedLoop, k: int, solution: Solution) -> None:
-        d = np.array([mujoco.mj_geomDistance(loop.model, loop.data, p.geom1, p.geom2, 0.2, None) for p in self.pairs])
-        if self.first is None:
-            self.first = float(d.min())
-        np.minimum(self.nearest, d, out=self.nearest)
+        super().tick(loop, k, solution)
         if solution.osqp_status == "joint transfer" and loop.controller.problem.distance_count:  # type: ignore[union-attr]
             self.transfer_ticks_with_rows += 1
 
-    def finish(self, loop: ClosedLoop) -> None:
-        pass
-
 
 def _run(arm: ArmModel, goal: tuple[float, ...], q0: tuple[float, ...], **fields: object) -> tuple[object, PairAudit]:
-    audit = PairAudit(arm)
+    audit = PairAudit()
     result = simulate(RunConfig(goal=goal, q0=q0, record_every=0, **fields), arm, observers=[audit])  # type: ignore[arg-type]
     return result.summary, audit
 
@@ -78,7 +70,7 @@ def test_the_blocked_line_converges_on_a_certified_line_followed_where_the_rows_
     assert s.status == "converged"  # type: ignore[attr-defined]
     assert s.lines >= 1 and s.plans == 0 and s.recoveries == s.lines  # type: ignore[attr-defined]
     assert audit.transfer_ticks_with_rows > 0
-    assert float(audit.nearest.min()) >= D_S - 5e-4
+    assert audit.nearest_m >= D_S - 5e-4
     assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + 1e-9  # type: ignore[attr-defined]
 
 
@@ -89,7 +81,7 @@ def test_the_last_millimetre_converges(arm: ArmModel) -> None:
     s, audit = _run(arm, goal, q0)
     assert s.status == "converged" and s.recoveries == 1  # type: ignore[attr-defined]
     assert s.max_error_after_capture_m <= 3e-3  # type: ignore[attr-defined]
-    assert float(audit.nearest.min()) >= D_S - 5e-4
+    assert audit.nearest_m >= D_S - 5e-4
 
 
 def test_a_start_inside_the_safety_distance_is_reported_gets_out_and_never_goes_deeper(
@@ -101,15 +93,15 @@ def test_a_start_inside_the_safety_distance_is_reported_gets_out_and_never_goes_
     goal = (0.5, 0.0, 0.6)
     with caplog.at_level(logging.WARNING, logger="iiwa_mj"):
         s, audit = _run(arm, goal, INSIDE_D_S)
-    assert audit.first is not None
-    assert s.start_clearance_m == pytest.approx(audit.first, abs=1e-6)  # type: ignore[attr-defined]
+    assert audit.first_m is not None
+    assert s.start_clearance_m == pytest.approx(audit.first_m, abs=1e-6)  # type: ignore[attr-defined]
     assert s.start_clearance_m < D_S  # type: ignore[attr-defined]
     warnings = [r for r in caplog.records if r.levelno == logging.WARNING and "inside the safety distance" in r.message]
     assert len(warnings) == 1
-    assert float(audit.nearest.min()) >= audit.first - SETTLE_M
+    assert audit.nearest_m >= audit.first_m - SETTLE_M
     assert s.status == "converged"  # type: ignore[attr-defined]
     # The rows' own minimum agrees with the audit's.
-    assert min(s.min_distance_floor_m, s.min_distance_self_m) == pytest.approx(float(audit.nearest.min()), abs=1e-6)  # type: ignore[attr-defined]
+    assert min(s.min_distance_floor_m, s.min_distance_self_m) == pytest.approx(audit.nearest_m, abs=1e-6)  # type: ignore[attr-defined]
 
 
 def test_a_start_clear_of_everything_has_its_clearance_in_the_summary_and_no_warning(
@@ -117,11 +109,11 @@ def test_a_start_clear_of_everything_has_its_clearance_in_the_summary_and_no_war
 ) -> None:
     """The default start: start_clearance_m, the nearest watched pair, is at least d_s and no nearer than an
     audit of every pair finds (which counts the pairs proven apart too), and nothing is warned of."""
-    audit = PairAudit(arm)
+    audit = PairAudit()
     with caplog.at_level(logging.WARNING, logger="iiwa_mj"):
         s = simulate(RunConfig(goal=(0.5, 0.2, 0.5), record_every=0), arm, observers=[audit]).summary
     assert s.start_clearance_m is not None and s.start_clearance_m >= D_S
-    assert audit.first is not None and s.start_clearance_m >= audit.first
+    assert audit.first_m is not None and s.start_clearance_m >= audit.first_m
     assert not [r for r in caplog.records if "inside the safety distance" in r.message]
     assert s.lines == 0 and s.plans == 0 and s.plan_time_total_s == 0.0 and s.path_length_rad == 0.0
     assert (
@@ -160,7 +152,7 @@ def test_a_goal_behind_an_obstacle_is_reached_round_it_through_the_planner(case:
     assert s.plans >= 1 and s.lines == 0 and s.recoveries == 1  # type: ignore[attr-defined]
     assert 0.0 < s.plan_time_max_s <= s.plan_time_total_s  # type: ignore[attr-defined]
     assert s.path_length_rad > 0.0  # type: ignore[attr-defined]
-    assert float(audit.nearest.min()) >= D_S - 5e-4
+    assert audit.nearest_m >= D_S - 5e-4
     assert s.min_limit_margin_rad >= 0.0 and s.max_speed_ratio <= 1.0 + 1e-9  # type: ignore[attr-defined]
 
 
